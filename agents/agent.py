@@ -1,0 +1,167 @@
+"""One follower as an object: its parameters, state, disturbance stream, trigger and record.
+
+The in-process reference engine and every distributed agent process drive the same
+``FollowerAgent`` through ``step(k, held)``, so the two engines run the same code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from zenform.agents import kernel
+from zenform.agents.errors import DivergenceError
+from zenform.agents.formation import formation_trajectory
+from zenform.agents.leader import leader_trajectory
+from zenform.agents.scenario import Scenario
+from zenform.agents.sign import SGN, TANH
+from zenform.agents.trigger import should_trigger
+
+#: ticks of disturbance drawn at once (the values are the same as drawing tick by tick)
+NOISE_CHUNK = 512
+
+
+@dataclass
+class AgentState:
+    """Named views into the (4, 3) state buffer the kernel integrates."""
+
+    buffer: np.ndarray
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.buffer[kernel.X]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.buffer[kernel.V]
+
+    @property
+    def observer(self) -> np.ndarray:
+        """``delta_i`` of eq. (4)."""
+        return self.buffer[kernel.DELTA]
+
+    @property
+    def filter(self) -> np.ndarray:
+        """``alpha_f,i`` of eq. (15)."""
+        return self.buffer[kernel.AF]
+
+
+def agent_params(scenario: Scenario, index: int) -> kernel.AgentParams:
+    """The kernel's parameter tuple for follower ``index``."""
+    sc, c = scenario, scenario.controller
+    nbr = np.array(scenario.neighbours(index), dtype=np.int64)
+    a = scenario.adjacency[index, nbr].astype(float)
+    b = float(scenario.leader_weights[index])
+    rows = {name: getattr(c, name) for name in kernel.VEC_ROWS[:10]}
+    if c.observer == "finite_time":          # Remark 3: the finite-time observer has no sig^q term
+        rows["k2"] = np.zeros(3)
+    rows.update(drag=sc.followers.drag, gravity=sc.followers.gravity,
+                leader_origin=sc.leader.origin, leader_velocity=sc.leader.velocity)
+    vec = np.ascontiguousarray([rows[name] for name in kernel.VEC_ROWS], dtype=float)
+    return kernel.AgentParams(
+        index=index, nbr=nbr, a=a, b=b, degree=float(a.sum() + b), vec=vec,
+        tf=c.tf, a_f=c.a, p=c.p, q=c.q, use_q=1.0 if c.law == "fixed_time" else 0.0,
+        sign_mode=TANH if c.sign == "tanh" else SGN, width=c.tanh_width,
+        input_gain=1.0 / sc.followers.mass,
+        leader_code=sc.leader.code, leader_r=sc.leader.r, leader_omega=sc.leader.omega,
+        leader_vz=sc.leader.vz,
+        shape_code=sc.formation.code, radius=sc.formation.radius, shape_omega=sc.formation.omega,
+        phases=sc.formation.phases.copy(), offsets=np.ascontiguousarray(sc.formation.offsets),
+        tick=sc.time.tick, substeps=sc.time.substeps,
+        integrator=kernel.RK4 if sc.time.integrator == "rk4" else kernel.EULER,
+        adaptive=bool(sc.time.adaptive), stability_factor=sc.time.stability_factor,
+        max_refine=sc.time.max_refine)
+
+
+def disturbance_streams(scenario: Scenario) -> list[np.random.Generator]:
+    """One generator per follower: ``SeedSequence(seed).spawn(N)``."""
+    children = np.random.SeedSequence(scenario.seed).spawn(scenario.n_followers)
+    return [np.random.default_rng(s) for s in children]
+
+
+class FollowerAgent:
+    """Follower ``index`` of a scenario, stepped one tick at a time."""
+
+    def __init__(self, scenario: Scenario, index: int, *, compiled: bool = True):
+        self.scenario = scenario
+        self.index = index
+        self.params = agent_params(scenario, index)
+        self.neighbours = scenario.neighbours(index)
+        self._tick_fn = kernel.agent_tick if compiled else kernel.agent_tick_numpy
+        self._rng = disturbance_streams(scenario)[index]
+        self._std = scenario.followers.disturbance_std
+        self._noise = np.empty((0, scenario.time.substeps, 3))
+        self._noise_start = 0
+        self.state = AgentState(np.zeros((4, 3)))
+        self.state.position[:] = scenario.followers.positions[index]
+        self.state.velocity[:] = scenario.followers.velocities[index]
+        self.state.observer[:] = self.state.velocity   # Pi(0) = 0: W_hat(0) = 0
+        self._last = self.initial_broadcast()
+        n = scenario.n_ticks + 1
+        self._rec = {name: np.full((n, 3), np.nan) for name in ("x", "v", "u", "w_hat", "w")}
+        self._rec["x"][0] = self.state.position
+        self._rec["v"][0] = self.state.velocity
+        self._aux_first = np.zeros((4, 3))
+        self._aux_last = np.zeros((4, 3))
+        self._started = False
+        self.trigger_ticks: list[int] = []
+        self.max_refine_seen = 1
+
+    def initial_broadcast(self) -> np.ndarray:
+        """(6,): x(0), x'(0); known to the neighbours at t = 0 without a message."""
+        return np.concatenate([self.state.position, self.state.velocity])
+
+    def broadcast(self) -> np.ndarray:
+        """(6,): the state sent at the last trigger instant (``x^c, x'^c``)."""
+        return self._last.copy()
+
+    def _noise_for(self, k: int) -> np.ndarray:
+        i = k - self._noise_start
+        if i >= len(self._noise) or i < 0:
+            if k != self._noise_start + len(self._noise):
+                raise ValueError(f"ticks must be stepped in order (asked {k})")
+            self._noise_start = k
+            self._noise = self._rng.standard_normal((NOISE_CHUNK, *self._noise.shape[1:])) * self._std
+            i = 0
+        return self._noise[i]
+
+    def step(self, k: int, held: np.ndarray) -> bool:
+        """Integrate tick k with the neighbours' broadcasts ``held`` (K, 6) in neighbour
+        order; return True if the agent triggers (broadcasts) at the end of the tick."""
+        held = np.ascontiguousarray(held, dtype=float).reshape(len(self.neighbours), 6)
+        buf = self.state.buffer
+        if not self._started:
+            kernel.initial_filter(self.params, buf, held)
+            self._started = True
+        status, refine = self._tick_fn(self.params, k, buf, held, self._noise_for(k),
+                                       self._aux_first, self._aux_last)
+        self.max_refine_seen = max(self.max_refine_seen, refine)
+        if status != kernel.OK:
+            detail = ("non-finite or exploding state" if status == kernel.DIVERGED else
+                      f"needs {refine} sub-substeps, above time.max_refine = {self.params.max_refine}")
+            raise DivergenceError(self.index, k, k * self.params.tick, detail)
+        rec = self._rec
+        if k == 0:
+            rec["u"][0], rec["w_hat"][0], rec["w"][0] = self._aux_first[:3]
+        rec["x"][k + 1] = buf[kernel.X]
+        rec["v"][k + 1] = buf[kernel.V]
+        rec["u"][k + 1], rec["w_hat"][k + 1], rec["w"][k + 1] = self._aux_last[:3]
+        x, v = buf[kernel.X], buf[kernel.V]
+        if should_trigger(x, v, self._last[:3], self._last[3:],
+                          self.scenario.trigger.eps_x, self.scenario.trigger.eps_v):   # (11)
+            self._last = np.concatenate([x, v])
+            self.trigger_ticks.append(k)
+            return True
+        return False
+
+    def history(self) -> dict[str, np.ndarray]:
+        """The recorded rows at tick boundaries t = k*tick, k = 0..n_ticks, each (K, 3)."""
+        return {name: arr.copy() for name, arr in self._rec.items()}
+
+
+def formation_error_series(scenario: Scenario, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``x_i - x_0 - sigma_i`` over time: (K,) times and (K, N, 3) positions."""
+    x0, _ = leader_trajectory(scenario.leader, t)
+    sigma, _ = formation_trajectory(scenario.formation, t)
+    return x - x0[:, None, :] - sigma

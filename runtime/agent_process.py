@@ -1,0 +1,236 @@
+"""One follower agent in its own OS process, driven by the lock-step clock over Zenoh.
+
+Per tick k the agent (1) waits for ``Grant(k, B)`` where B is the set of agents that
+broadcast at the end of tick k-1; (2) for every neighbour j in B waits for j's ``State`` of
+tick k-1 and holds it; (3) runs ``agent.step(k, held)``; (4) if it triggered, publishes its
+``State`` (tick k) and then (5) its ``Ack(k, broadcast, seq)``. ``Grant(n_ticks, B)`` ends the
+run: the agent drains the last broadcasts, publishes its ``Result`` and waits for ``Stop``.
+
+Entry points: ``run_agent(...)`` (a function, used by ``zenform agent --id I``),
+``agent_main(spec)`` (the target of the launcher's spawned processes) and
+``python -m zenform.runtime.agent_process --id I --run-id R --connect E --scenario PATH``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import importlib
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+import zenoh
+
+from zenform.runtime import codec, transport
+from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, TransportError
+from zenform.runtime.keys import Keys
+
+DEFAULT_FACTORY = "zenform.agents.agent:FollowerAgent"
+
+
+def resolve_factory(factory: Callable | str) -> Callable:
+    """A callable ``factory(scenario, index) -> agent``, given itself or as ``"module:attr"``."""
+    if callable(factory):
+        return factory
+    if not isinstance(factory, str) or ":" not in factory:
+        raise ValueError(f"agent factory {factory!r} is neither callable nor 'module:attr'")
+    mod, _, attr = factory.partition(":")
+    obj = importlib.import_module(mod)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def initial_broadcasts(factory: Callable, scenario, indices) -> dict[int, np.ndarray]:
+    """The t = 0 broadcasts of ``indices``: known to every listener without a message."""
+    return {int(j): np.asarray(factory(scenario, int(j)).initial_broadcast(), dtype=np.float64)
+            for j in indices}
+
+
+def warm_up(factory: Callable, scenario, index: int, held: np.ndarray) -> None:
+    """Step a throwaway copy of the agent once, so any JIT compilation (numba) happens
+    before the agent declares itself ready, not inside the lock-step wait of tick 0."""
+    warm = getattr(factory, "warm_up", None)
+    if callable(warm):
+        warm(scenario, index)
+    elif int(scenario.n_ticks) > 0:
+        factory(scenario, index).step(0, held.copy())
+
+
+def _die_with_parent() -> None:
+    """Linux: have the kernel send SIGTERM to this process when its parent dies."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+        if os.getppid() == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+    except OSError:
+        pass
+
+
+def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Callable | str = DEFAULT_FACTORY,
+              wait_timeout: float = 10.0, startup_timeout: float = 60.0) -> dict:
+    """Run follower ``index`` of a distributed run until the coordinator stops it.
+
+    ``connect``: the router endpoint(s). Returns the agent's own counters (its history and
+    trigger ticks go to the coordinator as a ``Result``). Raises ``TransportError`` subclasses:
+    ``LockstepTimeout`` naming sender, receiver and tick; ``CoordinatorLost``.
+    """
+    factory = resolve_factory(agent_factory)
+    agent = factory(scenario, int(index))
+    i = int(index)
+    keys = Keys(run_id)
+    nbrs = tuple(int(j) for j in agent.neighbours)
+    row = {j: r for r, j in enumerate(nbrs)}
+    init = initial_broadcasts(factory, scenario, nbrs)
+    held = np.zeros((len(nbrs), 6), dtype=np.float64)
+    for j, r in row.items():
+        held[r] = init[j]
+    n_ticks = int(scenario.n_ticks)
+    me = f"agent {i}"
+    warm_up(factory, scenario, i, held)
+
+    c = {"state_sent": 0, "state_bytes": 0, "ack_sent": 0, "ack_bytes": 0,
+         "grants_received": 0,
+         "delivered_from": {j: 0 for j in nbrs}, "delivered_bytes_from": {j: 0 for j in nbrs},
+         "wait_s": 0.0, "compute_s": 0.0, "send_s": 0.0, "pid": os.getpid()}
+    seq = 0
+    last_seq = {j: 0 for j in nbrs}
+    k = -1
+
+    with transport.open_client(connect) as session:
+        grant_sub = transport.subscriber(session, keys.grant)
+        state_subs = {j: transport.subscriber(session, keys.state(j)) for j in nbrs}
+        state_pub = transport.publisher(session, keys.state(i))
+        ack_pub = transport.publisher(session, keys.ack(i))
+        result_pub = transport.publisher(session, keys.result(i))
+        with transport.Watchdog(session) as wd:
+            coordinator_seen = [False]
+
+            def on_coordinator(sample: zenoh.Sample) -> None:
+                if sample.kind == zenoh.SampleKind.PUT:
+                    coordinator_seen[0] = True
+                elif coordinator_seen[0]:
+                    wd.fail(CoordinatorLost(f"{me}: the coordinator's liveliness token disappeared"))
+
+            live = session.liveliness().declare_subscriber(
+                keys.alive_coordinator, zenoh.handlers.FifoChannel(64), history=True)
+            wd.watch(live, on_coordinator)
+            token = session.liveliness().declare_token(keys.alive_agent(i))
+            try:
+                deadline = time.monotonic() + startup_timeout
+                perf = time.perf_counter
+                while True:
+                    t0 = perf()
+                    msg = wd.recv(grant_sub, keys.grant, deadline)
+                    if msg is None:
+                        raise LockstepTimeout(sender="coordinator", receiver=me, tick=k + 1,
+                                              waited=startup_timeout if k < 0 else wait_timeout,
+                                              what="grant")
+                    if type(msg) is codec.Stop:
+                        raise CoordinatorLost(f"{me}: the coordinator stopped the run at tick "
+                                              f"{msg.tick}: {msg.reason}")
+                    if type(msg) is not codec.Grant or msg.run_id != run_id or msg.tick != k + 1:
+                        raise TransportError(f"{me}: expected the grant of tick {k + 1}, got {msg!r}")
+                    k = msg.tick
+                    c["grants_received"] += 1
+                    deadline = time.monotonic() + wait_timeout
+                    for j in msg.broadcasters:
+                        r = row.get(j)
+                        if r is None:
+                            continue
+                        st = wd.recv(state_subs[j], keys.state(j), deadline)
+                        if st is None:
+                            raise LockstepTimeout(sender=f"agent {j}", receiver=me, tick=k - 1,
+                                                  waited=wait_timeout, what="state broadcast")
+                        if (type(st) is not codec.State or st.sender != j or st.tick != k - 1
+                                or st.seq != last_seq[j] + 1 or st.run_id != run_id):
+                            raise TransportError(
+                                f"{me}: expected agent {j}'s broadcast of tick {k - 1} (seq "
+                                f"{last_seq[j] + 1}), got {st!r}")
+                        last_seq[j] = st.seq
+                        held[r, 0:3] = st.position
+                        held[r, 3:6] = st.velocity
+                        c["delivered_from"][j] += 1
+                        c["delivered_bytes_from"][j] += codec.state_size(run_id, j, st.tick, st.seq)
+                    t1 = perf()
+                    c["wait_s"] += t1 - t0
+                    if k >= n_ticks:
+                        break
+                    triggered = bool(agent.step(k, held))
+                    t2 = perf()
+                    if triggered:
+                        seq += 1
+                        payload = codec.encode(codec.state_from_vector(run_id, i, k, seq, agent.broadcast()))
+                        state_pub.put(payload)
+                        c["state_sent"] += 1
+                        c["state_bytes"] += len(payload)
+                    payload = codec.encode(codec.Ack(run_id, i, k, triggered, seq))
+                    ack_pub.put(payload)
+                    c["ack_sent"] += 1
+                    c["ack_bytes"] += len(payload)
+                    c["compute_s"] += t2 - t1
+                    c["send_s"] += perf() - t2
+                counters = dict(c)
+                counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
+                counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
+                result = codec.Result(run_id, i, dict(agent.history()),
+                                      tuple(int(t) for t in agent.trigger_ticks), counters)
+                result_pub.put(codec.encode(result))
+                msg = wd.recv(grant_sub, keys.grant, time.monotonic() + max(wait_timeout, 30.0))
+                if msg is None:
+                    raise LockstepTimeout(sender="coordinator", receiver=me, tick=n_ticks,
+                                          waited=max(wait_timeout, 30.0), what="stop")
+                if type(msg) is not codec.Stop or not msg.ok:
+                    raise CoordinatorLost(f"{me}: the run ended abnormally after the last tick: {msg!r}")
+                return counters
+            except BaseException as exc:
+                if not isinstance(exc, CoordinatorLost):
+                    try:
+                        ack_pub.put(codec.encode(codec.Fault(run_id, i, max(k, 0), f"{type(exc).__name__}: {exc}")))
+                    except Exception:
+                        pass
+                raise
+            finally:
+                token.undeclare()
+                live.undeclare()
+
+
+def agent_main(spec: dict) -> None:
+    """Target of a spawned agent process: ``spec`` holds ``run_agent``'s arguments."""
+    if spec.pop("die_with_parent", False):
+        _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher decides; it terminates us
+    try:
+        run_agent(spec.pop("scenario"), spec.pop("index"), **spec)
+    except TransportError as exc:
+        print(f"zenform agent: {exc}", file=sys.stderr)
+        sys.exit(3)
+
+
+def main(argv=None) -> None:
+    """``python -m zenform.runtime.agent_process``: one agent against a running router."""
+    ap = argparse.ArgumentParser(prog="python -m zenform.runtime.agent_process")
+    ap.add_argument("--id", type=int, required=True)
+    ap.add_argument("--run-id", required=True)
+    ap.add_argument("--connect", required=True, action="append")
+    ap.add_argument("--scenario", required=True)
+    ap.add_argument("--set", action="append", default=[])
+    ap.add_argument("--factory", default=DEFAULT_FACTORY)
+    ap.add_argument("--wait-timeout", type=float, default=10.0)
+    a = ap.parse_args(argv)
+    from zenform.agents.scenario import load_scenario
+    try:
+        run_agent(load_scenario(a.scenario, a.set), a.id, run_id=a.run_id, connect=a.connect,
+                  agent_factory=a.factory, wait_timeout=a.wait_timeout)
+    except TransportError as exc:
+        print(f"zenform agent: {exc}", file=sys.stderr)
+        sys.exit(3)
+
+
+if __name__ == "__main__":
+    main()

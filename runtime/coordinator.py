@@ -1,0 +1,251 @@
+"""The lock-step clock: grants ticks, collects acknowledgements, watches membership.
+
+Protocol, one round trip per tick:
+
+1. Start-up: wait (bounded) until the liveliness token of every agent is present; an agent
+   declares its token only after all its subscribers, so present means ready.
+2. Tick k: publish one ``Grant(k, B)`` to all agents, B = the agents that broadcast at the
+   end of tick k-1 (empty at k = 0: the t = 0 states are known to all without messages).
+3. Collect one ``Ack(k, broadcast, seq)`` from every agent (bounded wait; a missing ack is a
+   ``LockstepTimeout`` naming the agents and tick); B' = those with ``broadcast``.
+4. After tick n_ticks-1: ``Grant(n_ticks, B')`` lets receivers drain the last broadcasts;
+   collect every agent's ``Result``; publish ``Stop(ok=True)``.
+
+A receiver never computes tick k before it holds every state it is owed for tick k: the
+grant tells it exactly which of its neighbours broadcast, and each state carries tick and
+seq, so a stale, future or duplicated state is an error, not a silent skip. An agent's token
+going, or a ``Fault`` from it, ends the run with an error naming the agent and tick, after
+a ``Stop(ok=False)`` to everyone.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import zenoh
+
+from zenform.runtime import codec, transport
+from zenform.runtime.errors import (AgentFailed, AgentLost, LockstepTimeout, StartupTimeout,
+                                    TransportError)
+from zenform.runtime.keys import Keys
+
+
+@dataclass
+class CoordinatorReport:
+    """What the coordinator saw: every agent's ``Result`` and the sync-traffic counters."""
+
+    run_id: str
+    n_ticks: int
+    results: dict[int, codec.Result] = field(repr=False)
+    counters: dict
+    wall_s: float
+    kernel: dict | None = None
+
+
+class Coordinator:
+    """The clock of one run on an open session (``run()`` drives it to the end).
+
+    ``fail(exc)`` may be called from any thread (the launcher reports dead child processes
+    through it); the coordinator then stops the run and raises ``exc``.
+    """
+
+    def __init__(self, session: zenoh.Session, scenario, *, run_id: str,
+                 startup_timeout: float = 60.0, wait_timeout: float = 10.0,
+                 progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
+                 after_ticks: Callable[[], None] | None = None,
+                 before_stop: Callable[[], dict | None] | None = None):
+        self.session = session
+        self.keys = Keys(run_id)
+        self.run_id = run_id
+        self.n = int(scenario.n_followers)
+        self.n_ticks = int(scenario.n_ticks)
+        self.tick_s = float(scenario.time.tick)
+        self.startup_timeout = startup_timeout
+        self.wait_timeout = wait_timeout
+        self.progress = progress
+        self.progress_interval = progress_interval
+        self.after_ticks = after_ticks
+        self.before_stop = before_stop
+        self.tick: int | None = None  # None before tick 0
+        self.running = False
+        self._present: set[int] = set()
+        self._cond = threading.Condition()
+        self._pending: list[BaseException] = []
+        self._wd: transport.Watchdog | None = None
+
+    def fail(self, exc: BaseException) -> None:
+        if self._wd is not None:
+            self._wd.fail(exc)
+        else:
+            self._pending.append(exc)
+        with self._cond:
+            self._cond.notify_all()
+
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        try:
+            i = self.keys.agent_of(str(sample.key_expr))
+        except ValueError:
+            return
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._present.add(i)
+            else:
+                self._present.discard(i)
+                if self.running:
+                    self._wd.fail(AgentLost(i, self.tick))
+            self._cond.notify_all()
+
+    def _wait_for_agents(self) -> None:
+        deadline = time.monotonic() + self.startup_timeout
+        with self._cond:
+            while len(self._present) < self.n:
+                self._wd.check()
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    missing = [f"agent {i}" for i in range(self.n) if i not in self._present]
+                    raise StartupTimeout(missing, self.startup_timeout)
+                self._cond.wait(min(left, 0.05))
+            self.running = True
+
+    def run(self) -> CoordinatorReport:
+        keys, run_id, n = self.keys, self.run_id, self.n
+        t_start = time.monotonic()
+        c = {"grants_sent": 0, "grant_bytes": 0, "grant_deliveries": 0, "acks_received": 0,
+             "ack_bytes": 0, "state_messages": 0, "state_bytes": 0,
+             "wait_s": 0.0, "startup_s": 0.0, "ticks_s": 0.0}
+        ack_sub = transport.subscriber(self.session, keys.all_acks)
+        result_sub = transport.subscriber(self.session, keys.all_results)
+        grant_pub = transport.publisher(self.session, keys.grant)
+        wake_ack, wake_result = keys.ack(0), keys.result(0)
+        with transport.Watchdog(self.session) as wd:
+            self._wd = wd
+            for exc in self._pending:
+                wd.fail(exc)
+            live = self.session.liveliness().declare_subscriber(
+                keys.all_alive_agents, zenoh.handlers.FifoChannel(1024), history=True)
+            wd.watch(live, self._on_liveliness)
+            token = self.session.liveliness().declare_token(keys.alive_coordinator)
+            try:
+                self._wait_for_agents()
+                c["startup_s"] = time.monotonic() - t_start
+                t_ticks = time.monotonic()
+                next_progress = t_ticks + self.progress_interval
+                perf = time.perf_counter
+                broadcasters: list[int] = []
+                seen = bytearray(n)
+                for k in range(self.n_ticks + 1):
+                    self.tick = k
+                    payload = codec.encode(codec.Grant(run_id, k, tuple(broadcasters)))
+                    grant_pub.put(payload)
+                    c["grants_sent"] += 1
+                    c["grant_bytes"] += len(payload)
+                    if k == self.n_ticks:
+                        break
+                    broadcasters = []
+                    for a in range(n):
+                        seen[a] = 0
+                    got = 0
+                    wait = self.wait_timeout if k else max(self.wait_timeout, self.startup_timeout)
+                    deadline = time.monotonic() + wait
+                    t0 = perf()
+                    while got < n:
+                        msg = wd.recv(ack_sub, wake_ack, deadline)
+                        if msg is None:
+                            missing = ", ".join(f"agent {a}" for a in range(n) if not seen[a])
+                            raise LockstepTimeout(sender=missing, receiver="coordinator", tick=k,
+                                                  waited=wait, what="acknowledgement")
+                        t = type(msg)
+                        if t is codec.Ack and msg.tick == k and msg.run_id == run_id and msg.sender < n \
+                                and not seen[msg.sender]:
+                            seen[msg.sender] = 1
+                            got += 1
+                            if msg.broadcast:
+                                broadcasters.append(msg.sender)
+                                c["state_messages"] += 1
+                                c["state_bytes"] += codec.state_size(run_id, msg.sender, k, msg.seq)
+                        elif t is codec.Fault:
+                            raise AgentFailed(msg.sender, msg.tick, msg.reason)
+                        else:
+                            raise TransportError(f"coordinator: unexpected message at tick {k}: {msg!r}")
+                    c["wait_s"] += perf() - t0
+                    broadcasters.sort()
+                    if self.progress is not None and (k & 63) == 0 and time.monotonic() >= next_progress:
+                        now = time.monotonic()
+                        next_progress = now + self.progress_interval
+                        self.progress(self._progress(k + 1, now - t_ticks, c))
+                c["ticks_s"] = time.monotonic() - t_ticks
+                if self.after_ticks is not None:
+                    self.after_ticks()
+                c["acks_received"] = n * self.n_ticks
+                c["grant_deliveries"] = n * c["grants_sent"]
+                results: dict[int, codec.Result] = {}
+                deadline = time.monotonic() + max(self.wait_timeout, 30.0)
+                while len(results) < n:
+                    msg = wd.recv(result_sub, wake_result, deadline)
+                    if msg is None:
+                        missing = ", ".join(f"agent {a}" for a in range(n) if a not in results)
+                        raise LockstepTimeout(sender=missing, receiver="coordinator",
+                                              tick=self.n_ticks, waited=max(self.wait_timeout, 30.0),
+                                              what="result")
+                    if type(msg) is codec.Result and msg.run_id == run_id:
+                        results[msg.sender] = msg
+                while (msg := ack_sub.try_recv()) is not None:  # a late Fault after the last ack
+                    m = codec.decode(msg.payload.to_bytes())
+                    if type(m) is codec.Fault:
+                        raise AgentFailed(m.sender, m.tick, m.reason)
+                self.running = False
+                kernel = self.before_stop() if self.before_stop is not None else None
+                grant_pub.put(codec.encode(codec.Stop(run_id, True, self.n_ticks, "complete")))
+                if self.progress is not None:
+                    self.progress(self._progress(self.n_ticks, c["ticks_s"], c))
+                return CoordinatorReport(run_id, self.n_ticks, results, c,
+                                         time.monotonic() - t_start, kernel)
+            except BaseException as exc:
+                self.running = False
+                try:
+                    grant_pub.put(codec.encode(codec.Stop(run_id, False, self.tick or 0,
+                                                          f"{type(exc).__name__}: {exc}")))
+                except Exception:
+                    pass
+                raise
+            finally:
+                self.running = False
+                token.undeclare()
+                live.undeclare()
+                self._wd = None
+
+    def _progress(self, ticks_done: int, elapsed: float, c: dict) -> dict:
+        return {"tick": ticks_done, "n_ticks": self.n_ticks, "sim_time": ticks_done * self.tick_s,
+                "ticks_per_s": ticks_done / elapsed if elapsed > 0 else 0.0,
+                "state_messages": c["state_messages"], "state_bytes": c["state_bytes"],
+                "sync_messages": c["grants_sent"] + ticks_done * self.n}
+
+
+def run_coordinator(scenario, *, run_id: str, connect=None, listen=None, **options) -> CoordinatorReport:
+    """The coordinator as a process of its own (``zenform coordinator``).
+
+    With ``connect``: a client of that router. With ``listen`` (and no ``connect``): it is
+    the router itself, and agents connect to it. ``options`` go to ``Coordinator``.
+    """
+    if connect:
+        opener = lambda: transport.open_client(connect)  # noqa: E731
+    elif listen:
+        opener = lambda: transport.open_router(listen)  # noqa: E731
+    else:
+        raise ValueError("the coordinator needs a router to connect to or an endpoint to listen on")
+    with opener() as session:
+        return Coordinator(session, scenario, run_id=run_id, **options).run()
+
+
+def run_router(listen, *, stop: threading.Event | None = None) -> None:
+    """A bare Zenoh router (``zenform router``) until ``stop`` is set or Ctrl-C."""
+    stop = stop or threading.Event()
+    with transport.open_router(listen):
+        try:
+            while not stop.wait(0.2):
+                pass
+        except KeyboardInterrupt:
+            pass

@@ -1,0 +1,57 @@
+"""The exceptions of the distributed runtime.
+
+Library code raises these; only ``cli/`` turns them into exit codes and one-line messages.
+"""
+
+from __future__ import annotations
+
+
+class TransportError(RuntimeError):
+    """Anything that goes wrong moving messages or keeping the processes of a run together."""
+
+
+class CodecError(ValueError):
+    """A payload that is not a well-formed message of the current schema."""
+
+
+class LockstepTimeout(TransportError):
+    """A message owed under the lock-step protocol did not arrive within the bounded wait."""
+
+    def __init__(self, *, sender: str, receiver: str, tick: int, waited: float, what: str = "message"):
+        self.sender, self.receiver, self.tick, self.waited = sender, receiver, tick, waited
+        super().__init__(
+            f"{what} from {sender} to {receiver} for tick {tick} did not arrive within {waited:.3g} s")
+
+
+class StartupTimeout(TransportError):
+    """Not every process of the run was present within the start-up wait."""
+
+    def __init__(self, missing: list[str], waited: float):
+        self.missing = list(missing)
+        super().__init__(
+            f"start-up: {', '.join(self.missing)} not present after {waited:.3g} s")
+
+
+class AgentLost(TransportError):
+    """An agent disappeared (its liveliness token went, or its process exited) during a run."""
+
+    def __init__(self, agent: int, tick: int | None, detail: str = "its liveliness token disappeared"):
+        self.agent, self.tick = agent, tick
+        when = "before tick 0" if tick is None else f"at tick {tick}"
+        super().__init__(f"agent {agent} lost {when}: {detail}")
+
+
+class AgentFailed(TransportError):
+    """An agent reported an error of its own (for instance a lock-step timeout it saw)."""
+
+    def __init__(self, agent: int, tick: int, reason: str):
+        self.agent, self.tick, self.reason = agent, tick, reason
+        super().__init__(f"agent {agent} failed at tick {tick}: {reason}")
+
+
+class CoordinatorLost(TransportError):
+    """The coordinator disappeared or stopped the run; raised inside agent processes."""
+
+
+class RunAborted(TransportError):
+    """The run was stopped from outside (Ctrl-C, SIGTERM) or by the coordinator with a reason."""

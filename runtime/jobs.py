@@ -1,0 +1,35 @@
+"""Jobs the CLI runs: each takes keyword arguments and returns plain data."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from zenform.agents.errors import DivergenceError
+from zenform.agents.scenario import Scenario
+from zenform.runtime.metrics import DEFAULT_TOL, compute_metrics
+from zenform.runtime.reference import run_reference
+from zenform.runtime.rundir import RunDir, default_run_dir
+from zenform.runtime.traffic_model import periodic_baseline
+
+
+def simulate(*, scenario: Scenario, out: str | Path | None = None, tol: float = DEFAULT_TOL,
+             figures: bool = True, overwrite: bool = False,
+             progress: Callable[[int, int, int], None] | None = None) -> tuple[Path, dict]:
+    """Run the in-process reference engine into a run directory; return (path, metrics)."""
+    path = Path(out) if out is not None else default_run_dir(scenario, "sim")
+    run = RunDir(path, scenario, "sim", overwrite=overwrite)
+    try:
+        result = run_reference(scenario, progress=progress)
+    except (DivergenceError, KeyboardInterrupt) as exc:
+        run.fail(exc)
+        raise
+    traffic = periodic_baseline(scenario, result.trigger_ticks)
+    metrics = run.finish(result, traffic=traffic, tol=tol, figures=figures, info=result.info)
+    return path, metrics
+
+
+def simulate_in_memory(scenario: Scenario, tol: float = DEFAULT_TOL):
+    """Reference run without a directory: (result, metrics)."""
+    result = run_reference(scenario)
+    return result, compute_metrics(result, scenario.time.tick, tol)

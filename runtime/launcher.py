@@ -1,0 +1,224 @@
+"""Start a whole distributed run on this machine: router, coordinator and one process per agent.
+
+The launcher process hosts the Zenoh router (a session in router mode listening on
+``tcp/127.0.0.1:<free port>``) and the coordinator, which uses that router session directly,
+so grants and acknowledgements take one hop each. With ``connect`` it instead joins an
+existing router as a client. Every follower runs in a fresh process (``multiprocessing``
+"spawn" context: a new interpreter, never a fork of a process holding a Zenoh session) that
+opens its own client session.
+
+Every started process is recorded (role and pid) for the manifest. Ctrl-C, SIGTERM and any
+failure terminate every child within 5 s: SIGTERM first, SIGKILL for stragglers; the agents
+also ask the kernel for SIGTERM when the launcher dies (``PR_SET_PDEATHSIG``) and exit by
+themselves when the coordinator's liveliness token goes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import multiprocessing.connection
+import os
+import secrets
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from zenform.runtime import transport
+from zenform.runtime.agent_process import DEFAULT_FACTORY, agent_main
+from zenform.runtime.coordinator import Coordinator
+from zenform.runtime.errors import AgentLost, RunAborted, TransportError
+from zenform.runtime.keys import Keys, check_run_id
+from zenform.runtime.traffic import build_traffic
+
+TERMINATE_GRACE = 2.0   # SIGTERM -> SIGKILL; with the final join this stays within 5 s
+
+
+@dataclass
+class DistributedRun:
+    """What a distributed run produced, for the run-directory writer."""
+
+    run_id: str
+    prefix: str
+    endpoint: str
+    processes: list[dict]
+    histories: dict[int, dict] = field(repr=False)
+    trigger_ticks: dict[int, list[int]] = field(repr=False)
+    traffic: dict = field(repr=False)
+    wall_s: float = 0.0
+    timing: dict = field(default_factory=dict)
+
+
+def new_run_id() -> str:
+    return time.strftime("r%Y%m%dT%H%M%S") + "-" + secrets.token_hex(3)
+
+
+def _reap(procs: list, *, grace: float) -> None:
+    """Wait up to ``grace`` s for the processes to exit, then SIGTERM, then SIGKILL."""
+    deadline = time.monotonic() + grace
+    for p in procs:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+    alive = [p for p in procs if p.is_alive()]
+    for p in alive:
+        p.terminate()
+    deadline = time.monotonic() + TERMINATE_GRACE
+    for p in alive:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+    for p in alive:
+        if p.is_alive():
+            p.kill()
+    for p in alive:
+        p.join(timeout=1.0)
+
+
+class _ChildMonitor(threading.Thread):
+    """Reports an agent process that exits before the run is over to the coordinator."""
+
+    def __init__(self, procs: list, coordinator: Coordinator):
+        super().__init__(name="zenform-child-monitor", daemon=True)
+        self.procs, self.coordinator = procs, coordinator
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        pending = {p.sentinel: (i, p) for i, p in enumerate(self.procs)}
+        while pending and not self.stop.is_set():
+            for s in mp.connection.wait(list(pending), timeout=0.1):
+                i, p = pending.pop(s)
+                p.join(timeout=1.0)
+                if not self.stop.is_set():
+                    self.coordinator.fail(AgentLost(
+                        i, self.coordinator.tick, f"its process (pid {p.pid}) exited with code {p.exitcode}"))
+
+
+def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY, out_dir=None,
+                    connect: str | list[str] | None = None, run_id: str | None = None,
+                    progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
+                    startup_timeout: float = 120.0, wait_timeout: float = 10.0,
+                    on_start: Callable[[dict], None] | None = None) -> DistributedRun:
+    """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
+
+    ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
+    ``"module:attr"``). ``connect``: an existing router's endpoint; otherwise this process
+    becomes the router on a free loopback port. ``on_start(info)`` is called once every
+    process is started (``info``: run_id, prefix, endpoint, processes), e.g. to write the
+    manifest with ``complete: false``. ``progress(d)`` gets, about every
+    ``progress_interval`` s: tick, n_ticks, sim_time, ticks_per_s, state_messages,
+    state_bytes, sync_messages. ``out_dir``: if given, the run directory is written there
+    (``zenform.runtime.rundir``). Raises ``TransportError`` subclasses naming agent and
+    tick; ``KeyboardInterrupt``/``RunAborted`` on Ctrl-C/SIGTERM. No child outlives it.
+    """
+    run_id = check_run_id(run_id or new_run_id())
+    keys = Keys(run_id)
+    n = int(scenario.n_followers)
+    t_start = time.monotonic()
+    hosted = connect is None
+    if hosted:
+        session, endpoint = _open_router()
+    else:
+        endpoint = connect if isinstance(connect, str) else connect[0]
+        session = transport.open_client(connect)
+    router_port = transport.port_of(endpoint) if hosted else None
+    processes = []
+    if hosted:
+        processes.append({"role": "router", "pid": os.getpid(), "endpoint": endpoint})
+    processes.append({"role": "coordinator", "pid": os.getpid()})
+
+    previous_term = None
+    in_main = threading.current_thread() is threading.main_thread()
+    if in_main:
+        def on_term(signum, frame):
+            raise RunAborted(f"terminated by signal {signum}")
+        previous_term = signal.signal(signal.SIGTERM, on_term)
+
+    procs: list = []
+    monitor = None
+    ok = False
+    try:
+        with session:
+            kernel_box: dict = {}
+
+            def sample_after_ticks():
+                if router_port is not None:
+                    kernel_box["after_last_tick"] = transport.tcp_bytes_on_port(router_port)
+
+            def sample_kernel():
+                if router_port is None or kernel_box.get("after_last_tick") is None:
+                    return None
+                end = transport.tcp_bytes_on_port(router_port)
+                if end is None:
+                    return None
+                return {**kernel_box["after_last_tick"], "total_with_results": end["total"]}
+
+            coord = Coordinator(session, scenario, run_id=run_id, startup_timeout=startup_timeout,
+                                wait_timeout=wait_timeout, progress=progress,
+                                progress_interval=progress_interval,
+                                after_ticks=sample_after_ticks, before_stop=sample_kernel)
+            ctx = mp.get_context("spawn")
+            try:
+                for i in range(n):
+                    spec = {"scenario": scenario, "index": i, "run_id": run_id,
+                            "connect": [endpoint], "agent_factory": agent_factory,
+                            "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
+                            "die_with_parent": True}
+                    p = ctx.Process(target=agent_main, args=(spec,), name=f"zenform-agent-{i}")
+                    p.start()
+                    procs.append(p)
+                    processes.append({"role": "agent", "index": i, "pid": p.pid})
+                monitor = _ChildMonitor(procs, coord)
+                monitor.start()
+                if on_start is not None:
+                    on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint,
+                              "processes": [dict(p) for p in processes]})
+                report = coord.run()
+                monitor.stop.set()
+                ok = True
+            finally:
+                if monitor is not None:
+                    monitor.stop.set()
+                _reap(procs, grace=3.0 if ok else 0.0)
+    finally:
+        if in_main and previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
+
+    counters = {i: r.counters for i, r in report.results.items()}
+    traffic = build_traffic(scenario, run_id, counters, report.counters, report.kernel)
+    ticks_s = report.counters["ticks_s"]
+    timing = {
+        "startup_s": report.counters["startup_s"], "ticks_s": ticks_s,
+        "ticks_per_s": scenario.n_ticks / ticks_s if ticks_s > 0 else None,
+        "coordinator_wait_s": report.counters["wait_s"],
+        "agents": {str(i): {k: c[k] for k in ("wait_s", "compute_s", "send_s")}
+                   for i, c in counters.items()},
+    }
+    run = DistributedRun(
+        run_id=run_id, prefix=keys.prefix, endpoint=endpoint, processes=processes,
+        histories={i: r.history for i, r in sorted(report.results.items())},
+        trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
+        traffic=traffic, wall_s=time.monotonic() - t_start, timing=timing)
+    if out_dir is not None:
+        _write_run_dir(Path(out_dir), scenario, run)
+    return run
+
+
+def _open_router():
+    last = None
+    for _ in range(5):
+        endpoint = transport.loopback_endpoint()
+        try:
+            return transport.open_router(endpoint), endpoint
+        except Exception as exc:  # the free port was taken in between: try another
+            last = exc
+    raise TransportError(f"could not open a Zenoh router on loopback: {last}")
+
+
+def _write_run_dir(out_dir: Path, scenario, run: DistributedRun) -> None:
+    try:
+        from zenform.runtime import rundir
+    except ImportError as exc:
+        raise TransportError(f"cannot write the run directory: {exc}") from exc
+    writer = getattr(rundir, "write_distributed", None)
+    if writer is None:
+        raise TransportError("zenform.runtime.rundir has no write_distributed(out_dir, scenario, run)")
+    writer(out_dir, scenario, run)

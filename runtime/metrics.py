@@ -1,0 +1,54 @@
+"""The metrics of a run (Table 4's rows, defined here since the paper does not)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from zenform.runtime.result import SimResult
+
+DEFAULT_TOL = 0.01
+
+
+def convergence_index(error: np.ndarray, tol: float) -> int | None:
+    """First sample after which the largest |error| component of every follower stays
+    below ``tol``; None if the run ends above it."""
+    worst = np.abs(error).reshape(len(error), -1).max(axis=1)
+    above = np.flatnonzero(worst >= tol)
+    if len(above) == 0:
+        return 0
+    if above[-1] == len(worst) - 1:
+        return None
+    return int(above[-1] + 1)
+
+
+def trigger_intervals(result: SimResult, tick: float) -> list[np.ndarray]:
+    """Per follower, the intervals between consecutive broadcasts, the first measured
+    from t = 0 (when the initial state counts as known)."""
+    return [np.diff(np.concatenate([[-1], k])) * tick for k in result.trigger_ticks]
+
+
+def compute_metrics(result: SimResult, tick: float, tol: float = DEFAULT_TOL) -> dict:
+    """``metrics.json``: see the README's metric definitions."""
+    idx = convergence_index(result.error, tol)
+    out: dict = {"tol": tol, "convergence_time": None if idx is None else float(result.t[idx])}
+    if idx is not None:
+        post_err = np.abs(result.error[idx:])
+        post_u = result.u[idx:]
+        out["mean_abs_error_post"] = float(post_err.mean())
+        out["max_abs_error_post"] = float(post_err.max())
+        # variance over time of each follower's each input component, averaged
+        out["control_variance_post"] = float(post_u.var(axis=0).mean()) if len(post_u) > 1 else 0.0
+    else:
+        out.update(mean_abs_error_post=None, max_abs_error_post=None, control_variance_post=None)
+    intervals = trigger_intervals(result, tick)
+    pooled = np.concatenate(intervals) if intervals else np.zeros(0)
+    counts = [int(len(k)) for k in result.trigger_ticks]
+    out["triggers_total"] = int(sum(counts))
+    out["triggers_per_agent"] = counts
+    out["mean_trigger_interval"] = float(pooled.mean()) if len(pooled) else None
+    out["min_trigger_interval"] = float(pooled.min()) if len(pooled) else None
+    duration = float(result.t[-1])
+    out["broadcasts_per_second"] = out["triggers_total"] / duration if duration > 0 else None
+    out["periodic_broadcasts"] = int(result.n_followers * (len(result.t) - 1))
+    out["final_max_abs_error"] = float(np.abs(result.error[-1]).max())
+    return out

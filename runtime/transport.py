@@ -1,0 +1,194 @@
+"""Zenoh session helpers: configurations, the router, bounded receives and TCP byte counters.
+
+Every process of a run opens exactly one Zenoh session in a ``with`` block. The default
+topology is a star: one router (``mode = "router"``, listening on a TCP endpoint) and every
+other process a client connected to it. Multicast scouting is off, so a run only ever talks
+to the endpoints it is given.
+
+Receiving: subscribers use FIFO channels read from the main loop (measured 15-35% faster
+than callbacks here). A channel's ``recv()`` has no timeout, so ``Watchdog`` gives it one: a
+background Python thread that, when a wait passes its deadline or a membership event arrives
+(a liveliness token went), publishes a process-local ``Wake`` on the key being waited on
+(``allowed_destination=SESSION_LOCAL``; it never leaves the process). No Python runs on
+Zenoh's threads and no callback ever blocks.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import socket
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+import zenoh
+
+from zenform.runtime import codec
+
+CHANNEL_CAPACITY = 1 << 16
+WAKE_BYTES = codec.encode(codec.WAKE)
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def loopback_endpoint(port: int | None = None) -> str:
+    return f"tcp/127.0.0.1:{free_port() if port is None else port}"
+
+
+def _endpoints(value: str | Sequence[str] | None) -> list[str]:
+    if value is None:
+        return []
+    if isinstance(value, str):
+        return [value]
+    return list(value)
+
+
+def make_config(mode: str, *, listen: str | Sequence[str] | None = None,
+                connect: str | Sequence[str] | None = None) -> zenoh.Config:
+    """A Zenoh configuration: ``mode`` is ``router``, ``client`` or ``peer``; explicit endpoints only."""
+    if mode not in ("router", "client", "peer"):
+        raise ValueError(f"Zenoh mode {mode!r} is not router, client or peer")
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps(_endpoints(listen)))
+    conf.insert_json5("connect/endpoints", json.dumps(_endpoints(connect)))
+    if mode == "client":
+        # A client with an unreachable router keeps retrying rather than failing at open.
+        conf.insert_json5("connect/timeout_ms", "-1")
+    return conf
+
+
+def open_router(listen: str | Sequence[str]) -> zenoh.Session:
+    """Open a router session listening on ``listen``; use it in a ``with`` block."""
+    return zenoh.open(make_config("router", listen=listen))
+
+
+def open_client(connect: str | Sequence[str]) -> zenoh.Session:
+    """Open a client session connected to the router at ``connect``; use it in a ``with`` block."""
+    return zenoh.open(make_config("client", connect=connect))
+
+
+def port_of(endpoint: str) -> int | None:
+    """The TCP port of ``tcp/HOST:PORT`` (None for other endpoint kinds)."""
+    m = re.match(r"^tcp/.*:(\d+)$", endpoint.split("#")[0])
+    return int(m.group(1)) if m else None
+
+
+def publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
+    """A reliable publisher that blocks rather than drops when its queue is full."""
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                     reliability=zenoh.Reliability.RELIABLE)
+
+
+def subscriber(session: zenoh.Session, key: str):
+    return session.declare_subscriber(key, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
+
+
+class Watchdog:
+    """Bounded ``recv`` on FIFO subscribers, and a thread that watches liveliness channels.
+
+    ``recv(sub, key, deadline)`` returns the decoded message, or ``None`` once ``deadline``
+    (a ``time.monotonic()`` value) has passed; if a failure was reported (``fail``), it raises
+    that failure instead. ``watch(sub, handler)`` has ``handler(sample)`` called on the
+    watchdog thread for every sample of ``sub`` (a liveliness subscriber); the handler may
+    call ``fail``.
+    """
+
+    def __init__(self, session: zenoh.Session, *, poll: float = 0.02):
+        self._session = session
+        self._poll = poll
+        self._wait: tuple[int, str, float] | None = None
+        self._n = 0
+        self._poked = -1
+        self.failures: list[BaseException] = []
+        self._watches: list[tuple[object, Callable]] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="zenform-watchdog", daemon=True)
+
+    def __enter__(self) -> Watchdog:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+    def watch(self, sub, handler: Callable[[zenoh.Sample], None]) -> None:
+        with self._lock:
+            self._watches.append((sub, handler))
+
+    def fail(self, exc: BaseException) -> None:
+        """Report a failure from any thread; the blocked (or next) ``recv`` raises it."""
+        self.failures.append(exc)
+
+    def check(self) -> None:
+        if self.failures:
+            raise self.failures[0]
+
+    def recv(self, sub, key: str, deadline: float):
+        if self.failures:
+            raise self.failures[0]
+        while True:
+            self._n += 1
+            self._wait = (self._n, key, deadline)
+            sample = sub.recv()
+            self._wait = None
+            msg = codec.decode(sample.payload.to_bytes())
+            if msg is codec.WAKE:
+                if self.failures:
+                    raise self.failures[0]
+                if time.monotonic() >= deadline:
+                    return None
+                continue  # a late wake-up meant for an earlier wait
+            return msg
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._poll):
+            with self._lock:
+                watches = list(self._watches)
+            for sub, handler in watches:
+                try:
+                    while (sample := sub.try_recv()) is not None:
+                        handler(sample)
+                except Exception as exc:  # a closed session while shutting down
+                    if not self._stop.is_set():
+                        self.fail(exc)
+            wait = self._wait
+            if wait is None or wait[0] == self._poked:
+                continue
+            n, key, deadline = wait
+            if self.failures or time.monotonic() >= deadline:
+                self._poked = n
+                try:
+                    self._session.put(key, WAKE_BYTES,
+                                      allowed_destination=zenoh.Locality.SESSION_LOCAL)
+                except Exception:
+                    pass  # the session is closing; the main loop is leaving anyway
+
+
+def tcp_bytes_on_port(port: int) -> dict | None:
+    """Bytes the kernel moved on the TCP sockets whose local port is ``port`` (the router's).
+
+    Parses ``ss -tinH state established '( sport = :PORT )'``: for each socket,
+    ``bytes_acked`` (sent by the router and acknowledged by the peer) plus ``bytes_received``.
+    Payload only (TCP/IP headers are not counted). None where ``ss`` is unavailable.
+    """
+    try:
+        out = subprocess.run(["ss", "-tinH", "state", "established", f"( sport = :{port} )"],
+                             capture_output=True, text=True, timeout=5).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    sent = sum(int(v) for v in re.findall(r"\bbytes_acked:(\d+)", out))
+    received = sum(int(v) for v in re.findall(r"\bbytes_received:(\d+)", out))
+    sockets = len(re.findall(r"^\S", out, flags=re.M))
+    return {"port": port, "sockets": int(sockets), "router_sent": sent, "router_received": received,
+            "total": sent + received}

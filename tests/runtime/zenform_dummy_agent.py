@@ -1,0 +1,81 @@
+"""A tiny deterministic follower with the ``FollowerAgent`` interface, for runtime tests.
+
+Each agent is pulled toward the mean of the positions it holds and pushed by its own
+sinusoid; it triggers when its state has moved more than ``threshold`` from its last
+broadcast. Cheap (a few µs a tick), so tests and benchmarks measure the transport.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DummyTime:
+    tick: float = 0.01
+
+
+@dataclass(frozen=True)
+class DummyScenario:
+    adjacency: np.ndarray
+    n_ticks: int
+    time: DummyTime = field(default_factory=DummyTime)
+    seed: int = 0
+    threshold: float = 0.05
+
+    @property
+    def n_followers(self) -> int:
+        return self.adjacency.shape[0]
+
+
+def ring(n: int, n_ticks: int, **kw) -> DummyScenario:
+    """Each follower listens to its two ring neighbours."""
+    a = np.zeros((n, n))
+    for i in range(n):
+        a[i, (i - 1) % n] = a[i, (i + 1) % n] = 1.0
+    return DummyScenario(a, n_ticks, **kw)
+
+
+class DummyAgent:
+    def __init__(self, scenario: DummyScenario, index: int):
+        self.index = index
+        a = scenario.adjacency
+        self.neighbours = tuple(int(j) for j in np.flatnonzero(a[index] > 0) if j != index)
+        rng = np.random.default_rng(np.random.SeedSequence(scenario.seed).spawn(a.shape[0])[index])
+        self.x = rng.uniform(-1.0, 1.0, 3)
+        self.v = np.zeros(3)
+        self.dt = scenario.time.tick
+        self.threshold = scenario.threshold
+        self.omega = 1.0 + 0.25 * index
+        self._last = self.initial_broadcast()
+        self.trigger_ticks: list[int] = []
+        n = scenario.n_ticks + 1
+        self._x = np.full((n, 3), np.nan)
+        self._x[0] = self.x
+        self._held = np.full((n, max(len(self.neighbours), 1) * 6), np.nan)
+
+    def initial_broadcast(self) -> np.ndarray:
+        return np.concatenate([self.x, self.v])
+
+    def broadcast(self) -> np.ndarray:
+        return self._last.copy()
+
+    def step(self, k: int, held: np.ndarray) -> bool:
+        held = np.asarray(held, dtype=float).reshape(len(self.neighbours), 6)
+        self._held[k, : held.size] = held.ravel()
+        target = held[:, :3].mean(axis=0) if len(held) else np.zeros(3)
+        force = np.sin(self.omega * k * self.dt + np.arange(3))
+        self.v = 2.0 * (target - self.x) + force
+        self.x = self.x + self.dt * self.v
+        self._x[k + 1] = self.x
+        now = np.concatenate([self.x, self.v])
+        if np.abs(now - self._last).max() > self.threshold:
+            self._last = now
+            self.trigger_ticks.append(k)
+            return True
+        return False
+
+    def history(self) -> dict[str, np.ndarray]:
+        return {"x": self._x, "held": self._held}

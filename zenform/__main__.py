@@ -1,0 +1,3 @@
+from zenform.cli.main import app
+
+app(prog_name="zenform")
