@@ -42,7 +42,8 @@ SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
         "phases_deg": ("vector", None), "offsets": ("points", None),
     },
     "followers": {
-        "positions": ("points", None), "velocities": ("points", None), "mass": ("pos", 2.0),
+        "positions": ("points", None), "position_scale": ("pos", 1.0),
+        "velocities": ("points", None), "mass": ("pos", 2.0),
         "drag": ("vec3>=0", [0.1, 0.1, 0.2]), "gravity": ("vec3", [0.0, 0.0, -9.8]),
         "disturbance_std": ("vec3>=0", [0.1, 0.1, 0.2]),
     },
@@ -440,6 +441,9 @@ class _Reader:
 
     def _followers(self, n: int | None) -> FollowersSpec | None:
         positions = self.require("followers", "positions")
+        scale = self.get("followers", "position_scale")
+        if positions is not None and scale is not None:
+            positions = positions * scale          # the initial-distance study scales these
         velocities = self.get("followers", "velocities")
         spec_args = [self.get("followers", k) for k in ("mass", "drag", "gravity", "disturbance_std")]
         if n is None or positions is None:

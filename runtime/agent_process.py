@@ -181,7 +181,14 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                 result = codec.Result(run_id, i, dict(agent.history()),
                                       tuple(int(t) for t in agent.trigger_ticks), counters)
                 result_pub.put(codec.encode(result))
-                msg = wd.recv(grant_sub, keys.grant, time.monotonic() + max(wait_timeout, 30.0))
+                try:
+                    msg = wd.recv(grant_sub, keys.grant, time.monotonic() + max(wait_timeout, 30.0))
+                except CoordinatorLost:
+                    # The coordinator's token may go before we read its Stop: look for it.
+                    sample = grant_sub.try_recv()
+                    msg = codec.decode(sample.payload.to_bytes()) if sample is not None else None
+                    if type(msg) is not codec.Stop:
+                        raise
                 if msg is None:
                     raise LockstepTimeout(sender="coordinator", receiver=me, tick=n_ticks,
                                           waited=max(wait_timeout, 30.0), what="stop")

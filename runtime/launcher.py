@@ -24,7 +24,6 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from zenform.runtime import transport
 from zenform.runtime.agent_process import DEFAULT_FACTORY, agent_main
@@ -49,6 +48,14 @@ class DistributedRun:
     traffic: dict = field(repr=False)
     wall_s: float = 0.0
     timing: dict = field(default_factory=dict)
+
+    def sim_result(self, scenario):
+        """The histories as a ``SimResult`` (the same type the reference engine returns)."""
+        from zenform.runtime.result import SimResult
+        n = len(self.histories)
+        return SimResult.from_histories(scenario, [self.histories[i] for i in range(n)],
+                                        [self.trigger_ticks[i] for i in range(n)],
+                                        info={"engine": "distributed", "run_id": self.run_id})
 
 
 def new_run_id() -> str:
@@ -96,7 +103,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     connect: str | list[str] | None = None, run_id: str | None = None,
                     progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
                     startup_timeout: float = 120.0, wait_timeout: float = 10.0,
-                    on_start: Callable[[dict], None] | None = None) -> DistributedRun:
+                    on_start: Callable[[dict], None] | None = None, figures: bool = True,
+                    overwrite: bool = False) -> DistributedRun:
     """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
 
     ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
@@ -106,7 +114,10 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     manifest with ``complete: false``. ``progress(d)`` gets, about every
     ``progress_interval`` s: tick, n_ticks, sim_time, ticks_per_s, state_messages,
     state_bytes, sync_messages. ``out_dir``: if given, the run directory is written there
-    (``zenform.runtime.rundir``). Raises ``TransportError`` subclasses naming agent and
+    (``zenform.runtime.rundir.RunDir``, engine "distributed"): the manifest with
+    ``complete: false``, run id, key prefix, router endpoint and every process as soon as
+    they are started, the results and ``traffic.json`` at the end (``figures`` and
+    ``overwrite`` go to it); a failed run leaves the manifest incomplete with the error. Raises ``TransportError`` subclasses naming agent and
     tick; ``KeyboardInterrupt``/``RunAborted`` on Ctrl-C/SIGTERM. No child outlives it.
     """
     run_id = check_run_id(run_id or new_run_id())
@@ -125,6 +136,12 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
         processes.append({"role": "router", "pid": os.getpid(), "endpoint": endpoint})
     processes.append({"role": "coordinator", "pid": os.getpid()})
 
+    rundir = None
+    if out_dir is not None:
+        from zenform.runtime.rundir import RunDir
+        rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
+                        extra={"run_id": run_id, "key_prefix": keys.prefix,
+                               "router_endpoint": endpoint, "processes": processes})
     previous_term = None
     in_main = threading.current_thread() is threading.main_thread()
     if in_main:
@@ -168,6 +185,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     processes.append({"role": "agent", "index": i, "pid": p.pid})
                 monitor = _ChildMonitor(procs, coord)
                 monitor.start()
+                if rundir is not None:
+                    rundir.write_manifest(processes=processes)
                 if on_start is not None:
                     on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint,
                               "processes": [dict(p) for p in processes]})
@@ -178,6 +197,10 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                 if monitor is not None:
                     monitor.stop.set()
                 _reap(procs, grace=3.0 if ok else 0.0)
+    except BaseException as exc:
+        if rundir is not None:
+            rundir.fail(exc)
+        raise
     finally:
         if in_main and previous_term is not None:
             signal.signal(signal.SIGTERM, previous_term)
@@ -197,8 +220,9 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
         histories={i: r.history for i, r in sorted(report.results.items())},
         trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
         traffic=traffic, wall_s=time.monotonic() - t_start, timing=timing)
-    if out_dir is not None:
-        _write_run_dir(Path(out_dir), scenario, run)
+    if rundir is not None:
+        rundir.finish(run.sim_result(scenario), traffic=traffic, figures=figures,
+                      info={"timing": timing, "wall_s": run.wall_s})
     return run
 
 
@@ -211,14 +235,3 @@ def _open_router():
         except Exception as exc:  # the free port was taken in between: try another
             last = exc
     raise TransportError(f"could not open a Zenoh router on loopback: {last}")
-
-
-def _write_run_dir(out_dir: Path, scenario, run: DistributedRun) -> None:
-    try:
-        from zenform.runtime import rundir
-    except ImportError as exc:
-        raise TransportError(f"cannot write the run directory: {exc}") from exc
-    writer = getattr(rundir, "write_distributed", None)
-    if writer is None:
-        raise TransportError("zenform.runtime.rundir has no write_distributed(out_dir, scenario, run)")
-    writer(out_dir, scenario, run)

@@ -1,0 +1,143 @@
+"""Commands of the in-process reference engine: sim, compare, check, sweep."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from zenform.cli.common import (FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg, SetOpt, TolOpt,
+                                errors_to_exit, load)
+
+PAPER_TABLE4 = {  # Table 4 of the paper: fixed-time (proposed), finite-time (comparator)
+    "convergence_time": (0.639, 1.262),
+    "mean_abs_error_post": (0.000603, 0.000569),
+    "max_abs_error_post": (0.002663, 0.002427),
+    "control_variance_post": (4.959149, 4.852426),
+    "mean_trigger_interval": (0.0238, 0.0123),
+    "triggers_total": (1265, 1667),
+}
+ROW_NAMES = {
+    "convergence_time": "Convergence time (s)",
+    "mean_abs_error_post": "Mean |error| after convergence (m)",
+    "max_abs_error_post": "Max |error| after convergence (m)",
+    "control_variance_post": "Control input variance after convergence",
+    "mean_trigger_interval": "Mean triggering interval (s)",
+    "triggers_total": "Total triggering events",
+}
+
+
+def _summary(path: Path, metrics: dict) -> str:
+    conv = metrics["convergence_time"]
+    conv_s = "not reached" if conv is None else f"{conv:.3f} s"
+    return (f"{path}: convergence {conv_s}, {metrics['triggers_total']} broadcasts "
+            f"({metrics['triggers_total'] / max(1, metrics['periodic_broadcasts']):.1%} of periodic), "
+            f"mean interval {metrics['mean_trigger_interval'] or float('nan'):.4f} s")
+
+
+def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: TolOpt = 0.01,
+        figures: FiguresOpt = True, overwrite: OverwriteOpt = False) -> None:
+    """Run the in-process reference engine on a scenario into a run directory."""
+    from zenform.runtime.jobs import simulate
+
+    with errors_to_exit():
+        sc = load(scenario, set_)
+        path, metrics = simulate(scenario=sc, out=out, tol=tol, figures=figures, overwrite=overwrite,
+                                 progress=Progress(sc.time.tick, "sim "))
+    typer.echo(_summary(path, metrics))
+
+
+def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: TolOpt = 0.01,
+            observer: Annotated[str, typer.Option(help="Observer of the comparator: fixed_time (the paper's "
+                                                   "'same meaning') or finite_time (Remark 3).")] = "fixed_time",
+            overwrite: OverwriteOpt = False) -> None:
+    """Run the fixed-time law and the Section 5.2 finite-time comparator; print Table 4."""
+    from zenform.runtime.figures import fig_comparison
+    from zenform.runtime.jobs import simulate
+    from zenform.runtime.rundir import default_run_dir, load_run
+
+    with errors_to_exit():
+        base = list(set_ or [])
+        fixed = load(scenario, base + ["controller.law=fixed_time"])
+        finite = load(scenario, base + ["controller.law=finite_time", f"controller.observer={observer}"])
+        root = Path(out) if out else default_run_dir(fixed, "compare")
+        results = {}
+        for label, sc in (("fixed_time", fixed), ("finite_time", finite)):
+            path, metrics = simulate(scenario=sc, out=root / label, tol=tol, overwrite=overwrite,
+                                     progress=Progress(sc.time.tick, f"{label} "))
+            results[label] = (path, metrics)
+        runs = {f"{label.replace('_', '-')} law": load_run(p)[1] for label, (p, _) in results.items()}
+        fig_comparison(runs, root / "fig7_comparison.png")
+        table = table4(results["fixed_time"][1], results["finite_time"][1])
+        (root / "table4.md").write_text(table + "\n")
+        (root / "comparison.json").write_text(json.dumps(
+            {label: m for label, (_, m) in results.items()} | {"paper": PAPER_TABLE4}, indent=2))
+    typer.echo(table)
+    typer.echo(f"\nrun directories, table4.md and fig7_comparison.png in {root}")
+
+
+def table4(fixed: dict, finite: dict) -> str:
+    """Table 4 as markdown: ours beside the paper's, both laws."""
+    lines = ["| metric | fixed-time (ours) | fixed-time (paper) | finite-time (ours) | finite-time (paper) |",
+             "|---|---|---|---|---|"]
+
+    def fmt(v):
+        if v is None:
+            return "-"
+        return f"{v:d}" if isinstance(v, int) else f"{v:.6g}"
+
+    for key, name in ROW_NAMES.items():
+        pf, pn = PAPER_TABLE4[key]
+        lines.append(f"| {name} | {fmt(fixed.get(key))} | {fmt(pf)} | {fmt(finite.get(key))} | {fmt(pn)} |")
+    return "\n".join(lines)
+
+
+def check(scenario: ScenarioArg, set_: SetOpt = None,
+          as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False) -> None:
+    """Print the paper's bounds for the scenario's gains and which gain conditions hold."""
+    from zenform.agents.bounds import check as check_bounds
+
+    with errors_to_exit():
+        sc = load(scenario, set_)
+        r = check_bounds(sc)
+    if as_json:
+        r = dict(r, conditions=[c.__dict__ for c in r["conditions"]])
+        typer.echo(json.dumps(r, indent=2))
+        return
+    typer.echo(f"Observer settling bound T_do (Lemma 1):        {r['T_do']:.4f} s")
+    typer.echo(f"Convergence bound T_max (Theorem 1):           {r['T_max']:.4f} s  "
+               f"(muV2 with N^((1-q)/2) 2^((1-q)/2); without that factor {r['T_max_without_N_factor']:.4f} s; "
+               f"the paper quotes {r['T_max_paper_quotes']:g} s)")
+    typer.echo(f"Minimum inter-event time (Theorem 2):          {r['zeno_bound']:.4f} s  "
+               f"(L_x = {r['L_x']:.4f} m/s, L_v = {r['L_v']:.4f} m/s^2 of the desired motion)")
+    typer.echo(f"Ultimate bound on ||e1_i|| (n sum_j a_ij eps1): {', '.join(f'{b:g}' for b in r['ultimate_error_bound'])}")
+    typer.echo("Gain conditions:")
+    for c in r["conditions"]:
+        mark = {True: "holds  ", False: "FAILS  ", None: "unknown"}[c.holds]
+        typer.echo(f"  {mark} {c.name}: {c.detail}")
+
+
+def sweep(scenario: ScenarioArg,
+          vary: Annotated[list[str], typer.Option("--vary", help="KEY=V1,V2,... (repeatable: the grid is their product).")],
+          set_: SetOpt = None,
+          seeds: Annotated[int, typer.Option(help="Seeds per grid point (spread over seeds).", min=1)] = 1,
+          out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder.")] = None,
+          tol: TolOpt = 0.01,
+          workers: Annotated[Optional[int], typer.Option(help="Parallel processes (default: cores).", min=1)] = None) -> None:
+    """Run a grid of scenarios in parallel processes; write sweep.csv, sweep.md and sweep.png."""
+    import sys
+
+    from zenform.runtime.sweep import run_sweep
+
+    def progress(done, total):
+        sys.stderr.write(f"\rsweep: {done}/{total} runs done" + ("\n" if done == total else ""))
+        sys.stderr.flush()
+
+    with errors_to_exit():
+        folder = out or Path("runs") / ("sweep-" + "-".join(v.split("=")[0].split(".")[-1] for v in vary))
+        run_sweep(scenario_path=str(scenario), overrides=list(set_ or []), vary=list(vary), seeds=seeds,
+                  out=folder, tol=tol, workers=workers, progress=progress)
+    typer.echo((folder / "sweep.md").read_text())
+    typer.echo(f"sweep.csv, sweep.md, sweep.png in {folder}")
