@@ -4,9 +4,10 @@ The tick (Section "Time scheme" of the README): the agent integrates its own clo
 (1), (4)-(5), (13), (15), (18) over ``substeps`` local steps with its neighbours' last
 broadcasts ``x_j^c, x_j'^c`` held; the leader trajectory and the offsets are evaluated at
 each (sub)step's time; the disturbance ``d_i`` is one Gaussian draw per substep, held over
-the substep. With ``adaptive`` each substep is split further into ``r`` Euler/RK4 steps,
-``r = ceil(h * lambda / stability_factor)`` from a stiffness estimate ``lambda`` of the
-current state (see ``stiffness``), so the far-from-formation transient stays stable.
+the substep. With ``adaptive`` each substep is covered by as many steps as the state's
+stiffness asks for, ``dt = stability_factor / lambda`` from a stiffness estimate
+``lambda`` of the current state (see ``stiffness``), at most ``max_refine`` per substep,
+so the stiff far-from-formation transient stays stable and costs only the steps it needs.
 
 ``agent_tick`` (numba, one axis at a time on scalars, no allocation in the loop) and
 ``agent_tick_numpy`` (numpy on (3,) vectors, readable) call the same element-wise
@@ -70,7 +71,7 @@ DIVERGED = 1
 TOO_STIFF = 2
 
 #: beyond this magnitude a state component counts as exploding
-EXPLODED = 1e9
+EXPLODED = 1e12
 
 
 #: rows of ``AgentParams.vec`` (3,)-vectors: the diagonal gains of Table 3, the drag
@@ -252,24 +253,28 @@ def agent_tick(P, k, state, held, noise, aux_first, aux_last):
     most = 1
     for s in range(P.substeps):
         t = t_tick + s * h
-        refine = 1
         if P.adaptive:
-            lam = rates(P, t, state, held, noise[s], s_j, sd_j, k1, aux_last)
-            refine = max(1, int(math.ceil(h * lam / P.stability_factor)))
-            if refine > P.max_refine:
-                return TOO_STIFF, refine
-        hr = h / refine
-        for r in range(refine):
-            _step(P, t + r * hr, hr, state, held, noise[s], s_j, sd_j, k1, k2, k3, k4, tmp,
-                  aux_last, aux_tmp)
-            if s == 0 and r == 0:
+            # stiffness-adaptive steps inside the substep: dt = stability_factor / lambda
+            tau = 0.0
+            steps = 0
+            while tau < h:
+                lam = rates(P, t + tau, state, held, noise[s], s_j, sd_j, k1, aux_last)
+                dt = h - tau
+                if lam * dt > P.stability_factor:
+                    dt = P.stability_factor / lam
+                _step(P, t + tau, dt, state, held, noise[s], s_j, sd_j, k1, k2, k3, k4, tmp,
+                      aux_last, aux_tmp)
+                if s == 0 and steps == 0:
+                    aux_first[:, :] = aux_last
+                tau = h if dt == h - tau else tau + dt
+                steps += 1
+                if steps > P.max_refine:
+                    return TOO_STIFF, steps
+            most = max(most, steps)
+        else:
+            _step(P, t, h, state, held, noise[s], s_j, sd_j, k1, k2, k3, k4, tmp, aux_last, aux_tmp)
+            if s == 0:
                 aux_first[:, :] = aux_last
-            if P.adaptive and r + 1 < refine:
-                lam = rates(P, t + (r + 1) * hr, state, held, noise[s], s_j, sd_j, k1, aux_tmp)
-                refine_now = int(math.ceil(h * lam / P.stability_factor))
-                if refine_now > 2 * refine:   # the state stiffened within the substep
-                    return TOO_STIFF, refine_now
-        most = max(most, refine)
         for i in range(4):
             for c in range(3):
                 z = state[i, c]

@@ -29,7 +29,7 @@ SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
     "time": {
         "duration": ("pos", None), "tick": ("pos", 0.001), "substeps": ("int>=1", 100),
         "integrator": ("str", "euler"), "adaptive": ("bool", False),
-        "stability_factor": ("pos", 0.5), "max_refine": ("int>=1", 4096),
+        "stability_factor": ("pos", 0.5), "max_refine": ("int>=1", 100000),
     },
     "graph": {"adjacency": ("matrix", None), "leader": ("vector", None)},
     "leader": {

@@ -117,31 +117,21 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     (``zenform.runtime.rundir.RunDir``, engine "distributed"): the manifest with
     ``complete: false``, run id, key prefix, router endpoint and every process as soon as
     they are started, the results and ``traffic.json`` at the end (``figures`` and
-    ``overwrite`` go to it); a failed run leaves the manifest incomplete with the error. Raises ``TransportError`` subclasses naming agent and
-    tick; ``KeyboardInterrupt``/``RunAborted`` on Ctrl-C/SIGTERM. No child outlives it.
+    ``overwrite`` go to it); a failed run leaves the manifest incomplete with the error.
+    Raises ``TransportError`` subclasses naming agent and tick; ``KeyboardInterrupt`` /
+    ``RunAborted`` on Ctrl-C / SIGTERM. No child outlives it.
     """
     run_id = check_run_id(run_id or new_run_id())
     keys = Keys(run_id)
     n = int(scenario.n_followers)
     t_start = time.monotonic()
-    hosted = connect is None
-    if hosted:
-        session, endpoint = _open_router()
-    else:
-        endpoint = connect if isinstance(connect, str) else connect[0]
-        session = transport.open_client(connect)
-    router_port = transport.port_of(endpoint) if hosted else None
-    processes = []
-    if hosted:
-        processes.append({"role": "router", "pid": os.getpid(), "endpoint": endpoint})
-    processes.append({"role": "coordinator", "pid": os.getpid()})
-
     rundir = None
     if out_dir is not None:
         from zenform.runtime.rundir import RunDir
         rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
-                        extra={"run_id": run_id, "key_prefix": keys.prefix,
-                               "router_endpoint": endpoint, "processes": processes})
+                        extra={"run_id": run_id, "key_prefix": keys.prefix, "processes": []})
+    hosted = connect is None
+    processes: list[dict] = []
     previous_term = None
     in_main = threading.current_thread() is threading.main_thread()
     if in_main:
@@ -153,6 +143,16 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     monitor = None
     ok = False
     try:
+        if hosted:
+            session, endpoint = _open_router()
+        else:
+            endpoint = connect if isinstance(connect, str) else connect[0]
+            session = transport.open_client(connect)
+        router_port = transport.port_of(endpoint) if hosted else None
+        agent_connect = [endpoint] if hosted else ([connect] if isinstance(connect, str) else list(connect))
+        if hosted:
+            processes.append({"role": "router", "pid": os.getpid(), "endpoint": endpoint})
+        processes.append({"role": "coordinator", "pid": os.getpid()})
         with session:
             kernel_box: dict = {}
 
@@ -176,7 +176,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
             try:
                 for i in range(n):
                     spec = {"scenario": scenario, "index": i, "run_id": run_id,
-                            "connect": [endpoint], "agent_factory": agent_factory,
+                            "connect": agent_connect, "agent_factory": agent_factory,
                             "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
                             "die_with_parent": True}
                     p = ctx.Process(target=agent_main, args=(spec,), name=f"zenform-agent-{i}")
@@ -186,7 +186,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                 monitor = _ChildMonitor(procs, coord)
                 monitor.start()
                 if rundir is not None:
-                    rundir.write_manifest(processes=processes)
+                    rundir.write_manifest(router_endpoint=endpoint, processes=processes)
                 if on_start is not None:
                     on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint,
                               "processes": [dict(p) for p in processes]})
@@ -205,24 +205,11 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
         if in_main and previous_term is not None:
             signal.signal(signal.SIGTERM, previous_term)
 
-    counters = {i: r.counters for i, r in report.results.items()}
-    traffic = build_traffic(scenario, run_id, counters, report.counters, report.kernel)
-    ticks_s = report.counters["ticks_s"]
-    timing = {
-        "startup_s": report.counters["startup_s"], "ticks_s": ticks_s,
-        "ticks_per_s": scenario.n_ticks / ticks_s if ticks_s > 0 else None,
-        "coordinator_wait_s": report.counters["wait_s"],
-        "agents": {str(i): {k: c[k] for k in ("wait_s", "compute_s", "send_s")}
-                   for i, c in counters.items()},
-    }
-    run = DistributedRun(
-        run_id=run_id, prefix=keys.prefix, endpoint=endpoint, processes=processes,
-        histories={i: r.history for i, r in sorted(report.results.items())},
-        trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
-        traffic=traffic, wall_s=time.monotonic() - t_start, timing=timing)
+    run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
+                       wall_s=time.monotonic() - t_start)
     if rundir is not None:
-        rundir.finish(run.sim_result(scenario), traffic=traffic, figures=figures,
-                      info={"timing": timing, "wall_s": run.wall_s})
+        rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
+                      info={"timing": run.timing, "wall_s": run.wall_s})
     return run
 
 
@@ -235,3 +222,25 @@ def _open_router():
         except Exception as exc:  # the free port was taken in between: try another
             last = exc
     raise TransportError(f"could not open a Zenoh router on loopback: {last}")
+
+
+def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
+                 wall_s: float) -> DistributedRun:
+    """A ``DistributedRun`` (histories, trigger ticks, traffic, timing) from the coordinator's
+    report; also what a multi-host ``zenform coordinator`` uses after ``run_coordinator``."""
+    run_id = report.run_id
+    counters = {i: r.counters for i, r in report.results.items()}
+    traffic = build_traffic(scenario, run_id, counters, report.counters, report.kernel)
+    ticks_s = report.counters["ticks_s"]
+    timing = {
+        "startup_s": report.counters["startup_s"], "ticks_s": ticks_s,
+        "ticks_per_s": scenario.n_ticks / ticks_s if ticks_s > 0 else None,
+        "coordinator_wait_s": report.counters["wait_s"],
+        "agents": {str(i): {k: c[k] for k in ("wait_s", "compute_s", "send_s")}
+                   for i, c in sorted(counters.items())},
+    }
+    return DistributedRun(
+        run_id=run_id, prefix=Keys(run_id).prefix, endpoint=endpoint, processes=processes,
+        histories={i: r.history for i, r in sorted(report.results.items())},
+        trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
+        traffic=traffic, wall_s=wall_s, timing=timing)
