@@ -65,6 +65,7 @@ def check(sc: Scenario) -> dict:
     p, q = c.p, c.q
     k2 = 0.0 if c.observer == "finite_time" else lmin(c.k2)
     t_do = observer_settling_bound(lmin(c.k1), k2, p, q) if k2 > 0 else float("inf")
+    t_do_printed = observer_settling_bound(lmin(c.k1), k2, p, q, as_printed=True) if k2 > 0 else float("inf")
     l_x, l_v = desired_motion_bounds(sc)
     zeno = min(tr.eps_x / (2 * l_x) if l_x > 0 else float("inf"),
                tr.eps_v / (2 * l_v) if l_v > 0 else float("inf"))
@@ -92,6 +93,7 @@ def check(sc: Scenario) -> dict:
                                     f"lmin(Gamma) - lmin(k5)(sum a eps1)^p - lmin(k6)(sum a eps1)^q = {v29:.4g} > 0"))
     return {
         "T_do": t_do,
+        "T_do_as_printed": t_do_printed,
         "T_max": theorem1_bound(sc, "paper"),
         "T_max_without_N_factor": theorem1_bound(sc, "none"),
         "T_max_paper_quotes": 2.0,

@@ -25,11 +25,17 @@ def observer_rate(w_hat, input_gain, u):
     return w_hat + input_gain * u
 
 
-def observer_settling_bound(k1: float, k2: float, p: float, q: float, n: int = 3) -> float:
-    """Lemma 1: ``T_do <= 1/(mu1 (1-p)) + 1/(mu2 (q-1))``.
+def observer_settling_bound(k1: float, k2: float, p: float, q: float, n: int = 3,
+                            as_printed: bool = False) -> float:
+    """Lemma 1 applied to ``V = Pi^T Pi / 2``: ``T_do <= 2/(mu1 (1-p)) + 2/(mu2 (q-1))``.
 
-    ``mu1 = lmin(k1) 2^((p+1)/2)``, ``mu2 = lmin(k2) n^((1-q)/2) 2^((q+1)/2)``.
+    ``mu1 = lmin(k1) 2^((p+1)/2)``, ``mu2 = lmin(k2) n^((1-q)/2) 2^((q+1)/2)``. The paper's
+    proof reaches ``V' <= -mu1 V^((p+1)/2) - mu2 V^((q+1)/2)``, whose exponents make Lemma 1
+    give the factor 2 (as Theorem 1 has it); the paper prints ``1/(mu1 (1-p)) + 1/(mu2 (q-1))``
+    (``as_printed=True``), which a one-axis ``Pi' = -k1 sig(Pi)^p`` from ``|Pi| = 1`` already
+    exceeds (it takes ``1/(k1 (1-p))``; see tests/agents/test_observer.py).
     """
     mu1 = k1 * 2.0 ** ((p + 1) / 2)
     mu2 = k2 * n ** ((1 - q) / 2) * 2.0 ** ((q + 1) / 2)
-    return 1.0 / (mu1 * (1 - p)) + 1.0 / (mu2 * (q - 1))
+    factor = 1.0 if as_printed else 2.0
+    return factor / (mu1 * (1 - p)) + factor / (mu2 * (q - 1))

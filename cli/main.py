@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import typer
 
+from zenform.cli import distributed as distributed_commands
 from zenform.cli import sim as sim_commands
 
 app = typer.Typer(no_args_is_help=True, add_completion=False,
@@ -11,6 +12,7 @@ app = typer.Typer(no_args_is_help=True, add_completion=False,
 
 for fn in (sim_commands.sim, sim_commands.compare, sim_commands.check, sim_commands.sweep):
     app.command()(fn)
+distributed_commands.register(app)
 
 
 def main() -> None:  # pragma: no cover

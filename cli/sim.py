@@ -106,7 +106,8 @@ def check(scenario: ScenarioArg, set_: SetOpt = None,
         r = dict(r, conditions=[c.__dict__ for c in r["conditions"]])
         typer.echo(json.dumps(r, indent=2))
         return
-    typer.echo(f"Observer settling bound T_do (Lemma 1):        {r['T_do']:.4f} s")
+    typer.echo(f"Observer settling bound T_do (Lemma 1):        {r['T_do']:.4f} s  "
+               f"(the paper prints 1/(mu1(1-p)) + 1/(mu2(q-1)) = {r['T_do_as_printed']:.4f} s, a factor 2 short)")
     typer.echo(f"Convergence bound T_max (Theorem 1):           {r['T_max']:.4f} s  "
                f"(muV2 with N^((1-q)/2) 2^((1-q)/2); without that factor {r['T_max_without_N_factor']:.4f} s; "
                f"the paper quotes {r['T_max_paper_quotes']:g} s)")

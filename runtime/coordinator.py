@@ -199,6 +199,12 @@ class Coordinator:
                 self.running = False
                 kernel = self.before_stop() if self.before_stop is not None else None
                 grant_pub.put(codec.encode(codec.Stop(run_id, True, self.n_ticks, "complete")))
+                # Keep our token until the agents have read the Stop and left: Zenoh may
+                # deliver the token's removal (control priority) before the Stop (data).
+                linger = time.monotonic() + 5.0
+                with self._cond:
+                    while self._present and time.monotonic() < linger:
+                        self._cond.wait(0.05)
                 if self.progress is not None:
                     self.progress(self._progress(self.n_ticks, c["ticks_s"], c))
                 return CoordinatorReport(run_id, self.n_ticks, results, c,

@@ -1,0 +1,9 @@
+"""Commands of the distributed runtime: run, router, coordinator, agent."""
+
+from __future__ import annotations
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add this module's commands to the app."""
