@@ -1,0 +1,106 @@
+"""The reference-engine commands through typer's CliRunner."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from zenform.cli.main import app
+
+runner = CliRunner()
+
+
+def invoke(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def test_sim_writes_the_run_directory(tmp_path, paper_path):
+    out = tmp_path / "run"
+    r = invoke("sim", paper_path, "--set", "time.duration=0.5", "--out", out)
+    assert r.exit_code == 0, r.output
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is True and manifest["engine"] == "sim" and manifest["seed"] == 0
+    assert manifest["scenario"]["time"]["duration"] == 0.5
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("convergence_time", "mean_abs_error_post", "max_abs_error_post", "control_variance_post",
+                "mean_trigger_interval", "min_trigger_interval", "triggers_total", "triggers_per_agent"):
+        assert key in metrics
+    assert len(metrics["triggers_per_agent"]) == 4
+    with np.load(out / "timeseries.npz") as ts:
+        assert ts["t"].shape == (501,) and ts["t"][0] == 0.0
+        for name in ("x", "v", "u", "error", "w_hat", "w"):
+            assert ts[name].shape == (501, 4, 3)
+        np.testing.assert_allclose(ts["x"][0], [[1, 1, 0], [-1, 1, 0], [-1, -1, 0], [1, -1, 0]])
+        assert len(ts["trigger_tick"]) == metrics["triggers_total"]
+    traffic = json.loads((out / "traffic.json").read_text())
+    assert traffic["state_messages_sent"] == metrics["triggers_total"]
+    assert traffic["periodic_baseline_messages"] == 4 * 500
+    figs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert figs == ["fig2_trajectories.png", "fig3_errors.png", "fig4_disturbance_errors.png",
+                    "fig5_control.png", "fig6_triggers.png"]
+
+
+def test_sim_refuses_to_overwrite_a_run(tmp_path, paper_path):
+    out = tmp_path / "run"
+    assert invoke("sim", paper_path, "--set", "time.duration=0.01", "--out", out, "--no-figures").exit_code == 0
+    r = invoke("sim", paper_path, "--set", "time.duration=0.01", "--out", out, "--no-figures")
+    assert r.exit_code == 2 and "already holds a run" in r.output
+
+
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, paper_path):
+    out = tmp_path / "run"
+    r = invoke("sim", paper_path, "--set", "controller.q=0.5", "--set", "graph.leader=[0,0,0]", "--out", out)
+    assert r.exit_code == 2
+    assert "controller.q" in r.output and "graph.leader" in r.output
+    assert not out.exists()
+
+
+def test_divergence_exits_3_and_is_not_a_result(tmp_path, paper_path):
+    out = tmp_path / "run"
+    r = invoke("sim", paper_path, "--set", "time.duration=0.2", "--set", "followers.position_scale=3", "--out", out)
+    assert r.exit_code == 3 and "diverged" in r.output and "tick" in r.output
+    assert json.loads((out / "manifest.json").read_text())["complete"] is False
+    assert not (out / "metrics.json").exists()
+
+
+def test_check_prints_bounds_and_conditions(paper_path):
+    r = invoke("check", paper_path)
+    assert r.exit_code == 0
+    assert "T_do" in r.output and "T_max" in r.output and "Theorem 2" in r.output
+    assert "FAILS   lmin(k3) > Omega" in r.output     # the paper's k3 = 0.1 is below gravity
+    r = invoke("check", paper_path, "--json")
+    data = json.loads(r.output)
+    assert data["T_max"] > data["T_do"] > 0
+
+
+def test_compare_prints_table4(tmp_path, paper_path):
+    r = invoke("compare", paper_path, "--set", "time.duration=0.3", "--out", tmp_path / "cmp")
+    assert r.exit_code == 0, r.output
+    assert "Convergence time (s)" in r.output and "0.639" in r.output and "1.262" in r.output
+    assert (tmp_path / "cmp" / "fig7_comparison.png").exists()
+    both = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
+    assert set(both) == {"fixed_time", "finite_time", "paper"}
+
+
+def test_sweep_writes_table_and_plot(tmp_path, paper_path):
+    r = invoke("sweep", paper_path, "--set", "time.duration=0.2", "--vary", "trigger.eps_x=0.01,0.05",
+               "--seeds", "2", "--workers", "2", "--out", tmp_path / "sw")
+    assert r.exit_code == 0, r.output
+    rows = (tmp_path / "sw" / "sweep.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 2 * 2
+    assert (tmp_path / "sw" / "sweep.png").exists() and (tmp_path / "sw" / "sweep.md").exists()
+
+
+def test_sweep_rejects_bad_values_before_running(tmp_path, paper_path):
+    r = invoke("sweep", paper_path, "--vary", "controller.p=0.5,2.0", "--out", tmp_path / "sw")
+    assert r.exit_code == 2 and "controller.p" in r.output
+
+
+def test_python_dash_m(paper_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "zenform", "check", str(paper_path)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0 and "T_max" in r.stdout
