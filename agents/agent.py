@@ -88,7 +88,10 @@ class FollowerAgent:
         self.index = index
         self.params = agent_params(scenario, index)
         self.neighbours = scenario.neighbours(index)
+        self._compiled = compiled
+        self._packed = kernel.pack(self.params) if compiled else None
         self._tick_fn = kernel.agent_tick if compiled else kernel.agent_tick_numpy
+        self._eps = (float(scenario.trigger.eps_x), float(scenario.trigger.eps_v))
         self._rng = disturbance_streams(scenario)[index]
         self._std = scenario.followers.disturbance_std
         self._noise = np.empty((0, scenario.time.substeps, 3))
@@ -99,7 +102,9 @@ class FollowerAgent:
         self.state.observer[:] = self.state.velocity   # Pi(0) = 0: W_hat(0) = 0
         self._last = self.initial_broadcast()
         n = scenario.n_ticks + 1
-        self._rec = {name: np.full((n, 3), np.nan) for name in ("x", "v", "u", "w_hat", "w")}
+        # one (5, n, 3) buffer, rows kernel.RECORD_ROWS, that the compiled step writes
+        self._rec_buf = np.full((len(kernel.RECORD_ROWS), n, 3), np.nan)
+        self._rec = {name: self._rec_buf[r] for r, name in enumerate(kernel.RECORD_ROWS)}
         self._rec["x"][0] = self.state.position
         self._rec["v"][0] = self.state.velocity
         self._aux_first = np.zeros((4, 3))
@@ -134,23 +139,30 @@ class FollowerAgent:
         if not self._started:
             kernel.initial_filter(self.params, buf, held)
             self._started = True
-        status, refine = self._tick_fn(self.params, k, buf, held, self._noise_for(k),
-                                       self._aux_first, self._aux_last)
+        if self._compiled:          # tick, record rows and trigger (11) in one compiled call
+            status, refine, fired = kernel.agent_step(
+                *self._packed, k, buf, held, self._noise_for(k), self._aux_first, self._aux_last,
+                self._rec_buf, self._last, *self._eps)
+        else:
+            status, refine = self._tick_fn(self.params, k, buf, held, self._noise_for(k),
+                                           self._aux_first, self._aux_last)
         self.max_refine_seen = max(self.max_refine_seen, refine)
         if status != kernel.OK:
             detail = ("non-finite or exploding state" if status == kernel.DIVERGED else
                       f"needs {refine} sub-substeps, above time.max_refine = {self.params.max_refine}")
             raise DivergenceError(self.index, k, k * self.params.tick, detail)
-        rec = self._rec
-        if k == 0:
-            rec["u"][0], rec["w_hat"][0], rec["w"][0] = self._aux_first[:3]
-        rec["x"][k + 1] = buf[kernel.X]
-        rec["v"][k + 1] = buf[kernel.V]
-        rec["u"][k + 1], rec["w_hat"][k + 1], rec["w"][k + 1] = self._aux_last[:3]
-        x, v = buf[kernel.X], buf[kernel.V]
-        if should_trigger(x, v, self._last[:3], self._last[3:],
-                          self.scenario.trigger.eps_x, self.scenario.trigger.eps_v):   # (11)
-            self._last = np.concatenate([x, v])
+        if not self._compiled:      # the readable form of kernel._record_and_trigger
+            rec = self._rec
+            if k == 0:
+                rec["u"][0], rec["w_hat"][0], rec["w"][0] = self._aux_first[:3]
+            rec["x"][k + 1] = buf[kernel.X]
+            rec["v"][k + 1] = buf[kernel.V]
+            rec["u"][k + 1], rec["w_hat"][k + 1], rec["w"][k + 1] = self._aux_last[:3]
+            x, v = buf[kernel.X], buf[kernel.V]
+            fired = should_trigger(x, v, self._last[:3], self._last[3:], *self._eps)   # (11)
+            if fired:
+                self._last = np.concatenate([x, v])
+        if fired:
             self.trigger_ticks.append(k)
             return True
         return False

@@ -24,8 +24,10 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import config as numba_config
+from llvmlite import ir
 from numba import njit
-from numba.extending import register_jitable
+from numba.core import types as nbtypes
+from numba.extending import intrinsic, register_jitable
 
 from zenform.agents.control_law import control_law, feedforward, formation_error, virtual_control
 from zenform.agents.dynamics import acceleration, lumped_disturbance
@@ -127,44 +129,134 @@ class AgentParams(NamedTuple):
 X, V, DELTA, AF = 0, 1, 2, 3
 # aux rows returned by a rates evaluation
 U, W_HAT, W, ALPHA = 0, 1, 2, 3
+#: rows of the (5, n_ticks + 1, 3) record buffer (FollowerAgent.history)
+RECORD_ROWS = ("x", "v", "u", "w_hat", "w")
+
+
+# ----------------------------------------------------------------------------- scalar helpers
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (llvm.fma)."""
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(fn, args)
+    return nbtypes.float64(nbtypes.float64, nbtypes.float64, nbtypes.float64), codegen
 
 
 @register_jitable
-def _neighbour_offsets(P, t, s_j, sd_j):
-    """The neighbours' offsets and rates at time t, into s_j, sd_j (K, 3)."""
-    for r in range(P.nbr.shape[0]):
-        o = formation_offset(P.shape_code, P.radius, P.shape_omega, P.phases, P.offsets, P.nbr[r], t)
-        for c in range(3):
-            s_j[r, c] = o[c]
-            sd_j[r, c] = o[3 + c]
+def _norm3(d0, d1, d2):
+    """``np.linalg.norm`` of a (3,)-vector as numpy computes it here: ``sqrt`` of the
+    BLAS dot ``fma(d2, d2, fma(d1, d1, d0 * d0))``."""
+    return np.sqrt(_fma(d2, d2, _fma(d1, d1, d0 * d0)))
 
 
 @register_jitable
-def rates(P, t, state, held, noise, s_j, sd_j, out, aux):
-    """Right-hand side of the agent's closed loop at time t; returns a stiffness estimate.
+def _should_trigger(state, last, eps_x, eps_v):
+    """Eq. (11), ``trigger.should_trigger`` on the state rows x, v and the last broadcast
+    ``last`` (6,) (numba has no ``np.linalg.norm`` without scipy; the regression test
+    checks the two agree)."""
+    nx = _norm3(state[X, 0] - last[0], state[X, 1] - last[1], state[X, 2] - last[2])
+    nv = _norm3(state[V, 0] - last[3], state[V, 1] - last[4], state[V, 2] - last[5])
+    return nx >= eps_x or nv >= eps_v
 
+
+# ----------------------------------------------------------------------------- parameters, packed
+
+#: float and int members of AgentParams, in the order of ``pack``'s two arrays
+FLOAT_FIELDS = ("b", "degree", "tf", "a_f", "p", "q", "use_q", "width", "input_gain",
+                "leader_r", "leader_omega", "leader_vz", "radius", "shape_omega", "tick",
+                "stability_factor")
+INT_FIELDS = ("index", "sign_mode", "leader_code", "shape_code", "substeps", "integrator",
+              "adaptive", "max_refine")
+
+
+def pack(P: AgentParams) -> tuple:
+    """``AgentParams`` as plain arrays ``(fp, ip, vec, nbr, a, phases, offsets)``.
+
+    A compiled call unboxes a NamedTuple of 29 members field by field (~10 us); arrays
+    cross the call boundary cheaply and ``_unpack`` rebuilds the same tuple inside.
+    """
+    fp = np.array([float(getattr(P, name)) for name in FLOAT_FIELDS])
+    ip = np.array([int(getattr(P, name)) for name in INT_FIELDS], dtype=np.int64)
+    return (fp, ip, np.ascontiguousarray(P.vec, dtype=float),
+            np.ascontiguousarray(P.nbr, dtype=np.int64), np.ascontiguousarray(P.a, dtype=float),
+            np.ascontiguousarray(P.phases, dtype=float), np.ascontiguousarray(P.offsets, dtype=float))
+
+
+@register_jitable
+def _unpack(fp, ip, vec, nbr, a, phases, offsets):
+    return AgentParams(ip[0], nbr, a, fp[0], fp[1], vec, fp[2], fp[3], fp[4], fp[5], fp[6],
+                       ip[1], fp[7], fp[8], ip[2], fp[9], fp[10], fp[11], ip[3], fp[12],
+                       fp[13], phases, offsets, fp[14], ip[4], ip[5], ip[6] != 0, fp[15], ip[7])
+
+
+# ----------------------------------------------------------------------------- one tick
+
+@register_jitable
+def _time_values(P, t, tv, everyone):
+    """The known functions of time at t into ``tv`` (6 + 6N,): the leader's state (2), then
+    each follower j's formation offset and rate at ``6 + 6j``. Only the agent's own and its
+    neighbours' unless ``everyone`` (a group of agents shares one evaluation)."""
+    x0 = leader_state(P.leader_code, P.leader_r, P.leader_omega, P.leader_vz,
+                      P.vec[LEADER_ORIGIN], P.vec[LEADER_VELOCITY], t)
+    for c in range(6):
+        tv[c] = x0[c]
+    n = P.phases.shape[0]
+    K = P.nbr.shape[0]
+    for r in range(n if everyone else K + 1):
+        j = r if everyone else (P.index if r == K else P.nbr[r])
+        o = formation_offset(P.shape_code, P.radius, P.shape_omega, P.phases, P.offsets, j, t)
+        for c in range(6):
+            tv[6 + 6 * j + c] = o[c]
+
+
+@register_jitable
+def _tick_times(P, k, table, everyone):
+    """``_time_values`` at every evaluation time of tick k with fixed substeps: row s is
+    t_s = k tick + s h (Euler); rows 3s, 3s+1, 3s+2 are t_s, t_s + h/2, t_s + h (RK4)."""
+    h = P.tick / P.substeps
+    t_tick = k * P.tick
+    for s in range(P.substeps):
+        t = t_tick + s * h
+        if P.integrator == EULER:
+            _time_values(P, t, table[s], everyone)
+        else:
+            _time_values(P, t, table[3 * s], everyone)
+            _time_values(P, t + 0.5 * h, table[3 * s + 1], everyone)
+            _time_values(P, t + h, table[3 * s + 2], everyone)
+
+
+@register_jitable
+def rates(P, tv, state, held, noise, s_j, sd_j, out, aux):
+    """Right-hand side of the agent's closed loop; returns a stiffness estimate.
+
+    ``tv`` holds the leader and formation values at the evaluation time (``_time_values``).
     ``out`` (4, 3) receives ``(x', v', delta', alpha_f')``; ``aux`` (4, 3) receives
-    ``(u, W_hat, W, alpha)``. ``P`` is unpacked here once: passing the tuple of arrays
-    down to per-axis helpers costs a reference count per member and call.
+    ``(u, W_hat, W, alpha)``.
     """
     g = P.vec
-    x0 = leader_state(P.leader_code, P.leader_r, P.leader_omega, P.leader_vz,
-                      g[LEADER_ORIGIN], g[LEADER_VELOCITY], t)
-    own = formation_offset(P.shape_code, P.radius, P.shape_omega, P.phases, P.offsets, P.index, t)
-    _neighbour_offsets(P, t, s_j, sd_j)
+    K = P.nbr.shape[0]
+    for r in range(K):
+        base = 6 + 6 * P.nbr[r]
+        for c in range(3):
+            s_j[r, c] = tv[base + c]
+            sd_j[r, c] = tv[base + 3 + c]
+    own = 6 + 6 * P.index
     a, b, degree, p, q, use_q, mode, width = P.a, P.b, P.degree, P.p, P.q, P.use_q, P.sign_mode, P.width
     m, tf, a_f = P.input_gain, P.tf, P.a_f
     lam = 0.0
     for c in range(3):
         x, v, delta, af = state[X, c], state[V, c], state[DELTA, c], state[AF, c]
-        e1 = formation_error(x, own[c], x0[c], b, a, held[:, c], s_j[:, c])                  # (14)
-        ff = feedforward(a, held[:, 3 + c], sd_j[:, c], b, x0[3 + c], degree, own[3 + c])
+        e1 = formation_error(x, tv[own + c], tv[c], b, a, held[:, c], s_j[:, c])            # (14)
+        ff = feedforward(a, held[:, 3 + c], sd_j[:, c], b, tv[3 + c], degree, tv[own + 3 + c])
         alpha = virtual_control(e1, ff, degree, g[K4, c], g[K5, c], g[K6, c], g[GAMMA, c],
-                                p, q, use_q, mode, width)                                  # (13)
-        af_dot = filter_rate(af, alpha, tf, a_f, p, q, use_q, mode, width)                  # (15)
+                                 p, q, use_q, mode, width)                                 # (13)
+        af_dot = filter_rate(af, alpha, tf, a_f, p, q, use_q, mode, width)                 # (15)
         e2 = v - af                                                                        # (16)
         w_hat = observer_estimate(v - delta, g[K1, c], g[K2, c], g[K3, c], p, q, mode, width)  # (5)
-        u = control_law(e2, w_hat, af_dot, g[K7, c], g[K8, c], g[K9, c], p, q, use_q, m)      # (18)
+        u = control_law(e2, w_hat, af_dot, g[K7, c], g[K8, c], g[K9, c], p, q, use_q, m)     # (18)
         w = lumped_disturbance(v, g[GRAVITY, c], g[DRAG, c], noise[c])                      # (3)
         out[X, c] = v                                                                      # (1), P = I, Q = 0
         out[V, c] = acceleration(w, m, u)                                                  # (1)
@@ -205,52 +297,48 @@ def stiffness(q, use_q, tf, k2, k4, k6, k7, k9, e1, e2, at, pi):
 
 
 @register_jitable
-def _step(P, t, h, state, held, noise, s_j, sd_j, k1, k2, k3, k4, tmp, aux, aux_tmp):
-    """One explicit Euler or classical RK4 step of length h; returns the stiffness estimate."""
-    lam = rates(P, t, state, held, noise, s_j, sd_j, k1, aux)
+def _step(P, tvs, r0, h, state, held, noise, s_j, sd_j, kk, tmp, aux, aux_tmp, have_k1):
+    """One explicit Euler or classical RK4 step of length h from the time of row ``r0`` of
+    ``tvs`` (RK4: rows r0 + 1, r0 + 2 at t + h/2, t + h). ``kk[0]`` already holds the rates
+    at (t, state) when ``have_k1``. The stage loop keeps one call site of ``rates``."""
     if P.integrator == EULER:
+        if not have_k1:
+            rates(P, tvs[r0], state, held, noise, s_j, sd_j, kk[0], aux)
         for i in range(4):
             for c in range(3):
-                state[i, c] += h * k1[i, c]
-        return lam
+                state[i, c] += h * kk[0, i, c]
+        return
+    for stage in range(0 if not have_k1 else 1, 4):
+        if stage == 0:
+            rates(P, tvs[r0], state, held, noise, s_j, sd_j, kk[0], aux)
+            continue
+        w = h if stage == 3 else 0.5 * h
+        for i in range(4):
+            for c in range(3):
+                tmp[i, c] = state[i, c] + w * kk[stage - 1, i, c]
+        rates(P, tvs[r0 + (2 if stage == 3 else 1)], tmp, held, noise, s_j, sd_j, kk[stage], aux_tmp)
     for i in range(4):
         for c in range(3):
-            tmp[i, c] = state[i, c] + 0.5 * h * k1[i, c]
-    rates(P, t + 0.5 * h, tmp, held, noise, s_j, sd_j, k2, aux_tmp)
-    for i in range(4):
-        for c in range(3):
-            tmp[i, c] = state[i, c] + 0.5 * h * k2[i, c]
-    rates(P, t + 0.5 * h, tmp, held, noise, s_j, sd_j, k3, aux_tmp)
-    for i in range(4):
-        for c in range(3):
-            tmp[i, c] = state[i, c] + h * k3[i, c]
-    rates(P, t + h, tmp, held, noise, s_j, sd_j, k4, aux_tmp)
-    for i in range(4):
-        for c in range(3):
-            state[i, c] += h / 6.0 * (k1[i, c] + 2.0 * k2[i, c] + 2.0 * k3[i, c] + k4[i, c])
-    return lam
+            state[i, c] += h / 6.0 * (kk[0, i, c] + 2.0 * kk[1, i, c] + 2.0 * kk[2, i, c] + kk[3, i, c])
 
 
-@compiled
-def agent_tick(P, k, state, held, noise, aux_first, aux_last):
-    """Integrate tick k (from t = k*tick to (k+1)*tick) in place.
-
-    ``state`` (4, 3): x, v, delta, alpha_f. ``held`` (K, 6): neighbours' x^c, x'^c.
-    ``noise`` (substeps, 3): d_i per substep. ``aux_first``/``aux_last`` (4, 3): u, W_hat,
-    W, alpha of the first and the last evaluation. Returns (status, largest refinement).
-    """
+@register_jitable
+def _tick(P, k, state, held, noise, table, aux_first, aux_last, everyone):
+    """Integrate tick k (from t = k*tick to (k+1)*tick) in place; the one tick of every
+    engine. ``table`` holds ``_tick_times`` for fixed substeps (unused when adaptive).
+    Returns (status, largest refinement)."""
     K = P.nbr.shape[0]
     s_j = np.empty((K, 3))
     sd_j = np.empty((K, 3))
-    k1 = np.empty((4, 3))
-    k2 = np.empty((4, 3))
-    k3 = np.empty((4, 3))
-    k4 = np.empty((4, 3))
+    kk = np.empty((4, 4, 3))
     tmp = np.empty((4, 3))
     aux_tmp = np.empty((4, 3))
     h = P.tick / P.substeps
     t_tick = k * P.tick
+    rk4 = P.integrator != EULER
     most = 1
+    if P.adaptive:
+        tvs = np.empty((3, 6 + 6 * P.phases.shape[0]))
     for s in range(P.substeps):
         t = t_tick + s * h
         if P.adaptive:
@@ -258,12 +346,16 @@ def agent_tick(P, k, state, held, noise, aux_first, aux_last):
             tau = 0.0
             steps = 0
             while tau < h:
-                lam = rates(P, t + tau, state, held, noise[s], s_j, sd_j, k1, aux_last)
+                ts = t + tau
+                _time_values(P, ts, tvs[0], everyone)
+                lam = rates(P, tvs[0], state, held, noise[s], s_j, sd_j, kk[0], aux_last)
                 dt = h - tau
                 if lam * dt > P.stability_factor:
                     dt = P.stability_factor / lam
-                _step(P, t + tau, dt, state, held, noise[s], s_j, sd_j, k1, k2, k3, k4, tmp,
-                      aux_last, aux_tmp)
+                if rk4:
+                    _time_values(P, ts + 0.5 * dt, tvs[1], everyone)
+                    _time_values(P, ts + dt, tvs[2], everyone)
+                _step(P, tvs, 0, dt, state, held, noise[s], s_j, sd_j, kk, tmp, aux_last, aux_tmp, True)
                 if s == 0 and steps == 0:
                     aux_first[:, :] = aux_last
                 tau = h if dt == h - tau else tau + dt
@@ -272,7 +364,8 @@ def agent_tick(P, k, state, held, noise, aux_first, aux_last):
                     return TOO_STIFF, steps
             most = max(most, steps)
         else:
-            _step(P, t, h, state, held, noise[s], s_j, sd_j, k1, k2, k3, k4, tmp, aux_last, aux_tmp)
+            _step(P, table, 3 * s if rk4 else s, h, state, held, noise[s], s_j, sd_j, kk, tmp,
+                  aux_last, aux_tmp, False)
             if s == 0:
                 aux_first[:, :] = aux_last
         for i in range(4):
@@ -283,13 +376,120 @@ def agent_tick(P, k, state, held, noise, aux_first, aux_last):
     return OK, most
 
 
+@register_jitable
+def _table(P):
+    rows = 1 if P.adaptive else P.substeps * (1 if P.integrator == EULER else 3)
+    return np.empty((rows, 6 + 6 * P.phases.shape[0]))
+
+
+@register_jitable
+def _record_and_trigger(k, state, aux_first, aux_last, rec, last, eps_x, eps_v):
+    """The record rows of tick k (``RECORD_ROWS``) and the trigger of eq. (11); on a
+    trigger ``last`` becomes (x, v). Returns whether the agent broadcasts."""
+    for c in range(3):
+        if k == 0:
+            rec[2, 0, c] = aux_first[U, c]
+            rec[3, 0, c] = aux_first[W_HAT, c]
+            rec[4, 0, c] = aux_first[W, c]
+        rec[0, k + 1, c] = state[X, c]
+        rec[1, k + 1, c] = state[V, c]
+        rec[2, k + 1, c] = aux_last[U, c]
+        rec[3, k + 1, c] = aux_last[W_HAT, c]
+        rec[4, k + 1, c] = aux_last[W, c]
+    if _should_trigger(state, last, eps_x, eps_v):
+        for c in range(3):
+            last[c] = state[X, c]
+            last[3 + c] = state[V, c]
+        return True
+    return False
+
+
+@compiled
+def agent_tick(P, k, state, held, noise, aux_first, aux_last):
+    """Integrate tick k (from t = k*tick to (k+1)*tick) in place.
+
+    ``state`` (4, 3): x, v, delta, alpha_f. ``held`` (K, 6): neighbours' x^c, x'^c.
+    ``noise`` (substeps, 3): d_i per substep. ``aux_first``/``aux_last`` (4, 3): u, W_hat,
+    W, alpha of the first and the last evaluation. Returns (status, largest refinement).
+    """
+    table = _table(P)
+    if not P.adaptive:
+        _tick_times(P, k, table, False)
+    return _tick(P, k, state, held, noise, table, aux_first, aux_last, False)
+
+
+@compiled
+def agent_step(fp, ip, vec, nbr, a, phases, offsets, k, state, held, noise, aux_first, aux_last,
+               rec, last, eps_x, eps_v):
+    """``agent_tick`` on the ``pack``-ed parameters, then the record rows and the trigger
+    (``_record_and_trigger``): FollowerAgent.step in one compiled call.
+    Returns (status, largest refinement, triggered)."""
+    P = _unpack(fp, ip, vec, nbr, a, phases, offsets)
+    table = _table(P)
+    if not P.adaptive:
+        _tick_times(P, k, table, False)
+    status, most = _tick(P, k, state, held, noise, table, aux_first, aux_last, False)
+    if status != OK:
+        return status, most, False
+    return status, most, _record_and_trigger(k, state, aux_first, aux_last, rec, last, eps_x, eps_v)
+
+
+@compiled
+def group_ticks(fp, ip, vec, nbr, nbr_start, a, phases, offsets, k0, nk, states, bcast, noise,
+                aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, refine):
+    """Ticks k0 .. k0+nk-1 of every follower of a run in one call (run_reference).
+
+    Row i of ``fp, ip, vec, states, bcast (N, 6), aux_*, rec (N, 5, n+1, 3), last (N, 6)``
+    belongs to follower i; its neighbours are ``nbr[nbr_start[i]:nbr_start[i+1]]`` (with
+    weights ``a``). ``noise`` (N, >= nk, substeps, 3) starts at tick k0. Each tick every
+    agent runs the same ``_tick`` and ``_record_and_trigger`` as ``agent_step`` with
+    ``held`` gathered from ``bcast``; broadcasts are delivered after all agents stepped.
+    Trigger ticks go to ``fired[i, :n_fired[i]]``; ``refine`` keeps the largest refinement.
+    Returns (status, agent, tick) of a failure, or (OK, -1, -1).
+    """
+    N = states.shape[0]
+    params = [_unpack(fp[i], ip[i], vec[i], nbr[nbr_start[i]:nbr_start[i + 1]],
+                      a[nbr_start[i]:nbr_start[i + 1]], phases, offsets) for i in range(N)]
+    P0 = params[0]
+    table = _table(P0)
+    held = [np.empty((nbr_start[i + 1] - nbr_start[i], 6)) for i in range(N)]
+    went = np.zeros(N, dtype=np.bool_)
+    for kk in range(nk):
+        k = k0 + kk
+        if not P0.adaptive:
+            _tick_times(P0, k, table, True)
+        for i in range(N):
+            P = params[i]
+            h_i = held[i]
+            for r in range(P.nbr.shape[0]):
+                for c in range(6):
+                    h_i[r, c] = bcast[P.nbr[r], c]
+            status, most = _tick(P, k, states[i], h_i, noise[i, kk], table, aux_first[i],
+                                 aux_last[i], True)
+            refine[i] = max(refine[i], most)
+            if status != OK:
+                return status, i, k
+            went[i] = _record_and_trigger(k, states[i], aux_first[i], aux_last[i], rec[i],
+                                          last[i], eps_x, eps_v)
+            if went[i]:
+                fired[i, n_fired[i]] = k
+                n_fired[i] += 1
+        for i in range(N):                 # delivered for tick k+1, after every agent stepped
+            if went[i]:
+                for c in range(6):
+                    bcast[i, c] = last[i, c]
+    return OK, -1, -1
+
+
 @compiled
 def initial_filter(P, state, held):
     """``alpha_f(0) = alpha(0)`` (below eq. (15)): the virtual control at t = 0."""
     K = P.nbr.shape[0]
     out = np.empty((4, 3))
     aux = np.empty((4, 3))
-    rates(P, 0.0, state, held, np.zeros(3), np.empty((K, 3)), np.empty((K, 3)), out, aux)
+    tv = np.empty(6 + 6 * P.phases.shape[0])
+    _time_values(P, 0.0, tv, False)
+    rates(P, tv, state, held, np.zeros(3), np.empty((K, 3)), np.empty((K, 3)), out, aux)
     state[AF, :] = aux[ALPHA, :]
 
 

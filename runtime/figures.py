@@ -95,7 +95,7 @@ def fig_triggers(scenario: Scenario, r: SimResult, path: Path, t_max: float = 20
         times = (r.trigger_ticks[i] + 1) * tick
         intervals = np.diff(np.concatenate([[0.0], times]))
         keep = times <= t_max
-        ax.vlines(times[keep], 0, intervals[keep], color=_colors(n)[i], lw=0.6)
+        ax.vlines(times[keep], tick / 2, intervals[keep], color=_colors(n)[i], lw=0.6)
         ax.plot(times[keep], intervals[keep], ".", ms=2, color=_colors(n)[i])
         ax.set_ylabel(f"agent {i}\ninterval (s)", fontsize=8)
         ax.set_yscale("log")

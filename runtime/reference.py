@@ -2,6 +2,12 @@
 
 Delivery semantics (the README's time scheme): a broadcast made at the end of tick k is
 what its neighbours hold during tick k+1; at t = 0 the initial states count as known.
+
+With the compiled kernel the followers' ticks run in ``kernel.group_ticks``, one compiled
+call per disturbance chunk (``NOISE_CHUNK`` ticks): the same ``_tick`` and trigger code
+as ``FollowerAgent.step`` (which the distributed runtime calls), on the agents' own
+parameters, disturbance draws and state, without a Python round trip per tick.
+``compiled=False`` steps the agents one tick at a time through ``FollowerAgent.step``.
 """
 
 from __future__ import annotations
@@ -11,7 +17,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from zenform.agents import kernel
 from zenform.agents.agent import FollowerAgent
+from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import Scenario
 from zenform.runtime.result import SimResult
 
@@ -23,6 +31,16 @@ def run_reference(scenario: Scenario, *, compiled: bool = True,
                   progress: Callable[[int, int, int], None] | None = None) -> SimResult:
     """Simulate the scenario in-process and return the result (raises DivergenceError)."""
     agents = [FollowerAgent(scenario, i, compiled=compiled) for i in range(scenario.n_followers)]
+    if compiled:
+        _run_grouped(scenario, agents, progress)
+    else:
+        _run_stepwise(scenario, agents, progress)
+    info = {"max_refine": int(max(a.max_refine_seen for a in agents))}
+    return SimResult.from_histories(scenario, [a.history() for a in agents],
+                                    [a.trigger_ticks for a in agents], info=info)
+
+
+def _run_stepwise(scenario, agents, progress) -> None:
     held = np.array([a.initial_broadcast() for a in agents])      # (N, 6) last broadcasts
     rows = [np.array(a.neighbours, dtype=np.int64) for a in agents]
     n_ticks = scenario.n_ticks
@@ -36,6 +54,60 @@ def run_reference(scenario: Scenario, *, compiled: bool = True,
         if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k + 1 == n_ticks):
             t_last = time.perf_counter()
             progress(k + 1, n_ticks, sent)
-    info = {"max_refine": int(max(a.max_refine_seen for a in agents))}
-    return SimResult.from_histories(scenario, [a.history() for a in agents],
-                                    [a.trigger_ticks for a in agents], info=info)
+
+
+def _run_grouped(scenario, agents, progress) -> None:
+    """The stepwise loop with the ticks of all agents in ``kernel.group_ticks``; the agents'
+    state, records, last broadcasts and trigger lists are updated as ``step`` would."""
+    n = len(agents)
+    n_ticks = scenario.n_ticks
+    bcast = np.array([a.initial_broadcast() for a in agents])     # (N, 6) last broadcasts
+    for i, a in enumerate(agents):                                # what step(0, ...) does first
+        kernel.initial_filter(a.params, a.state.buffer, bcast[np.asarray(a.neighbours, dtype=np.int64)])
+        a._started = True
+    packed = [a._packed for a in agents]
+    fp, ip, vec = (np.stack([p[j] for p in packed]) for j in range(3))
+    nbr = np.concatenate([p[3] for p in packed]).astype(np.int64)
+    wts = np.concatenate([p[4] for p in packed]).astype(float)
+    nbr_start = np.concatenate([[0], np.cumsum([len(p[3]) for p in packed])]).astype(np.int64)
+    phases, offsets = packed[0][5], packed[0][6]
+    states = np.stack([a.state.buffer for a in agents])
+    last = np.stack([a._last for a in agents])
+    rec = np.stack([a._rec_buf for a in agents])
+    aux_first = np.stack([a._aux_first for a in agents])
+    aux_last = np.stack([a._aux_last for a in agents])
+    refine = np.array([a.max_refine_seen for a in agents], dtype=np.int64)
+    eps_x, eps_v = agents[0]._eps
+    sent = 0
+    t_last = time.perf_counter()
+    k0 = 0
+    while k0 < n_ticks:
+        for a in agents:
+            a._noise_for(k0)              # draws the agent's next chunk, as step(k0) would
+        chunk = agents[0]._noise_start + len(agents[0]._noise) - k0
+        nk = min(chunk, n_ticks - k0)
+        noise = np.stack([a._noise[k0 - a._noise_start:] for a in agents])
+        fired = np.empty((n, nk), dtype=np.int64)
+        n_fired = np.zeros(n, dtype=np.int64)
+        status, who, k_bad = kernel.group_ticks(
+            fp, ip, vec, nbr, nbr_start, wts, phases, offsets, k0, nk, states, bcast, noise,
+            aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, refine)
+        for i, a in enumerate(agents):
+            a.trigger_ticks.extend(fired[i, :n_fired[i]].tolist())
+            a.max_refine_seen = int(refine[i])
+        if status != kernel.OK:
+            a = agents[who]
+            detail = ("non-finite or exploding state" if status == kernel.DIVERGED else
+                      f"needs {refine[who]} sub-substeps, above time.max_refine = {a.params.max_refine}")
+            raise DivergenceError(who, int(k_bad), k_bad * a.params.tick, detail)
+        sent += int(n_fired.sum())
+        k0 += nk
+        if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k0 == n_ticks):
+            t_last = time.perf_counter()
+            progress(k0, n_ticks, sent)
+    for i, a in enumerate(agents):
+        a.state.buffer[:] = states[i]
+        a._last = last[i].copy()
+        a._rec_buf[:] = rec[i]
+        a._aux_first[:] = aux_first[i]
+        a._aux_last[:] = aux_last[i]
