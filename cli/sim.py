@@ -21,8 +21,8 @@ PAPER_TABLE4 = {  # Table 4 of the paper: fixed-time (proposed), finite-time (co
 }
 ROW_NAMES = {
     "convergence_time": "Convergence time (s)",
-    "mean_abs_error_post": "Mean |error| after convergence (m)",
-    "max_abs_error_post": "Max |error| after convergence (m)",
+    "mean_abs_error_post": "Mean abs error after convergence (m)",
+    "max_abs_error_post": "Max abs error after convergence (m)",
     "control_variance_post": "Control input variance after convergence",
     "mean_trigger_interval": "Mean triggering interval (s)",
     "triggers_total": "Total triggering events",

@@ -50,5 +50,11 @@ def compute_metrics(result: SimResult, tick: float, tol: float = DEFAULT_TOL) ->
     duration = float(result.t[-1])
     out["broadcasts_per_second"] = out["triggers_total"] / duration if duration > 0 else None
     out["periodic_broadcasts"] = int(result.n_followers * (len(result.t) - 1))
+    # broadcasts per follower per tick once settled (1 = periodic broadcasting)
+    if idx is not None and idx < len(result.t) - 1:
+        late = sum(int(np.sum(k >= idx)) for k in result.trigger_ticks)
+        out["broadcasts_per_tick_post"] = late / (result.n_followers * (len(result.t) - 1 - idx))
+    else:
+        out["broadcasts_per_tick_post"] = None
     out["final_max_abs_error"] = float(np.abs(result.error[-1]).max())
     return out

@@ -23,7 +23,7 @@ from zenform.agents.scenario import load_scenario, parse_override
 
 METRIC_COLUMNS = ("convergence_time", "mean_abs_error_post", "max_abs_error_post",
                   "control_variance_post", "mean_trigger_interval", "min_trigger_interval",
-                  "triggers_total", "broadcasts_per_second")
+                  "triggers_total", "broadcasts_per_second", "broadcasts_per_tick_post")
 
 
 def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
@@ -117,12 +117,13 @@ def write_table(out: Path, rows: list[dict], keys: list[str]) -> None:
         w.writeheader()
         w.writerows(rows)
     summary = summarise(rows, keys)
-    lines = ["| " + " | ".join(keys + ["runs", "convergence time (s)", "mean |e| post", "triggers", "failed"]) + " |",
-             "|" + "---|" * (len(keys) + 5)]
+    lines = ["| " + " | ".join(keys + ["runs", "convergence time (s)", "mean abs error post (m)", "broadcasts",
+                                       "broadcasts per tick post", "failed"]) + " |",
+             "|" + "---|" * (len(keys) + 6)]
     for s in summary:
         lines.append("| " + " | ".join([str(s[k]) for k in keys] + [
             str(s["runs"]), _pm(s["convergence_time"]), _pm(s["mean_abs_error_post"], "{:.2e}"),
-            _pm(s["triggers_total"], "{:.0f}"), str(s["failed"])]) + " |")
+            _pm(s["triggers_total"], "{:.0f}"), _pm(s["broadcasts_per_tick_post"], "{:.3f}"), str(s["failed"])]) + " |")
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
 
 
