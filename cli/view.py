@@ -1,0 +1,9 @@
+"""Commands that show runs: replay (rerun recording), report (HTML page)."""
+
+from __future__ import annotations
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add this module's commands to the app."""
