@@ -224,6 +224,16 @@ class _Reader:
         self.problems: list[Problem] = []
         self.resolved: dict[str, Any] = {}
 
+    def table(self, section: str) -> dict:
+        """The section's table as given ({} when absent or not a table)."""
+        if section == "":
+            return self.data
+        t = self.data.get(section, {})
+        return t if isinstance(t, dict) else {}
+
+    def given(self, section: str, key: str) -> bool:
+        return key in self.table(section)
+
     def bad(self, key: str, value: Any, reason: str) -> None:
         self.problems.append(Problem(key, value, reason))
 
@@ -236,12 +246,9 @@ class _Reader:
 
     def get(self, section: str, key: str) -> Any:
         kind, default = SCHEMA[section][key]
-        table = self.data if section == "" else self.data.get(section, {})
+        table = self.table(section)
         dotted = f"{section}.{key}" if section else key
-        if not isinstance(table, dict) or key not in table:
-            value = default
-        else:
-            value = table[key]
+        value = table.get(key, default)
         if value is None:
             return None
         ok = self._convert(dotted, kind, value)
@@ -252,8 +259,7 @@ class _Reader:
 
     def require(self, section: str, key: str, why: str = "required") -> Any:
         value = self.get(section, key)
-        table = self.data if section == "" else self.data.get(section, {})
-        if value is None and (not isinstance(table, dict) or key not in table):
+        if value is None and not self.given(section, key):
             self.bad(f"{section}.{key}", None, why)
         return value
 
@@ -404,7 +410,7 @@ class _Reader:
 
     def _leader(self) -> LeaderSpec | None:
         trajectory = self.choice("leader", "trajectory", tuple(TRAJECTORIES))
-        if trajectory is None and "trajectory" not in self.data.get("leader", {}):
+        if trajectory is None and not self.given("leader", "trajectory"):
             self.bad("leader.trajectory", None, f"required: one of {', '.join(TRAJECTORIES)}")
         return LeaderSpec(trajectory, TRAJECTORIES.get(trajectory, -1), self.get("leader", "r"),
                           self.get("leader", "omega"), self.get("leader", "vz"),
@@ -412,7 +418,7 @@ class _Reader:
 
     def _formation(self, n: int | None) -> FormationSpec | None:
         shape = self.choice("formation", "shape", tuple(SHAPES))
-        if shape is None and "shape" not in self.data.get("formation", {}):
+        if shape is None and not self.given("formation", "shape"):
             self.bad("formation.shape", None, f"required: one of {', '.join(SHAPES)}")
         radius = self.get("formation", "radius")
         omega = self.get("formation", "omega")
@@ -429,7 +435,7 @@ class _Reader:
             offsets = np.zeros((n, 3))
         elif shape == "offsets":
             if offsets is None:
-                if "offsets" not in self.data.get("formation", {}):
+                if not self.given("formation", "offsets"):
                     self.bad("formation.offsets", None, "required for shape = \"offsets\"")
                 offsets = np.zeros((n, 3))
             elif offsets.shape != (n, 3):

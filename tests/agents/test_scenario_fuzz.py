@@ -1,0 +1,64 @@
+"""Property tests: whatever the loader is fed, it returns a Scenario or raises ScenarioError."""
+
+import tomllib
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from zenform.agents.errors import ScenarioError
+from zenform.agents.scenario import SCHEMA, load_scenario, scenario_from_dict
+from tests.conftest import PAPER
+
+BASE = tomllib.loads(PAPER.read_text())
+
+scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
+                    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8))
+values = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=5),
+                                                       st.dictionaries(st.text(max_size=6), inner, max_size=4)),
+                      max_leaves=20)
+keys = st.sampled_from([(sec, key) for sec, table in SCHEMA.items() for key in table] + [("bogus", "x"), ("", "time")])
+
+
+def _set(data, sec, key, value):
+    data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    if sec == "":
+        data[key] = value
+    elif isinstance(data.get(sec), dict):
+        data[sec][key] = value
+    else:
+        data[sec] = {key: value}
+    return data
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(keys, values), min_size=1, max_size=4))
+def test_wrong_types_give_only_scenario_errors(changes):
+    data = BASE
+    for (sec, key), value in changes:
+        if value is None:
+            continue
+        data = _set(data, sec, key, value)
+    try:
+        scenario_from_dict(data)
+    except ScenarioError as exc:
+        assert exc.problems and all(p.key and p.reason for p in exc.problems)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.dictionaries(st.sampled_from(list(SCHEMA) + ["x"]), values, max_size=6))
+def test_whole_tables_replaced(data):
+    try:
+        scenario_from_dict(data)
+    except ScenarioError:
+        pass
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(max_size=200))
+def test_malformed_toml_text(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("fuzz") / "s.toml"
+    path.write_text(text)
+    try:
+        load_scenario(path)
+    except ScenarioError:
+        pass
