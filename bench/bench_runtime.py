@@ -1,8 +1,12 @@
 """Ticks per second of the distributed runtime (Zenoh on loopback) for 4, 8 and 16 followers.
 
-    python bench/bench_runtime.py                      # dummy agent, 2000 ticks, median of 3
-    python bench/bench_runtime.py --agent real         # the paper's FollowerAgent
-    python bench/bench_runtime.py --agent real --sizes 4 --ticks 30000 --repeats 1
+    python bench/bench_runtime.py                      # the paper's FollowerAgent, 2000 ticks, median of 3
+    python bench/bench_runtime.py --agent dummy        # a toy agent: the transport alone
+    python bench/bench_runtime.py --sizes 4 --ticks 30000 --repeats 1   # the 30 s paper run
+    python bench/bench_runtime.py --mode client        # through the router instead of the peer mesh
+    python bench/bench_runtime.py --smoke              # seconds: 2 dummy agents, 200 ticks
+
+Writes the JSON document to bench/results/runtime.json (``--json PATH``; ``--json -`` to skip).
 
 Prints a table and then one JSON document. Where a tick's time goes, per agent-tick (mean
 over agents): ``wait`` (blocked for the grant and owed states), ``compute`` (``agent.step``),
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -73,8 +78,8 @@ def reference_ticks_per_s(scenario, factory) -> float:
     return scenario.n_ticks / (time.perf_counter() - t0)
 
 
-def one(scenario, factory) -> dict:
-    run = run_distributed(scenario, agent_factory=factory, wait_timeout=30.0)
+def one(scenario, factory, mode: str = "peer") -> dict:
+    run = run_distributed(scenario, agent_factory=factory, wait_timeout=30.0, mode=mode)
     t = run.timing
     n_ticks = scenario.n_ticks
     per = {k: statistics.fmean(a[k] for a in t["agents"].values()) / n_ticks * 1e6
@@ -89,40 +94,59 @@ def one(scenario, factory) -> dict:
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--agent", choices=["dummy", "real", "both"], default="dummy")
+    ap.add_argument("--agent", choices=["dummy", "real", "both"], default="real")
+    ap.add_argument("--mode", choices=["peer", "client", "both"], default="peer")
+    ap.add_argument("--smoke", action="store_true", help="2 dummy agents, 200 ticks, once (for a test)")
+    ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "runtime.json"),
+                    help="where to write the JSON document ('-' for nowhere)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[4, 8, 16])
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--reference", action="store_true", help="also time the in-process reference")
     a = ap.parse_args(argv)
+    if a.smoke:
+        a.agent, a.sizes, a.ticks, a.repeats = "dummy", [2], 200, 1
     kinds = ["dummy", "real"] if a.agent == "both" else [a.agent]
+    modes = ["peer", "client"] if a.mode == "both" else [a.mode]
     rows = []
     for kind in kinds:
         for n in a.sizes:
+          for mode in modes:
             scenario, factory = (dummy_scenario if kind == "dummy" else real_scenario)(n, a.ticks)
-            runs = [one(scenario, factory) for _ in range(a.repeats)]
+            runs = [one(scenario, factory, mode) for _ in range(a.repeats)]
             tps = [r["ticks_per_s"] for r in runs]
             med = sorted(runs, key=lambda r: r["ticks_per_s"])[len(runs) // 2]
-            row = {"agent": kind, "n": n, "ticks": a.ticks, "median_ticks_per_s": statistics.median(tps),
+            row = {"agent": kind, "mode": mode, "n": n, "ticks": a.ticks, "repeats": a.repeats,
+                   "median_ticks_per_s": statistics.median(tps),
                    "min": min(tps), "max": max(tps), "median_run": med}
-            if a.reference or kind == "real":
+            if (a.reference or kind == "real") and mode == modes[0]:
                 row["reference_ticks_per_s"] = reference_ticks_per_s(scenario, factory)
+                row["ratio_to_reference"] = row["median_ticks_per_s"] / row["reference_ticks_per_s"]
+            elif "reference_ticks_per_s" in (rows[-1] if rows else {}) and rows[-1]["n"] == n:
+                row["reference_ticks_per_s"] = rows[-1]["reference_ticks_per_s"]
                 row["ratio_to_reference"] = row["median_ticks_per_s"] / row["reference_ticks_per_s"]
             rows.append(row)
             print_row(row, header=len(rows) == 1)
-    out = {"benchmark": "zenform distributed runtime, Zenoh router on loopback", "rows": rows}
+    out = {"benchmark": "zenform distributed runtime over Zenoh on loopback", "argv": sys.argv[1:] if argv is None else argv,
+           "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]},
+           "when": time.strftime("%Y-%m-%dT%H:%M:%S"), "rows": rows}
     print(json.dumps(out, indent=1))
+    if a.json != "-":
+        path = Path(a.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, indent=1) + "\n")
+        print(f"wrote {path}", file=sys.stderr)
     return out
 
 
 def print_row(r: dict, header: bool) -> None:
     if header:
-        print(f"{'agent':6} {'N':>3} {'ticks/s (min-max)':>22} {'ms/tick':>8} "
+        print(f"{'agent':6} {'mode':6} {'N':>3} {'ticks/s (min-max)':>22} {'ms/tick':>8} "
               f"{'wait':>7} {'compute':>8} {'send':>6} {'coord':>7} {'msgs/periodic':>13} {'vs ref':>7}")
-        print(f"{'':6} {'':>3} {'':>22} {'':>8} {'us/agent-tick':>29} {'us/tick':>7}")
+        print(f"{'':6} {'':6} {'':>3} {'':>22} {'':>8} {'us/agent-tick':>29} {'us/tick':>7}")
     m = r["median_run"]
     ref = f"{r['ratio_to_reference']:.2f}" if "ratio_to_reference" in r else "-"
-    print(f"{r['agent']:6} {r['n']:>3} {r['median_ticks_per_s']:>8.0f} ({r['min']:.0f}-{r['max']:.0f})"
+    print(f"{r['agent']:6} {r['mode']:6} {r['n']:>3} {r['median_ticks_per_s']:>8.0f} ({r['min']:.0f}-{r['max']:.0f})"
           f"{'':>3} {1e3 / r['median_ticks_per_s']:>8.3f} {m['wait_us']:>7.0f} {m['compute_us']:>8.0f} "
           f"{m['send_us']:>6.0f} {m['coord_wait_us']:>7.0f} {m['ratio_to_periodic']:>13.3f} {ref:>7}",
           flush=True)

@@ -2,8 +2,174 @@
 
 from __future__ import annotations
 
+import time
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Optional
+
 import typer
+
+from zenform.cli.common import (EXIT_INPUT, FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg, SetOpt,
+                                TolOpt, errors_to_exit, fail, load)
+
+ConnectOpt = Annotated[Optional[list[str]], typer.Option(
+    "--connect", "-c", help="Zenoh endpoint of a router to join, e.g. tcp/10.0.0.1:7447 (repeatable).")]
+RunIdOpt = Annotated[Optional[str], typer.Option(
+    "--run-id", help="Run id: the key prefix zenform/<run-id>/ (1-24 of letters, digits, _ . -).")]
+WaitOpt = Annotated[float, typer.Option(
+    "--wait-timeout", help="Bounded wait (s) for any message owed within a tick; then a clear error.", min=0.1)]
+
+
+class Mode(str, Enum):
+    peer = "peer"
+    client = "client"
+
+
+def _check_run_id(run_id: str | None) -> str | None:
+    from zenform.runtime.keys import check_run_id
+
+    if run_id is None:
+        return None
+    try:
+        return check_run_id(run_id)
+    except ValueError as exc:
+        fail(f"--run-id: {exc}", EXIT_INPUT)
+
+
+def _check_endpoints(option: str, endpoints: list[str] | None) -> list[str]:
+    for e in endpoints or []:
+        if "/" not in e:
+            fail(f"{option} {e!r}: a Zenoh endpoint looks like tcp/HOST:PORT", EXIT_INPUT)
+    return list(endpoints or [])
+
+
+class _RunProgress(Progress):
+    """The shared live line, with the coordinator's own tick rate (start-up excluded)."""
+
+    def update(self, d: dict) -> None:
+        self.t0 = time.perf_counter() - (d["tick"] / d["ticks_per_s"] if d["ticks_per_s"] else 0.0)
+        self(d["tick"], d["n_ticks"], d["state_messages"],
+             f", {d['state_bytes']:,} B payload, {d['sync_messages']:,} sync msgs")
+
+
+def _progress_line(tick: float, label: str):
+    """The coordinator's progress dict -> the live line: simulated time, ticks/s, messages, bytes."""
+    return _RunProgress(tick, label).update
+
+
+def _summary(path: Path, run) -> str:
+    m, t = run.metrics, run.traffic
+    conv = m["convergence_time"]
+    conv_s = "not reached" if conv is None else f"{conv:.3f} s"
+    tps = run.timing.get("ticks_per_s")
+    kernel = "" if t["kernel_bytes"] is None else f", {t['kernel_bytes']:,} B on the wire"
+    return (f"{path}: convergence {conv_s}, {t['state_messages_sent']} state messages "
+            f"({t['event_to_periodic_ratio']:.1%} of periodic), {t['sync_messages']} sync messages{kernel}; "
+            f"{run.traffic['n_followers']} agent processes, {tps or 0:.0f} ticks/s, {run.wall_s:.1f} s wall")
+
+
+def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect: ConnectOpt = None,
+        mode: Annotated[Optional[Mode], typer.Option(
+            "--mode", help="client (default): every process talks through one router (hosted here "
+                           "unless --connect). peer: every process listens on its own loopback port and "
+                           "connects to those it talks to (states take one hop, more sockets).")] = None,
+        run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
+        overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = 10.0) -> None:
+    """Run a scenario with one OS process per follower over Zenoh, in lock-step, into a run directory."""
+    from zenform.runtime.launcher import run_distributed
+    from zenform.runtime.rundir import default_run_dir
+
+    mode = "client" if mode is None else mode.value
+    if mode == "peer" and connect:
+        fail("--mode peer starts its own mesh on this machine; with --connect use --mode client", EXIT_INPUT)
+    connect = _check_endpoints("--connect", connect)
+    run_id = _check_run_id(run_id)
+    with errors_to_exit():
+        sc = load(scenario, set_)
+        path = Path(out) if out else default_run_dir(sc, "run")
+        result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
+                                 progress=_progress_line(sc.time.tick, "run "), figures=figures,
+                                 overwrite=overwrite, tol=tol, wait_timeout=wait_timeout)
+    typer.echo(_summary(path, result))
+
+
+def router(listen: Annotated[list[str], typer.Option(
+        "--listen", "-l", help="Endpoint to listen on (repeatable).")] = ["tcp/0.0.0.0:7447"]) -> None:  # noqa: B006
+    """Run a Zenoh router for multi-host runs until Ctrl-C."""
+    from zenform.runtime.coordinator import run_router
+
+    listen = _check_endpoints("--listen", listen)
+    with errors_to_exit():
+        typer.echo(f"zenform router listening on {', '.join(listen)} (Ctrl-C stops it)", err=True)
+        try:
+            run_router(listen)
+        except Exception as exc:  # zenoh raises its own type for a busy or bad endpoint
+            if isinstance(exc, RuntimeError):
+                raise
+            raise RuntimeError(f"cannot run a router on {', '.join(listen)}: {exc}") from None
+
+
+def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt = None,
+                listen: Annotated[Optional[list[str]], typer.Option(
+                    "--listen", "-l", help="Be the router yourself, listening here (instead of --connect).")] = None,
+                out: OutOpt = None, run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
+                overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = 10.0,
+                startup_timeout: Annotated[float, typer.Option(
+                    "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = 600.0) -> None:
+    """The clock of a multi-host run: waits for the agents, drives the ticks, writes the run directory."""
+    from zenform.runtime.launcher import coordinate, new_run_id
+    from zenform.runtime.rundir import default_run_dir
+
+    connect = _check_endpoints("--connect", connect)
+    listen = _check_endpoints("--listen", listen)
+    if not connect and not listen:
+        fail("give --connect ROUTER_ENDPOINT (or --listen ENDPOINT to be the router)", EXIT_INPUT)
+    run_id = _check_run_id(run_id) or new_run_id()
+    with errors_to_exit():
+        sc = load(scenario, set_)
+        path = Path(out) if out else default_run_dir(sc, "run")
+
+        def started(info):
+            typer.echo(f"zenform coordinator: run id {info['run_id']} (key prefix {info['prefix']}/); "
+                       f"waiting for {sc.n_followers} agents: zenform agent {scenario} --run-id {info['run_id']} "
+                       f"--id I --connect ENDPOINT", err=True)
+
+        result = coordinate(sc, run_id=run_id, connect=connect or None, listen=listen or None, out_dir=path,
+                            progress=_progress_line(sc.time.tick, "coordinator "), figures=figures,
+                            overwrite=overwrite, tol=tol, wait_timeout=wait_timeout,
+                            startup_timeout=startup_timeout, on_start=started)
+    typer.echo(_summary(path, result))
+
+
+def agent(scenario: ScenarioArg,
+          index: Annotated[int, typer.Option("--id", help="Follower index, 0 .. N-1.", min=0)],
+          run_id: Annotated[str, typer.Option("--run-id", help="The run id the coordinator printed.")],
+          connect: ConnectOpt = None, set_: SetOpt = None,
+          mode: Annotated[Mode, typer.Option("--mode", help="client (through a router) or peer.")] = Mode.client,
+          listen: Annotated[Optional[list[str]], typer.Option(
+              "--listen", "-l", help="Peer mode: the endpoint this agent listens on.")] = None,
+          wait_timeout: WaitOpt = 10.0,
+          startup_timeout: Annotated[float, typer.Option(
+              "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)] = 600.0) -> None:
+    """One follower of a multi-host run: joins the router, steps when granted, exits at the end."""
+    from zenform.runtime.agent_process import run_agent
+
+    connect = _check_endpoints("--connect", connect)
+    if not connect:
+        fail("give --connect ENDPOINT (the router's, or in peer mode the coordinator's and peers')", EXIT_INPUT)
+    run_id = _check_run_id(run_id)
+    with errors_to_exit():
+        sc = load(scenario, set_)
+    if index >= sc.n_followers:
+        fail(f"--id {index}: the scenario has followers 0..{sc.n_followers - 1}", EXIT_INPUT)
+    with errors_to_exit():
+        counters = run_agent(sc, index, run_id=run_id, connect=connect, mode=mode.value, listen=listen or None,
+                             wait_timeout=wait_timeout, startup_timeout=startup_timeout)
+    typer.echo(f"agent {index}: {counters['state_sent']} state messages sent, "
+               f"{sum(counters['delivered_from'].values())} delivered to it, {counters['ack_sent']} acks")
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to the app."""
+    for fn in (run, router, coordinator, agent):
+        app.command()(fn)

@@ -18,6 +18,7 @@ import ctypes
 import importlib
 import os
 import signal
+import socket
 import sys
 import time
 from collections.abc import Callable
@@ -72,11 +73,50 @@ def _die_with_parent() -> None:
         pass
 
 
+def listeners_of(scenario, i: int) -> tuple[int, ...]:
+    """The followers that hear follower ``i`` (``a_ji > 0``)."""
+    a = np.asarray(scenario.adjacency)
+    return tuple(int(j) for j in np.flatnonzero(a[:, int(i)] > 0) if j != int(i))
+
+
+def _wait_for_listeners(session, keys: Keys, me: str, listeners, timeout: float, wd) -> None:
+    """Block until the ``alive`` token of every listener is seen (bounded)."""
+    import threading
+
+    want, seen, done = set(listeners), set(), threading.Event()
+
+    def on_token(sample: zenoh.Sample) -> None:  # runs on a Zenoh thread: never blocks
+        if sample.kind == zenoh.SampleKind.PUT:
+            try:
+                seen.add(keys.agent_of(str(sample.key_expr)))
+            except ValueError:
+                return
+            if want <= seen:
+                done.set()
+
+    if not want:
+        return
+    sub = session.liveliness().declare_subscriber(keys.all_alive_agents, on_token, history=True)
+    try:
+        deadline = time.monotonic() + timeout
+        while not done.wait(0.05):
+            wd.check()
+            if time.monotonic() >= deadline:
+                missing = ", ".join(f"agent {j}" for j in sorted(want - seen))
+                raise LockstepTimeout(sender=missing, receiver=me, tick=0, waited=timeout,
+                                      what="start-up: the liveliness token of listener(s)")
+    finally:
+        sub.undeclare()
+
+
 def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Callable | str = DEFAULT_FACTORY,
-              wait_timeout: float = 10.0, startup_timeout: float = 60.0) -> dict:
+              wait_timeout: float = 10.0, startup_timeout: float = 60.0, mode: str = "client",
+              listen=None) -> dict:
     """Run follower ``index`` of a distributed run until the coordinator stops it.
 
-    ``connect``: the router endpoint(s). Returns the agent's own counters (its history and
+    ``connect``: the router endpoint(s) (``mode="client"``), or in ``mode="peer"`` the
+    endpoints of the coordinator and of the agents this one exchanges states with, while it
+    listens on ``listen`` itself. Returns the agent's own counters (its history and
     trigger ticks go to the coordinator as a ``Result``). Raises ``TransportError`` subclasses:
     ``LockstepTimeout`` naming sender, receiver and tick; ``CoordinatorLost``.
     """
@@ -97,12 +137,13 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
     c = {"state_sent": 0, "state_bytes": 0, "ack_sent": 0, "ack_bytes": 0,
          "grants_received": 0,
          "delivered_from": {j: 0 for j in nbrs}, "delivered_bytes_from": {j: 0 for j in nbrs},
-         "wait_s": 0.0, "compute_s": 0.0, "send_s": 0.0, "pid": os.getpid()}
+         "wait_s": 0.0, "compute_s": 0.0, "send_s": 0.0, "pid": os.getpid(),
+         "host": socket.gethostname()}
     seq = 0
     last_seq = {j: 0 for j in nbrs}
     k = -1
 
-    with transport.open_client(connect) as session:
+    with transport.open_session(mode, listen=listen, connect=connect) as session:
         grant_sub = transport.subscriber(session, keys.grant)
         state_subs = {j: transport.subscriber(session, keys.state(j)) for j in nbrs}
         state_pub = transport.publisher(session, keys.state(i))
@@ -121,7 +162,10 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                 keys.alive_coordinator, zenoh.handlers.FifoChannel(64), history=True)
             wd.watch(live, on_coordinator)
             token = session.liveliness().declare_token(keys.alive_agent(i))
+            ready = None
             try:
+                _wait_for_listeners(session, keys, me, listeners_of(scenario, i), startup_timeout, wd)
+                ready = session.liveliness().declare_token(keys.ready_agent(i))
                 deadline = time.monotonic() + startup_timeout
                 perf = time.perf_counter
                 while True:
@@ -203,6 +247,8 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                         pass
                 raise
             finally:
+                if ready is not None:
+                    ready.undeclare()
                 token.undeclare()
                 live.undeclare()
 
@@ -229,11 +275,13 @@ def main(argv=None) -> None:
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--factory", default=DEFAULT_FACTORY)
     ap.add_argument("--wait-timeout", type=float, default=10.0)
+    ap.add_argument("--mode", choices=["client", "peer"], default="client")
+    ap.add_argument("--listen", action="append")
     a = ap.parse_args(argv)
     from zenform.agents.scenario import load_scenario
     try:
         run_agent(load_scenario(a.scenario, a.set), a.id, run_id=a.run_id, connect=a.connect,
-                  agent_factory=a.factory, wait_timeout=a.wait_timeout)
+                  agent_factory=a.factory, wait_timeout=a.wait_timeout, mode=a.mode, listen=a.listen)
     except TransportError as exc:
         print(f"zenform agent: {exc}", file=sys.stderr)
         sys.exit(3)

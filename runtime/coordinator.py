@@ -2,8 +2,10 @@
 
 Protocol, one round trip per tick:
 
-1. Start-up: wait (bounded) until the liveliness token of every agent is present; an agent
-   declares its token only after all its subscribers, so present means ready.
+1. Start-up: wait (bounded) until the ``ready`` liveliness token of every agent is present.
+   An agent declares its ``alive`` token after all its subscribers, and its ``ready`` token
+   once it has seen the ``alive`` tokens of all the agents that listen to it (so it knows
+   their subscribers), so present means ready to receive and to be heard.
 2. Tick k: publish one ``Grant(k, B)`` to all agents, B = the agents that broadcast at the
    end of tick k-1 (empty at k = 0: the t = 0 states are known to all without messages).
 3. Collect one ``Ack(k, broadcast, seq)`` from every agent (bounded wait; a missing ack is a
@@ -72,6 +74,7 @@ class Coordinator:
         self.tick: int | None = None  # None before tick 0
         self.running = False
         self._present: set[int] = set()
+        self._ready: set[int] = set()
         self._cond = threading.Condition()
         self._pending: list[BaseException] = []
         self._wd: transport.Watchdog | None = None
@@ -98,14 +101,27 @@ class Coordinator:
                     self._wd.fail(AgentLost(i, self.tick))
             self._cond.notify_all()
 
+    def _on_ready(self, sample: zenoh.Sample) -> None:
+        try:
+            i = self.keys.agent_of(str(sample.key_expr))
+        except ValueError:
+            return
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._ready.add(i)
+            else:
+                self._ready.discard(i)
+            self._cond.notify_all()
+
     def _wait_for_agents(self) -> None:
         deadline = time.monotonic() + self.startup_timeout
         with self._cond:
-            while len(self._present) < self.n:
+            while len(self._ready & self._present) < self.n:
                 self._wd.check()
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    missing = [f"agent {i}" for i in range(self.n) if i not in self._present]
+                    missing = [f"agent {i}" for i in range(self.n)
+                               if i not in self._ready or i not in self._present]
                     raise StartupTimeout(missing, self.startup_timeout)
                 self._cond.wait(min(left, 0.05))
             self.running = True
@@ -127,6 +143,9 @@ class Coordinator:
             live = self.session.liveliness().declare_subscriber(
                 keys.all_alive_agents, zenoh.handlers.FifoChannel(1024), history=True)
             wd.watch(live, self._on_liveliness)
+            ready = self.session.liveliness().declare_subscriber(
+                keys.all_ready_agents, zenoh.handlers.FifoChannel(1024), history=True)
+            wd.watch(ready, self._on_ready)
             token = self.session.liveliness().declare_token(keys.alive_coordinator)
             try:
                 self._wait_for_agents()
@@ -221,6 +240,7 @@ class Coordinator:
                 self.running = False
                 token.undeclare()
                 live.undeclare()
+                ready.undeclare()
                 self._wd = None
 
     def _progress(self, ticks_done: int, elapsed: float, c: dict) -> dict:

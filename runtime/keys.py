@@ -19,13 +19,21 @@ key expression                         publisher -> subscribers    payload (``ru
                                                                    everyone at once) and
                                                                    ``Stop`` (end or abort)
 ``zenform/<run_id>/alive/coordinator`` liveliness token            -
-``zenform/<run_id>/alive/agent/<i>``   liveliness token            -
+``zenform/<run_id>/alive/agent/<i>``   liveliness token            - (declared after all of
+                                                                   agent i's subscribers)
+``zenform/<run_id>/ready/agent/<i>``   liveliness token            - (declared once agent i has
+                                                                   seen the ``alive`` token of
+                                                                   every agent listening to it)
 =====================================  =========================  ===========================
 
 Subscriptions: agent i subscribes ``clock/grant`` and ``agent/<j>/state`` for each j it listens
 to; it watches ``alive/coordinator``. The coordinator subscribes ``agent/*/ack`` and
 ``agent/*/result`` and watches ``alive/agent/*``. A process's token is declared only after all
-its subscribers, so "token present" means "ready to receive".
+its subscribers, so "token present" means "ready to receive". Because a token and the
+subscribers declared before it travel the same link in order, an agent that holds the
+``alive`` tokens of all its listeners knows their subscribers; it then declares its ``ready``
+token, and the coordinator grants tick 0 only when every ``ready`` token is present (this
+matters in peer mode, where the agents' links to each other come up in any order).
 
 A third-party tool can follow a live run by subscribing ``zenform/<run_id>/agent/*/state``
 (or ``zenform/**`` for all runs). The only other puts are process-local wake-ups
@@ -92,6 +100,13 @@ class Keys:
     def all_alive_agents(self) -> str:
         return f"{self.prefix}/alive/agent/*"
 
+    def ready_agent(self, i: int) -> str:
+        return f"{self.prefix}/ready/agent/{int(i)}"
+
+    @property
+    def all_ready_agents(self) -> str:
+        return f"{self.prefix}/ready/agent/*"
+
     def agent_of(self, key: str) -> int:
         """The follower index in an ``agent/<i>/...`` or ``alive/agent/<i>`` key of this run."""
         parts = str(key).split("/")
@@ -101,6 +116,6 @@ class Keys:
         rest = parts[len(head):]
         if len(rest) >= 2 and rest[0] == "agent":
             return int(rest[1])
-        if len(rest) == 3 and rest[:2] == ["alive", "agent"]:
+        if len(rest) == 3 and rest[0] in ("alive", "ready") and rest[1] == "agent":
             return int(rest[2])
         raise ValueError(f"key {key!r} does not name an agent")

@@ -1,9 +1,13 @@
 """Start a whole distributed run on this machine: router, coordinator and one process per agent.
 
-The launcher process hosts the Zenoh router (a session in router mode listening on
-``tcp/127.0.0.1:<free port>``) and the coordinator, which uses that router session directly,
-so grants and acknowledgements take one hop each. With ``connect`` it instead joins an
-existing router as a client. Every follower runs in a fresh process (``multiprocessing``
+Two topologies. ``peer``: the launcher's coordinator session and every agent
+listen on their own free loopback port; each agent connects to the coordinator and to the
+agents it exchanges states with, so grants, states and acknowledgements all take one hop.
+``client`` (the default; as fast at N = 4 and faster at N = 16 on a 2-core machine, where
+the mesh's extra sockets and threads cost more CPU than the saved hop): the launcher process hosts the Zenoh router (a session in router mode listening
+on ``tcp/127.0.0.1:<free port>``) and the coordinator, which uses that router session
+directly; states take two hops (agent -> router -> agent). With ``connect`` it instead joins
+an existing router as a client. Every follower runs in a fresh process (``multiprocessing``
 "spawn" context: a new interpreter, never a fork of a process holding a Zenoh session) that
 opens its own client session.
 
@@ -19,6 +23,7 @@ import multiprocessing as mp
 import multiprocessing.connection
 import os
 import secrets
+import socket
 import signal
 import threading
 import time
@@ -48,6 +53,7 @@ class DistributedRun:
     traffic: dict = field(repr=False)
     wall_s: float = 0.0
     timing: dict = field(default_factory=dict)
+    metrics: dict | None = field(default=None, repr=False)
 
     def sim_result(self, scenario):
         """The histories as a ``SimResult`` (the same type the reference engine returns)."""
@@ -104,7 +110,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
                     startup_timeout: float = 120.0, wait_timeout: float = 10.0,
                     on_start: Callable[[dict], None] | None = None, figures: bool = True,
-                    overwrite: bool = False) -> DistributedRun:
+                    overwrite: bool = False, mode: str = "client", tol: float | None = None) -> DistributedRun:
     """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
 
     ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
@@ -118,7 +124,11 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     ``complete: false``, run id, key prefix, router endpoint and every process as soon as
     they are started, the results and ``traffic.json`` at the end (``figures`` and
     ``overwrite`` go to it); a failed run leaves the manifest incomplete with the error.
-    Raises ``TransportError`` subclasses naming agent and tick; ``KeyboardInterrupt`` /
+    ``mode``: ``"client"`` (the default: a star through the router this process hosts; the
+    fastest at N = 16 and as fast at N = 4 on the 2-core machine, bench/results/runtime.json)
+    or ``"peer"`` (without ``connect``: this process and every agent
+    listen on their own free loopback port; each agent connects to the coordinator and to
+    the lower-numbered agents it exchanges states with, so states take one hop). Raises ``TransportError`` subclasses naming agent and tick; ``KeyboardInterrupt`` /
     ``RunAborted`` on Ctrl-C / SIGTERM. No child outlives it.
     """
     run_id = check_run_id(run_id or new_run_id())
@@ -139,31 +149,46 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
             raise RunAborted(f"terminated by signal {signum}")
         previous_term = signal.signal(signal.SIGTERM, on_term)
 
+    if mode not in ("peer", "client"):
+        raise ValueError(f"mode {mode!r} is neither 'peer' nor 'client'")
+    if mode == "peer" and not hosted:
+        raise ValueError("peer mode starts its own mesh on loopback; an existing router (--connect) "
+                         "needs --mode client")
     procs: list = []
     monitor = None
     ok = False
     try:
-        if hosted:
-            session, endpoint = _open_router()
+        agent_listen: list = [None] * n
+        if mode == "peer":
+            session, endpoint = _open_listening("peer")
+            agent_listen = [transport.loopback_endpoint() for _ in range(n)]
+            linked = _linked(scenario)
+            agent_connect = [[endpoint] + [agent_listen[j] for j in sorted(linked[i]) if j < i]
+                             for i in range(n)]
+            kernel_ports = [transport.port_of(e) for e in [endpoint] + agent_listen]
+            processes.append({"role": "coordinator", "pid": os.getpid(), "endpoint": endpoint})
         else:
-            endpoint = connect if isinstance(connect, str) else connect[0]
-            session = transport.open_client(connect)
-        router_port = transport.port_of(endpoint) if hosted else None
-        agent_connect = [endpoint] if hosted else ([connect] if isinstance(connect, str) else list(connect))
-        if hosted:
-            processes.append({"role": "router", "pid": os.getpid(), "endpoint": endpoint})
-        processes.append({"role": "coordinator", "pid": os.getpid()})
+            if hosted:
+                session, endpoint = _open_listening("router")
+                processes.append({"role": "router", "pid": os.getpid(), "endpoint": endpoint})
+            else:
+                endpoint = connect if isinstance(connect, str) else connect[0]
+                session = transport.open_client(connect)
+            ep_list = [endpoint] if hosted else ([connect] if isinstance(connect, str) else list(connect))
+            agent_connect = [ep_list] * n
+            kernel_ports = [transport.port_of(endpoint)] if hosted else []
+            processes.append({"role": "coordinator", "pid": os.getpid()})
         with session:
             kernel_box: dict = {}
 
             def sample_after_ticks():
-                if router_port is not None:
-                    kernel_box["after_last_tick"] = transport.tcp_bytes_on_port(router_port)
+                if kernel_ports:
+                    kernel_box["after_last_tick"] = transport.tcp_bytes_on_ports(kernel_ports)
 
             def sample_kernel():
-                if router_port is None or kernel_box.get("after_last_tick") is None:
+                if not kernel_ports or kernel_box.get("after_last_tick") is None:
                     return None
-                end = transport.tcp_bytes_on_port(router_port)
+                end = transport.tcp_bytes_on_ports(kernel_ports)
                 if end is None:
                     return None
                 return {**kernel_box["after_last_tick"], "total_with_results": end["total"]}
@@ -176,17 +201,20 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
             try:
                 for i in range(n):
                     spec = {"scenario": scenario, "index": i, "run_id": run_id,
-                            "connect": agent_connect, "agent_factory": agent_factory,
+                            "connect": agent_connect[i], "listen": agent_listen[i], "mode": mode,
+                            "agent_factory": agent_factory,
                             "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
                             "die_with_parent": True}
                     p = ctx.Process(target=agent_main, args=(spec,), name=f"zenform-agent-{i}")
                     p.start()
                     procs.append(p)
-                    processes.append({"role": "agent", "index": i, "pid": p.pid})
+                    processes.append({"role": "agent", "index": i, "pid": p.pid,
+                                      **({"endpoint": agent_listen[i]} if agent_listen[i] else {})})
                 monitor = _ChildMonitor(procs, coord)
                 monitor.start()
                 if rundir is not None:
-                    rundir.write_manifest(router_endpoint=endpoint, processes=processes)
+                    rundir.write_manifest(router_endpoint=endpoint, transport_mode=mode,
+                                          processes=processes)
                 if on_start is not None:
                     on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint,
                               "processes": [dict(p) for p in processes]})
@@ -208,20 +236,30 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
                        wall_s=time.monotonic() - t_start)
     if rundir is not None:
-        rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
+        from zenform.runtime.metrics import DEFAULT_TOL
+        run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
+                                    tol=DEFAULT_TOL if tol is None else tol,
                       info={"timing": run.timing, "wall_s": run.wall_s})
     return run
 
 
-def _open_router():
+def _linked(scenario) -> list[set[int]]:
+    """For each follower, the followers it hears or that hear it."""
+    import numpy as np
+    a = np.asarray(scenario.adjacency) > 0
+    n = a.shape[0]
+    return [{int(j) for j in range(n) if j != i and (a[i, j] or a[j, i])} for i in range(n)]
+
+
+def _open_listening(mode: str):
     last = None
     for _ in range(5):
         endpoint = transport.loopback_endpoint()
         try:
-            return transport.open_router(endpoint), endpoint
+            return transport.open_session(mode, listen=endpoint), endpoint
         except Exception as exc:  # the free port was taken in between: try another
             last = exc
-    raise TransportError(f"could not open a Zenoh router on loopback: {last}")
+    raise TransportError(f"could not open a Zenoh {mode} session on loopback: {last}")
 
 
 def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
@@ -244,3 +282,55 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
         histories={i: r.history for i, r in sorted(report.results.items())},
         trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
         traffic=traffic, wall_s=wall_s, timing=timing)
+
+
+def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None,
+               progress: Callable[[dict], None] | None = None, startup_timeout: float = 600.0,
+               wait_timeout: float = 10.0, figures: bool = True, overwrite: bool = False,
+               tol: float | None = None, on_start: Callable[[dict], None] | None = None) -> DistributedRun:
+    """The coordinator of a multi-host run (``zenform coordinator``), into a run directory.
+
+    The agents are started elsewhere (``zenform agent --id I --run-id RUN_ID``); this waits
+    (``startup_timeout``) for all of them, drives the ticks and writes the run directory.
+    ``connect``: the router's endpoint(s); or ``listen``: be the router. Kernel byte counts
+    are ``null`` (the router's sockets are not this process's).
+    """
+    from zenform.runtime.coordinator import run_coordinator
+
+    run_id = check_run_id(run_id)
+    keys = Keys(run_id)
+    endpoint = (connect if isinstance(connect, str) else (connect or [None])[0]) or \
+        (listen if isinstance(listen, str) else (listen or [None])[0])
+    processes = [{"role": "coordinator", "pid": os.getpid(), "host": socket.gethostname()}]
+    if not connect:
+        processes.insert(0, {"role": "router", "pid": os.getpid(), "endpoint": endpoint})
+    rundir = None
+    if out_dir is not None:
+        from zenform.runtime.rundir import RunDir
+        rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
+                        extra={"run_id": run_id, "key_prefix": keys.prefix, "router_endpoint": endpoint,
+                               "transport_mode": "client", "processes": processes})
+    if on_start is not None:
+        on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint, "processes": processes})
+    t_start = time.monotonic()
+    try:
+        report = run_coordinator(scenario, run_id=run_id, connect=connect, listen=listen,
+                                 startup_timeout=startup_timeout, wait_timeout=wait_timeout,
+                                 progress=progress)
+    except BaseException as exc:
+        if rundir is not None:
+            rundir.fail(exc)
+        raise
+    # the agents ran elsewhere: their pids come back in their counters
+    for i in sorted(report.results):
+        processes.append({"role": "agent", "index": i, "pid": report.results[i].counters.get("pid"),
+                          "remote": True})
+    run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
+                       wall_s=time.monotonic() - t_start)
+    if rundir is not None:
+        from zenform.runtime.metrics import DEFAULT_TOL
+        rundir.write_manifest(processes=processes)
+        run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
+                                    tol=DEFAULT_TOL if tol is None else tol,
+                                    info={"timing": run.timing, "wall_s": run.wall_s})
+    return run

@@ -194,7 +194,8 @@ def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
             if min(vals) > 0 and max(vals) / min(vals) >= 10:
                 ax.set_xscale("log")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     fig.suptitle(f"Sweep over {', '.join(keys)} (mean ± sd over seeds; red: diverged or not converged)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

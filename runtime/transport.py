@@ -1,8 +1,10 @@
 """Zenoh session helpers: configurations, the router, bounded receives and TCP byte counters.
 
-Every process of a run opens exactly one Zenoh session in a ``with`` block. The default
-topology is a star: one router (``mode = "router"``, listening on a TCP endpoint) and every
-other process a client connected to it. Multicast scouting is off, so a run only ever talks
+Every process of a run opens exactly one Zenoh session in a ``with`` block. Two
+topologies: a star (``client`` mode: one router listening on a TCP endpoint, every other
+process a client connected to it) and a peer mesh (``peer`` mode: every process listens on
+its own endpoint and connects to the processes it exchanges messages with, so a state
+message takes one hop instead of two). Multicast scouting is off, so a run only ever talks
 to the endpoints it is given.
 
 Receiving: subscribers use FIFO channels read from the main loop (measured 15-35% faster
@@ -63,6 +65,10 @@ def make_config(mode: str, *, listen: str | Sequence[str] | None = None,
     if mode == "client":
         # A client with an unreachable router keeps retrying rather than failing at open.
         conf.insert_json5("connect/timeout_ms", "-1")
+    if mode == "peer":
+        # Only the links we name: no gossip-discovered extra connections. A peer's connect
+        # is retried in the background, so the processes of a run may start in any order.
+        conf.insert_json5("scouting/gossip/enabled", "false")
     return conf
 
 
@@ -74,6 +80,17 @@ def open_router(listen: str | Sequence[str]) -> zenoh.Session:
 def open_client(connect: str | Sequence[str]) -> zenoh.Session:
     """Open a client session connected to the router at ``connect``; use it in a ``with`` block."""
     return zenoh.open(make_config("client", connect=connect))
+
+
+def open_session(mode: str, *, listen=None, connect=None) -> zenoh.Session:
+    """Open a ``client`` (connect to a router) or ``peer`` (listen and connect) session."""
+    if mode == "client":
+        return open_client(connect)
+    if mode == "peer":
+        return zenoh.open(make_config("peer", listen=listen, connect=connect))
+    if mode == "router":
+        return open_router(listen)
+    raise ValueError(f"Zenoh mode {mode!r} is not client, peer or router")
 
 
 def port_of(endpoint: str) -> int | None:
@@ -173,6 +190,19 @@ class Watchdog:
                                       allowed_destination=zenoh.Locality.SESSION_LOCAL)
                 except Exception:
                     pass  # the session is closing; the main loop is leaving anyway
+
+
+def tcp_bytes_on_ports(ports) -> dict | None:
+    """``tcp_bytes_on_port`` summed over several listening ports (a peer mesh: every TCP
+    connection is counted once, on the side that accepted it)."""
+    parts = [tcp_bytes_on_port(p) for p in ports]
+    if not parts or any(p is None for p in parts):
+        return None
+    out = {"ports": [p["port"] for p in parts]}
+    for k in ("sockets", "router_sent", "router_received", "total"):
+        out[k] = sum(p[k] for p in parts)
+    out["listener_sent"], out["listener_received"] = out.pop("router_sent"), out.pop("router_received")
+    return out
 
 
 def tcp_bytes_on_port(port: int) -> dict | None:

@@ -87,18 +87,20 @@ def check_equal_to_reference(scenario, run):
     assert 0 < t["state_messages_sent"] < t["periodic_baseline_messages"]
 
 
+@pytest.mark.parametrize("mode", ["peer", "client"])
 @pytest.mark.parametrize("scenario", [ring(4, 300), directed_graph()], ids=["ring4", "directed5"])
-def test_distributed_equals_in_process(scenario):
+def test_distributed_equals_in_process(scenario, mode):
     seen = []
     run = run_distributed(scenario, agent_factory=DummyAgent, progress=seen.append,
-                          progress_interval=0.0, wait_timeout=10.0)
+                          progress_interval=0.0, wait_timeout=10.0, mode=mode)
     check_equal_to_reference(scenario, run)
     assert seen and seen[-1]["tick"] == scenario.n_ticks
     assert seen[-1]["state_messages"] == run.traffic["state_messages_sent"]
     assert seen[-1]["state_bytes"] == run.traffic["state_payload_bytes"]
     assert run.traffic["kernel_bytes"] > run.traffic["state_payload_bytes"]
     roles = [p["role"] for p in run.processes]
-    assert roles.count("agent") == scenario.n_followers and "router" in roles
+    assert roles.count("agent") == scenario.n_followers
+    assert ("router" in roles) == (mode == "client")
     for p in run.processes:
         if p["role"] == "agent":
             assert not alive(p["pid"])
@@ -139,11 +141,13 @@ def test_missing_owed_state_is_an_error_naming_sender_receiver_and_tick():
                 grants = transport.subscriber(s, keys.grant)
                 ack = transport.publisher(s, keys.ack(1))
                 token = s.liveliness().declare_token(keys.alive_agent(1))
+                ready = s.liveliness().declare_token(keys.ready_agent(1))
                 while True:
                     m = codec.decode(grants.recv().payload.to_bytes())
                     if type(m) is codec.Stop:
                         break
                     ack.put(codec.encode(codec.Ack(keys.run_id, 1, m.tick, True, m.tick + 1)))
+                ready.undeclare()
                 token.undeclare()
 
         t = threading.Thread(target=fake)
@@ -185,7 +189,7 @@ def test_two_runs_on_one_router_do_not_interfere():
         def go(name, scn):
             try:
                 out[name] = run_distributed(scn, agent_factory=DummyAgent, connect=endpoint,
-                                            run_id=f"two-{name}")
+                                            run_id=f"two-{name}", mode="client")
             except Exception as exc:  # reported below
                 errors.append(exc)
 

@@ -16,22 +16,28 @@ from zenform.runtime.launcher import run_distributed  # noqa: E402
 from zenform.runtime.rundir import load_run  # noqa: E402
 
 pytestmark = pytest.mark.zenoh
-PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml"
+SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+PAPER = SCENARIOS_DIR / "paper.toml"
 
 SCENARIOS = {
-    # 0.3 s of the paper scenario: 300 ticks, covers the transient where agents trigger often
-    "paper": ["time.duration=0.3"],
+    # 0.3 s of the paper scenario: 300 ticks, covers the transient where agents trigger
+    # often; through the router (client mode: states take two hops)
+    "paper-client": (PAPER, ["time.duration=0.3"], "client"),
     # another graph: a directed ring with one leader-linked follower
-    "ring": ["time.duration=0.2", "graph.adjacency=[[0,0,0,1],[1,0,0,0],[0,1,0,0],[0,0,1,0]]",
-             "graph.leader=[1,0,0,0]"],
+    "ring4-peer": (PAPER, ["time.duration=0.2", "graph.adjacency=[[0,0,0,1],[1,0,0,0],[0,1,0,0],[0,0,1,0]]",
+                           "graph.leader=[1,0,0,0]"], "peer"),
+    # the second scenario file: six followers, a directed ring with chords, two leader links,
+    # a circle leader; 1 s = 1,000 ticks (the paper scenario's 2 s are in test_cli_distributed)
+    "ring6-peer": (SCENARIOS_DIR / "ring6.toml", ["time.duration=1.0"], "peer"),
 }
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_distributed_equals_reference(name, tmp_path):
-    scenario = load_scenario(PAPER, SCENARIOS[name])
+    path, sets, mode = SCENARIOS[name]
+    scenario = load_scenario(path, sets)
     ref = reference.run_reference(scenario)
-    run = run_distributed(scenario, out_dir=tmp_path / "run", figures=False)
+    run = run_distributed(scenario, out_dir=tmp_path / "run", figures=False, mode=mode)
     dist = run.sim_result(scenario)
     for series in ("x", "v", "u", "w_hat", "w", "error"):
         # bit-identical: the same agent code on the same float64 inputs in the same order
@@ -39,8 +45,13 @@ def test_distributed_equals_reference(name, tmp_path):
     for i in range(scenario.n_followers):
         assert np.array_equal(dist.trigger_ticks[i], ref.trigger_ticks[i])
     assert run.traffic["state_messages_sent"] == sum(len(k) for k in ref.trigger_ticks)
+    # every broadcast reaches every listener exactly once, on every directed link
+    fan = scenario.adjacency > 0
+    assert run.traffic["state_messages_delivered"] == sum(
+        len(ref.trigger_ticks[j]) * int(fan[:, j].sum()) for j in range(scenario.n_followers))
     manifest, loaded = load_run(tmp_path / "run")
     assert manifest["complete"] is True and manifest["engine"] == "distributed"
+    assert manifest["transport_mode"] == mode
     assert manifest["key_prefix"] == f"zenform/{run.run_id}"
     assert [p["role"] for p in manifest["processes"]].count("agent") == scenario.n_followers
     traffic = json.loads((tmp_path / "run" / "traffic.json").read_text())
