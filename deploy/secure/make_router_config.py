@@ -1,0 +1,26 @@
+"""Write a mutual-TLS, access-controlled router configuration for zenohd or zenoh.Config.
+
+    python deploy/secure/make_router_config.py CERT_DIR N_AGENTS [--listen tls/0.0.0.0:7447]
+
+writes CERT_DIR/router.json5 and CERT_DIR/{coordinator,agent-<i>}.json5 (client configs;
+set --connect to the router's address). See deploy/README.md, "Security".
+"""
+
+import argparse
+from pathlib import Path
+
+from zenform.runtime.security import client_config, dumps, router_config
+
+ap = argparse.ArgumentParser()
+ap.add_argument("cert_dir", type=Path)
+ap.add_argument("n_agents", type=int)
+ap.add_argument("--listen", default="tls/0.0.0.0:7447")
+ap.add_argument("--connect", default="tls/localhost:7447")
+args = ap.parse_args()
+d = args.cert_dir.resolve()
+(d / "router.json5").write_text(dumps(router_config(args.n_agents, listen=args.listen, ca=str(d / "ca.pem"),
+                                                   cert=str(d / "router.pem"), key=str(d / "router.key"))))
+for name in ["coordinator"] + [f"agent-{i}" for i in range(args.n_agents)]:
+    (d / f"{name}.json5").write_text(dumps(client_config(connect=args.connect, ca=str(d / "ca.pem"),
+                                                         cert=str(d / f"{name}.pem"), key=str(d / f"{name}.key"))))
+print(f"router.json5 and {args.n_agents + 1} client configurations in {d}")

@@ -1,0 +1,75 @@
+"""Router security for multi-host runs: mutual TLS and Zenoh access control.
+
+``router_config`` builds a zenohd / ``zenoh.Config`` JSON5 document in which every process
+must present a certificate signed by the run's CA (mutual TLS), and access control lets each
+agent publish only its own keys (``agent/<i>/...`` and its own liveliness tokens), while the
+coordinator may use every key of ``zenform/**``. Subjects are told apart by their
+certificate's common name: ``coordinator`` and ``agent-<i>``.
+"""
+
+from __future__ import annotations
+
+import json
+
+from zenform.runtime.keys import ROOT
+
+ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
+                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
+
+
+def agent_common_name(i: int) -> str:
+    return f"agent-{int(i)}"
+
+
+COORDINATOR_CN = "coordinator"
+
+
+def access_control(n_agents: int) -> dict:
+    """Zenoh 1.x ``access_control`` section: deny by default, each agent its own keys."""
+    rules = [
+        {"id": "coordinator-all", "messages": ALL_MESSAGES, "flows": ["ingress", "egress"],
+         "permission": "allow", "key_exprs": [f"{ROOT}/**"]},
+        {"id": "agents-listen", "messages": ["declare_subscriber", "declare_liveliness_subscriber",
+                                             "liveliness_query"],
+         "flows": ["ingress"], "permission": "allow", "key_exprs": [f"{ROOT}/**"]},
+        {"id": "agents-receive", "messages": ["put", "liveliness_token"], "flows": ["egress"],
+         "permission": "allow", "key_exprs": [f"{ROOT}/**"]},
+    ]
+    subjects = [{"id": "coordinator", "cert_common_names": [COORDINATOR_CN]}]
+    policies = [{"rules": ["coordinator-all"], "subjects": ["coordinator"]}]
+    for i in range(n_agents):
+        rules.append({"id": f"agent-{i}-own", "messages": ["put", "liveliness_token"], "flows": ["ingress"],
+                      "permission": "allow",
+                      "key_exprs": [f"{ROOT}/*/agent/{i}/**", f"{ROOT}/*/alive/agent/{i}", f"{ROOT}/*/ready/agent/{i}"]})
+        subjects.append({"id": f"agent-{i}", "cert_common_names": [agent_common_name(i)]})
+        policies.append({"rules": [f"agent-{i}-own", "agents-listen", "agents-receive"], "subjects": [f"agent-{i}"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
+
+
+def router_config(n_agents: int, *, listen: str, ca: str, cert: str, key: str) -> dict:
+    """A router that requires mutual TLS and enforces ``access_control(n_agents)``."""
+    return {
+        "mode": "router",
+        "listen": {"endpoints": [listen]},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {"link": {"tls": {"root_ca_certificate": ca, "listen_private_key": key,
+                                        "listen_certificate": cert, "enable_mtls": True}}},
+        "access_control": access_control(n_agents),
+    }
+
+
+def client_config(*, connect: str, ca: str, cert: str, key: str) -> dict:
+    """A client (coordinator or agent) presenting its own certificate to the router."""
+    return {
+        "mode": "client",
+        "connect": {"endpoints": [connect]},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"link": {"tls": {"root_ca_certificate": ca, "connect_private_key": key,
+                                        "connect_certificate": cert, "enable_mtls": True}}},
+    }
+
+
+def dumps(config: dict) -> str:
+    """JSON is valid JSON5: what zenohd -c and zenoh.Config.from_file read."""
+    return json.dumps(config, indent=2) + "\n"
