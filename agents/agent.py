@@ -14,6 +14,7 @@ from zenform.agents import kernel
 from zenform.agents.errors import DivergenceError
 from zenform.agents.formation import formation_trajectory
 from zenform.agents.leader import leader_trajectory
+from zenform.agents.predictor import agent_thresholds, forced_broadcast
 from zenform.agents.scenario import Scenario
 from zenform.agents.sign import SGN, TANH
 from zenform.agents.trigger import should_trigger
@@ -91,7 +92,10 @@ class FollowerAgent:
         self._compiled = compiled
         self._packed = kernel.pack(self.params) if compiled else None
         self._tick_fn = kernel.agent_tick if compiled else kernel.agent_tick_numpy
-        self._eps = (float(scenario.trigger.eps_x), float(scenario.trigger.eps_v))
+        # (11)'s thresholds; tightened by the loss-aware trigger, infinite for the periodic baseline
+        self._eps = agent_thresholds(scenario, index)
+        tr = scenario.trigger
+        self._forcing = tr.period_ticks > 0 or tr.loss_compensation == "silence"
         self._rng = disturbance_streams(scenario)[index]
         self._std = scenario.followers.disturbance_std
         self._noise = np.empty((0, scenario.time.substeps, 3))
@@ -162,6 +166,11 @@ class FollowerAgent:
             fired = should_trigger(x, v, self._last[:3], self._last[3:], *self._eps)   # (11)
             if fired:
                 self._last = np.concatenate([x, v])
+        if not fired and self._forcing and forced_broadcast(
+                self.scenario, k, self.trigger_ticks[-1] if self.trigger_ticks else -1):
+            self._last[:3] = buf[kernel.X]      # periodic baseline or silence re-broadcast
+            self._last[3:] = buf[kernel.V]
+            fired = True
         if fired:
             self.trigger_ticks.append(k)
             return True

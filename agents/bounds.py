@@ -91,7 +91,20 @@ def check(sc: Scenario) -> dict:
         v29 = lmin(c.gamma) - lmin(c.k5) * s1 ** p - (lmin(c.k6) * s1 ** q if c.law == "fixed_time" else 0.0)
         conditions.append(Condition(f"(29) follower {i}", v29 > 0,
                                     f"lmin(Gamma) - lmin(k5)(sum a eps1)^p - lmin(k6)(sum a eps1)^q = {v29:.4g} > 0"))
+    # Section 6: with a delay bounded by tau_max, convergence within T + tau_max and the
+    # inter-event bound h - tau_max > 0 (h: Theorem 2's bound, with the thresholds each
+    # follower really uses: tightened by the loss-aware trigger)
+    from zenform.agents.predictor import agent_thresholds
+    tau_max = sc.faults.max_delay(sc.time.tick)
+    eps = [agent_thresholds(sc, i) for i in range(sc.n_followers)]
+    h_comp = min(min(ex / (2 * l_x) if l_x > 0 else float("inf"), ev / (2 * l_v) if l_v > 0 else float("inf"))
+                 for ex, ev in eps)
+    t_max = theorem1_bound(sc, "paper")
     return {
+        "tau_max": tau_max,
+        "T_plus_tau_max": t_max + tau_max,
+        "zeno_bound_compensated": h_comp,
+        "h_minus_tau_max": h_comp - tau_max,
         "T_do": t_do,
         "T_do_as_printed": t_do_printed,
         "T_max": theorem1_bound(sc, "paper"),

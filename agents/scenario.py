@@ -53,9 +53,27 @@ SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
         "k1": ("gain", 10.0), "k2": ("gain", 10.0), "k3": ("gain", 0.1), "k4": ("gain", 40.0),
         "k5": ("gain", 2.5), "k6": ("gain", 2.5), "k7": ("gain", 10.0), "k8": ("gain", 0.5),
         "k9": ("gain", 0.5), "gamma": ("gain", 0.1), "tf": ("pos", 0.2), "a": ("pos", 0.1),
+        "predictor": ("mode", False), "predictor_horizon": ("pos", 0.1),
     },
-    "trigger": {"eps_x": ("pos", 0.01), "eps_v": ("pos", 0.01)},
+    "trigger": {"eps_x": ("pos", 0.01), "eps_v": ("pos", 0.01),
+                "loss_compensation": ("mode", False), "silence_ticks": ("int>=1", 20),
+                "period_ticks": ("int>=0", 0)},
+    # Fault injection (runtime/faults.py): applied at the receiving end of each directed link
+    "faults": {
+        "loss": ("prob", 0.0), "burst": ("any", None), "delay_ticks": ("int>=0", 0),
+        "tau_max": ("float>=0", 0.0), "links": ("any", None), "outages": ("any", None),
+        "partitions": ("any", None), "crash": ("any", None),
+    },
 }
+
+#: controller.predictor: false = "off"; true = "age" (extrapolate over the message's whole
+#: age, bridges delays and losses); "delay" (only over the delivery delay)
+PREDICTORS = ("off", "age", "delay")
+#: trigger.loss_compensation: false = "off"; true = "linear" (eps (1 - p)); "sqrt"
+#: (eps sqrt(1 - p)); "silence" (re-broadcast after silence_ticks without a broadcast)
+COMPENSATIONS = ("off", "linear", "sqrt", "silence")
+BURST_KEYS = ("p_good_bad", "p_bad_good", "loss_good", "loss_bad")
+LINK_KEYS = ("from", "to", "loss", "burst", "delay_ticks", "tau_max")
 
 
 @dataclass(frozen=True)
@@ -135,6 +153,77 @@ class ControllerSpec:
 class TriggerSpec:
     eps_x: float
     eps_v: float
+    loss_compensation: str = "off"   # COMPENSATIONS
+    silence_ticks: int = 20
+    period_ticks: int = 0            # > 0: periodic broadcast every P ticks (baseline)
+
+
+@dataclass(frozen=True)
+class BurstSpec:
+    """Gilbert-Elliott channel: a two-state Markov chain stepped once per message."""
+
+    p_good_bad: float
+    p_bad_good: float
+    loss_good: float
+    loss_bad: float
+
+    @property
+    def stationary_loss(self) -> float:
+        """Long-run loss rate: ``pi_B loss_bad + (1 - pi_B) loss_good``,
+        ``pi_B = p_gb / (p_gb + p_bg)``."""
+        total = self.p_good_bad + self.p_bad_good
+        pi_bad = self.p_good_bad / total if total > 0 else 0.0
+        return pi_bad * self.loss_bad + (1 - pi_bad) * self.loss_good
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """The channel of one directed link sender -> receiver."""
+
+    loss: float
+    burst: BurstSpec | None
+    delay_ticks: int
+    tau_max: float
+
+    @property
+    def nominal_loss(self) -> float:
+        return self.burst.stationary_loss if self.burst is not None else self.loss
+
+
+@dataclass(frozen=True)
+class OutageSpec:
+    """Link sender -> receiver down for broadcasts sent in [start, end) (seconds)."""
+
+    sender: int
+    receiver: int
+    start: float
+    end: float
+
+
+@dataclass(frozen=True)
+class FaultsSpec:
+    default: LinkSpec
+    links: dict          # (sender, receiver) -> LinkSpec overrides
+    outages: tuple       # OutageSpec, partitions expanded to their cut links
+    crash: tuple         # (agent, time) pairs
+
+    def link(self, sender: int, receiver: int) -> LinkSpec:
+        return self.links.get((sender, receiver), self.default)
+
+    @property
+    def active(self) -> bool:
+        """Whether any fault is configured (a fault-free run keeps the fast grouped path)."""
+        specs = [self.default, *self.links.values()]
+        return bool(self.outages or self.crash or any(
+            s.loss > 0 or s.burst is not None or s.delay_ticks > 0 or s.tau_max > 0 for s in specs))
+
+    def max_delay(self, tick: float) -> float:
+        """Largest delivery delay any link can add (s): ``tau_max`` of Section 6."""
+        specs = [self.default, *self.links.values()]
+        return max(s.delay_ticks * tick + math.ceil(s.tau_max / tick - 1e-9) * tick for s in specs)
+
+
+NO_FAULTS = FaultsSpec(LinkSpec(0.0, None, 0, 0.0), {}, (), ())
 
 
 @dataclass(frozen=True)
@@ -150,6 +239,15 @@ class Scenario:
     controller: ControllerSpec
     trigger: TriggerSpec
     resolved: dict = field(repr=False, compare=False)  # the scenario as TOML data, defaults filled
+    faults: FaultsSpec = NO_FAULTS
+    predictor: str = "off"           # PREDICTORS
+    predictor_horizon: float = 0.1   # s: the predictor never extrapolates further
+
+    @property
+    def plain(self) -> bool:
+        """No fault and no extension: the paper's scheme exactly (the grouped fast path)."""
+        return (not self.faults.active and self.predictor == "off"
+                and self.trigger.loss_compensation == "off" and self.trigger.period_ticks == 0)  # the scenario as TOML data, defaults filled
 
     @property
     def n_followers(self) -> int:
@@ -271,6 +369,20 @@ class _Reader:
             if not isinstance(value, str):
                 return self.bad(key, value, "must be a string")
             return value
+        if kind == "any":
+            return value
+        if kind == "mode":
+            if not isinstance(value, (bool, str)):
+                return self.bad(key, value, "must be true, false or a mode name")
+            return value
+        if kind in ("prob", "float>=0"):
+            if not number(value):
+                return self.bad(key, value, "must be a finite number")
+            if kind == "prob" and not 0 <= value < 1:
+                return self.bad(key, value, "must lie in [0, 1) (a probability; p < 1, Section 6)")
+            if value < 0:
+                return self.bad(key, value, "must be >= 0")
+            return float(value)
         if kind == "bool":
             if not isinstance(value, bool):
                 return self.bad(key, value, "must be true or false")
@@ -346,12 +458,159 @@ class _Reader:
         formation = self._formation(n)
         followers = self._followers(n)
         controller = self._controller()
-        trigger = TriggerSpec(self.get("trigger", "eps_x"), self.get("trigger", "eps_v"))
+        trigger = TriggerSpec(self.get("trigger", "eps_x"), self.get("trigger", "eps_v"),
+                              self._mode("trigger", "loss_compensation", COMPENSATIONS, "linear"),
+                              self.get("trigger", "silence_ticks"), self.get("trigger", "period_ticks"))
+        predictor = self._mode("controller", "predictor", PREDICTORS, "age")
+        horizon = self.get("controller", "predictor_horizon")
+        faults = self._faults(n, time)
         if self.problems:
             raise ScenarioError(self.problems, self.source)
         return Scenario(name=name, seed=seed, time=time, adjacency=adjacency, leader_weights=leader_w,
                         leader=leader, formation=formation, followers=followers,
-                        controller=controller, trigger=trigger, resolved=self.resolved)
+                        controller=controller, trigger=trigger, resolved=self.resolved,
+                        faults=faults, predictor=predictor, predictor_horizon=horizon)
+
+    def _mode(self, section: str, key: str, options, on: str) -> str:
+        """A boolean-or-name switch: false -> "off", true -> ``on``, else one of ``options``."""
+        value = self.get(section, key)
+        if value is None or value is False:
+            return "off"
+        if value is True:
+            return on
+        if value not in options:
+            close = difflib.get_close_matches(str(value), list(options), n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            self.bad(f"{section}.{key}", value, f"must be true, false or one of {', '.join(options)}{hint}")
+            return "off"
+        return value
+
+    # ------------------------------------------------------------------------- faults
+
+    def _prob(self, key: str, value, *, below_one: bool = True) -> float | None:
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
+            return self.bad(key, value, "must be a probability (a number in [0, 1])")
+        if not (0 <= value < 1 if below_one else 0 <= value <= 1):
+            return self.bad(key, value, "must lie in [0, 1)" if below_one else "must lie in [0, 1]")
+        return float(value)
+
+    def _burst(self, key: str, value) -> BurstSpec | None:
+        if not isinstance(value, dict):
+            return self.bad(key, value, "must be a table {p_good_bad, p_bad_good, loss_good, loss_bad}")
+        self._unknown(value, list(BURST_KEYS), key + ".")
+        missing = [k for k in BURST_KEYS if k not in value and k != "loss_good"]
+        if missing:
+            return self.bad(key, value, f"needs {', '.join(missing)} (Gilbert-Elliott)")
+        vals = {k: self._prob(f"{key}.{k}", value.get(k, 0.0), below_one=k != "loss_bad" and k != "p_bad_good")
+                for k in BURST_KEYS}
+        if any(v is None for v in vals.values()):
+            return None
+        if vals["p_bad_good"] <= 0:
+            return self.bad(f"{key}.p_bad_good", vals["p_bad_good"], "must be > 0 (the bad state must end)")
+        spec = BurstSpec(**vals)
+        if spec.stationary_loss >= 1:
+            return self.bad(key, value, "the long-run loss rate must stay below 1")
+        return spec
+
+    def _window(self, key: str, item: dict, duration) -> tuple[float, float] | None:
+        start, end = item.get("start", 0.0), item.get("end", duration if duration is not None else math.inf)
+        ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (start, end))
+        if not ok or start < 0 or end <= start:
+            return self.bad(key, item, "needs 0 <= start < end (seconds)")
+        return float(start), float(end)
+
+    def _agent_id(self, key: str, value, n) -> int | None:
+        if not isinstance(value, int) or isinstance(value, bool) or n is None or not 0 <= value < n:
+            return self.bad(key, value, f"must be a follower index 0..{(n or 1) - 1}")
+        return value
+
+    def _faults(self, n: int | None, time: TimeSpec) -> FaultsSpec:
+        loss = self.get("faults", "loss")
+        delay = self.get("faults", "delay_ticks")
+        tau = self.get("faults", "tau_max")
+        burst_raw = self.get("faults", "burst")
+        burst = self._burst("faults.burst", burst_raw) if burst_raw is not None else None
+        default = LinkSpec(loss or 0.0, burst, delay or 0, tau or 0.0)
+        duration = time.duration if time is not None else None
+        links: dict = {}
+        for idx, item in enumerate(self._list("faults.links", self.get("faults", "links"))):
+            key = f"faults.links[{idx}]"
+            if not isinstance(item, dict):
+                self.bad(key, item, "must be a table {from, to, loss, burst, delay_ticks, tau_max}")
+                continue
+            self._unknown(item, list(LINK_KEYS), key + ".")
+            j, i = self._agent_id(key + ".from", item.get("from"), n), self._agent_id(key + ".to", item.get("to"), n)
+            if j is None or i is None:
+                continue
+            if self.data.get("graph", {}).get("adjacency") is not None and n is not None and i != j:
+                adjacency = np.asarray(self.data["graph"]["adjacency"], dtype=float)
+                if adjacency.shape == (n, n) and adjacency[i, j] <= 0:
+                    self.bad(key, item, f"follower {i} does not hear follower {j} (a_ij = 0): no such link")
+            l_loss = self._prob(key + ".loss", item["loss"]) if "loss" in item else default.loss
+            l_burst = self._burst(key + ".burst", item["burst"]) if "burst" in item else default.burst
+            l_delay = item.get("delay_ticks", default.delay_ticks)
+            if not isinstance(l_delay, int) or isinstance(l_delay, bool) or l_delay < 0:
+                self.bad(key + ".delay_ticks", l_delay, "must be a whole number >= 0")
+                l_delay = 0
+            l_tau = item.get("tau_max", default.tau_max)
+            if not isinstance(l_tau, (int, float)) or isinstance(l_tau, bool) or l_tau < 0:
+                self.bad(key + ".tau_max", l_tau, "must be a number >= 0 (seconds)")
+                l_tau = 0.0
+            links[(j, i)] = LinkSpec(default.loss if l_loss is None else l_loss, l_burst, l_delay, float(l_tau))
+        outages = []
+        for idx, item in enumerate(self._list("faults.outages", self.get("faults", "outages"))):
+            key = f"faults.outages[{idx}]"
+            if not isinstance(item, dict):
+                self.bad(key, item, "must be a table {from, to, start, end}")
+                continue
+            self._unknown(item, ["from", "to", "start", "end"], key + ".")
+            j, i = self._agent_id(key + ".from", item.get("from"), n), self._agent_id(key + ".to", item.get("to"), n)
+            win = self._window(key, item, duration)
+            if j is not None and i is not None and win is not None:
+                outages.append(OutageSpec(j, i, *win))
+        for idx, item in enumerate(self._list("faults.partitions", self.get("faults", "partitions"))):
+            key = f"faults.partitions[{idx}]"
+            if not isinstance(item, dict) or not isinstance(item.get("groups"), list):
+                self.bad(key, item, "must be a table {groups = [[0, 1], [2, 3]], start, end}")
+                continue
+            self._unknown(item, ["groups", "start", "end"], key + ".")
+            group_of = {}
+            for g, members in enumerate(item["groups"]):
+                for m in (members if isinstance(members, list) else [members]):
+                    a = self._agent_id(key + ".groups", m, n)
+                    if a is not None:
+                        group_of[a] = g
+            win = self._window(key, item, duration)
+            if win is not None and n is not None:
+                # every link between two different groups (a follower not listed is its own group)
+                for j in range(n):
+                    for i in range(n):
+                        if i != j and group_of.get(j, -1 - j) != group_of.get(i, -1 - i):
+                            outages.append(OutageSpec(j, i, *win))
+        crash = []
+        for idx, item in enumerate(self._list("faults.crash", self.get("faults", "crash"))):
+            key = f"faults.crash[{idx}]"
+            if not isinstance(item, dict):
+                self.bad(key, item, "must be a table {agent, time}")
+                continue
+            self._unknown(item, ["agent", "time"], key + ".")
+            a = self._agent_id(key + ".agent", item.get("agent"), n)
+            t = item.get("time")
+            if not isinstance(t, (int, float)) or isinstance(t, bool) or t < 0:
+                self.bad(key + ".time", t, "must be a time >= 0 (seconds)")
+            elif a is not None:
+                crash.append((a, float(t)))
+        if len({a for a, _ in crash}) != len(crash):
+            self.bad("faults.crash", [list(c) for c in crash], "an agent can crash only once")
+        return FaultsSpec(default, links, tuple(outages), tuple(sorted(crash)))
+
+    def _list(self, key: str, value) -> list:
+        if value is None:
+            return []
+        if not isinstance(value, list):
+            self.bad(key, value, "must be a list of tables")
+            return []
+        return value
 
     def _time(self) -> TimeSpec | None:
         duration = self.require("time", "duration")

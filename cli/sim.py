@@ -46,7 +46,14 @@ def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: Tol
         sc = load(scenario, set_)
         path, metrics = simulate(scenario=sc, out=out, tol=tol, figures=figures, overwrite=overwrite,
                                  progress=Progress(sc.time.tick, "sim "))
+        if not sc.plain:                  # faults.npz and the fault totals in traffic.json
+            from zenform.runtime.faults import write_record
+            totals = write_record(path, sc)
     typer.echo(_summary(path, metrics))
+    if not sc.plain:
+        typer.echo(f"faults: {totals['state_messages_dropped']} state messages dropped, "
+                   f"{totals['state_messages_delayed']} delayed, "
+                   f"{len(totals['crashed'])} follower(s) crashed (faults.npz)")
 
 
 def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: TolOpt = 0.01,
@@ -114,6 +121,11 @@ def check(scenario: ScenarioArg, set_: SetOpt = None,
     typer.echo(f"Minimum inter-event time (Theorem 2):          {r['zeno_bound']:.4f} s  "
                f"(L_x = {r['L_x']:.4f} m/s, L_v = {r['L_v']:.4f} m/s^2 of the desired motion)")
     typer.echo(f"Ultimate bound on ||e1_i|| (n sum_j a_ij eps1): {', '.join(f'{b:g}' for b in r['ultimate_error_bound'])}")
+    ok = "holds" if r["h_minus_tau_max"] > 0 else "FAILS"
+    typer.echo(f"Delay bound tau_max (faults.delay_ticks, tau_max): {r['tau_max']:.4f} s  (Section 6)")
+    typer.echo(f"Convergence within T_max + tau_max:            {r['T_plus_tau_max']:.4f} s")
+    typer.echo(f"Inter-event bound h - tau_max > 0:             {r['h_minus_tau_max']:.4f} s  {ok}  "
+               f"(h = {r['zeno_bound_compensated']:.4f} s with the thresholds in use)")
     typer.echo("Gain conditions:")
     for c in r["conditions"]:
         mark = {True: "holds  ", False: "FAILS  ", None: "unknown"}[c.holds]
@@ -126,7 +138,9 @@ def sweep(scenario: ScenarioArg,
           seeds: Annotated[int, typer.Option(help="Seeds per grid point (spread over seeds).", min=1)] = 1,
           out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder.")] = None,
           tol: TolOpt = 0.01,
-          workers: Annotated[Optional[int], typer.Option(help="Parallel processes (default: cores).", min=1)] = None) -> None:
+          workers: Annotated[Optional[int], typer.Option(help="Parallel processes (default: cores; 1 with --distributed).", min=1)] = None,
+          distributed: Annotated[bool, typer.Option("--distributed", help="Run every point through the real runtime "
+                                                    "(router, coordinator, one process per follower).")] = False) -> None:
     """Run a grid of scenarios in parallel processes; write sweep.csv, sweep.md and sweep.png."""
     import sys
 
@@ -139,6 +153,6 @@ def sweep(scenario: ScenarioArg,
     with errors_to_exit():
         folder = out or Path("runs") / ("sweep-" + "-".join(v.split("=")[0].split(".")[-1] for v in vary))
         run_sweep(scenario_path=str(scenario), overrides=list(set_ or []), vary=list(vary), seeds=seeds,
-                  out=folder, tol=tol, workers=workers, progress=progress)
+                  out=folder, tol=tol, workers=workers, progress=progress, distributed=distributed)
     typer.echo((folder / "sweep.md").read_text())
     typer.echo(f"sweep.csv, sweep.md, sweep.png in {folder}")

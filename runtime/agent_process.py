@@ -6,6 +6,12 @@ tick k-1 and holds it; (3) runs ``agent.step(k, held)``; (4) if it triggered, pu
 ``State`` (tick k) and then (5) its ``Ack(k, broadcast, seq)``. ``Grant(n_ticks, B)`` ends the
 run: the agent drains the last broadcasts, publishes its ``Result`` and waits for ``Stop``.
 
+Under a fault schedule (``runtime/faults.py``) every owed ``State`` is still received from
+the wire, then handed to the agent's ``Inbox``, which drops it, holds it back until its due
+tick, or holds it (with the predictor applied), exactly as in the in-process engine. An
+agent scheduled to crash before tick ``k_c`` publishes its ``Result`` (its record up to the
+crash) when it gets ``Grant(k_c)`` and then waits: the launcher SIGKILLs it.
+
 Entry points: ``run_agent(...)`` (a function, used by ``zenform agent --id I``),
 ``agent_main(spec)`` (the target of the launcher's spawned processes) and
 ``python -m zenform.runtime.agent_process --id I --run-id R --connect E --scenario PATH``.
@@ -26,7 +32,7 @@ from collections.abc import Callable
 import numpy as np
 import zenoh
 
-from zenform.runtime import codec, transport
+from zenform.runtime import codec, faults, transport
 from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, TransportError
 from zenform.runtime.keys import Keys
 
@@ -142,6 +148,10 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
     seq = 0
     last_seq = {j: 0 for j in nbrs}
     k = -1
+    faulted = not getattr(scenario, "plain", True)
+    inbox = faults.Inbox(scenario, i, nbrs, init) if faulted else None
+    crash = faults.crash_ticks(scenario) if faulted else {}
+    crash_at = crash.get(i)
 
     with transport.open_session(mode, listen=listen, connect=connect) as session:
         grant_sub = transport.subscriber(session, keys.grant)
@@ -182,6 +192,8 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                         raise TransportError(f"{me}: expected the grant of tick {k + 1}, got {msg!r}")
                     k = msg.tick
                     c["grants_received"] += 1
+                    if crash_at is not None and k >= crash_at:
+                        return _crash(agent, c, inbox, run_id, i, k, result_pub, grant_sub, wd)
                     deadline = time.monotonic() + wait_timeout
                     for j in msg.broadcasters:
                         r = row.get(j)
@@ -197,15 +209,18 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                                 f"{me}: expected agent {j}'s broadcast of tick {k - 1} (seq "
                                 f"{last_seq[j] + 1}), got {st!r}")
                         last_seq[j] = st.seq
-                        held[r, 0:3] = st.position
-                        held[r, 3:6] = st.velocity
+                        if inbox is not None:       # the fault decision, at the receiving end
+                            inbox.offer(j, st.seq, st.tick, st.vector())
+                        else:
+                            held[r, 0:3] = st.position
+                            held[r, 3:6] = st.velocity
                         c["delivered_from"][j] += 1
                         c["delivered_bytes_from"][j] += codec.state_size(run_id, j, st.tick, st.seq)
                     t1 = perf()
                     c["wait_s"] += t1 - t0
                     if k >= n_ticks:
                         break
-                    triggered = bool(agent.step(k, held))
+                    triggered = bool(agent.step(k, held if inbox is None else inbox.held(k)))
                     t2 = perf()
                     if triggered:
                         seq += 1
@@ -219,6 +234,9 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                     c["ack_bytes"] += len(payload)
                     c["compute_s"] += t2 - t1
                     c["send_s"] += perf() - t2
+                if inbox is not None:
+                    inbox.finish()
+                    _fault_counters(c, inbox)
                 counters = dict(c)
                 counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
                 counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
@@ -251,6 +269,32 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                     ready.undeclare()
                 token.undeclare()
                 live.undeclare()
+
+
+def _fault_counters(c: dict, inbox) -> None:
+    c["state_dropped"] = inbox.dropped
+    c["state_delayed"] = inbox.delayed
+    c["fault_events"] = inbox.flat_events()
+
+
+def _crash(agent, c: dict, inbox, run_id: str, i: int, k: int, result_pub, grant_sub, wd) -> dict:
+    """Crash before tick k: publish the record so far, then wait to be killed (SIGKILL by the
+    launcher), or for the coordinator's Stop when no launcher holds this process."""
+    if inbox is not None:
+        inbox.finish()
+        _fault_counters(c, inbox)
+    c["crashed_at_tick"] = int(k)
+    counters = dict(c)
+    counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
+    counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
+    result_pub.put(codec.encode(codec.Result(run_id, i, dict(agent.history()),
+                                             tuple(int(t) for t in agent.trigger_ticks), counters)))
+    while True:
+        sample = grant_sub.try_recv()
+        if sample is not None and type(codec.decode(sample.payload.to_bytes())) is codec.Stop:
+            return counters
+        wd.check()
+        time.sleep(0.02)
 
 
 def agent_main(spec: dict) -> None:

@@ -18,6 +18,12 @@ grant tells it exactly which of its neighbours broadcast, and each state carries
 seq, so a stale, future or duplicated state is an error, not a silent skip. An agent's token
 going, or a ``Fault`` from it, ends the run with an error naming the agent and tick, after
 a ``Stop(ok=False)`` to everyone.
+
+Crashes (``[faults] crash``): an agent scheduled to crash before tick ``k_c`` answers
+``Grant(k_c)`` with its ``Result`` instead of an ``Ack``; once every other agent has
+acknowledged tick ``k_c`` (so each has received the crashed agent's last broadcast) the
+coordinator calls ``on_crash(agent, tick)`` (the launcher SIGKILLs the process), stops
+expecting it and ignores the loss of its liveliness token; the run goes on without it.
 """
 
 from __future__ import annotations
@@ -58,7 +64,8 @@ class Coordinator:
                  startup_timeout: float = 60.0, wait_timeout: float = 10.0,
                  progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
                  after_ticks: Callable[[], None] | None = None,
-                 before_stop: Callable[[], dict | None] | None = None):
+                 before_stop: Callable[[], dict | None] | None = None,
+                 on_crash: Callable[[int, int], dict | None] | None = None):
         self.session = session
         self.keys = Keys(run_id)
         self.run_id = run_id
@@ -71,6 +78,11 @@ class Coordinator:
         self.progress_interval = progress_interval
         self.after_ticks = after_ticks
         self.before_stop = before_stop
+        self.on_crash = on_crash
+        from zenform.runtime.faults import crash_ticks
+        self.crash_at = crash_ticks(scenario) if hasattr(scenario, "faults") else {}
+        self.crashed: dict[int, dict] = {}    # agent -> what on_crash reported
+        self._dead: set[int] = set()
         self.tick: int | None = None  # None before tick 0
         self.running = False
         self._present: set[int] = set()
@@ -97,7 +109,7 @@ class Coordinator:
                 self._present.add(i)
             else:
                 self._present.discard(i)
-                if self.running:
+                if self.running and i not in self._dead:
                     self._wd.fail(AgentLost(i, self.tick))
             self._cond.notify_all()
 
@@ -155,6 +167,7 @@ class Coordinator:
                 perf = time.perf_counter
                 broadcasters: list[int] = []
                 seen = bytearray(n)
+                results: dict[int, codec.Result] = {}
                 for k in range(self.n_ticks + 1):
                     self.tick = k
                     payload = codec.encode(codec.Grant(run_id, k, tuple(broadcasters)))
@@ -164,9 +177,10 @@ class Coordinator:
                     if k == self.n_ticks:
                         break
                     broadcasters = []
+                    crashing = [a for a, kc in self.crash_at.items() if kc == k]
                     for a in range(n):
-                        seen[a] = 0
-                    got = 0
+                        seen[a] = 1 if (a in self._dead or a in crashing) else 0
+                    got = sum(seen)
                     wait = self.wait_timeout if k else max(self.wait_timeout, self.startup_timeout)
                     deadline = time.monotonic() + wait
                     t0 = perf()
@@ -190,6 +204,9 @@ class Coordinator:
                         else:
                             raise TransportError(f"coordinator: unexpected message at tick {k}: {msg!r}")
                     c["wait_s"] += perf() - t0
+                    c["acks_received"] += n - len(self._dead) - len(crashing)
+                    if crashing:
+                        self._crash(crashing, k, result_sub, wake_result, wd, results)
                     broadcasters.sort()
                     if self.progress is not None and (k & 63) == 0 and time.monotonic() >= next_progress:
                         now = time.monotonic()
@@ -198,9 +215,7 @@ class Coordinator:
                 c["ticks_s"] = time.monotonic() - t_ticks
                 if self.after_ticks is not None:
                     self.after_ticks()
-                c["acks_received"] = n * self.n_ticks
                 c["grant_deliveries"] = n * c["grants_sent"]
-                results: dict[int, codec.Result] = {}
                 deadline = time.monotonic() + max(self.wait_timeout, 30.0)
                 while len(results) < n:
                     msg = wd.recv(result_sub, wake_result, deadline)
@@ -226,6 +241,7 @@ class Coordinator:
                         self._cond.wait(0.05)
                 if self.progress is not None:
                     self.progress(self._progress(self.n_ticks, c["ticks_s"], c))
+                c["crashed"] = [self.crashed[a] for a in sorted(self.crashed)]
                 return CoordinatorReport(run_id, self.n_ticks, results, c,
                                          time.monotonic() - t_start, kernel)
             except BaseException as exc:
@@ -242,6 +258,25 @@ class Coordinator:
                 live.undeclare()
                 ready.undeclare()
                 self._wd = None
+
+    def _crash(self, agents, k, result_sub, wake_result, wd, results) -> None:
+        """Collect the crashing agents' records, then have them killed (``on_crash``)."""
+        deadline = time.monotonic() + max(self.wait_timeout, 30.0)
+        want = set(agents)
+        while want:
+            msg = wd.recv(result_sub, wake_result, deadline)
+            if msg is None:
+                raise LockstepTimeout(sender=", ".join(f"agent {a}" for a in sorted(want)),
+                                      receiver="coordinator", tick=k, waited=max(self.wait_timeout, 30.0),
+                                      what="record of a crashing agent")
+            if type(msg) is codec.Result and msg.run_id == self.run_id and msg.sender in want:
+                results[msg.sender] = msg
+                want.discard(msg.sender)
+        for a in agents:
+            with self._cond:
+                self._dead.add(a)
+            info = self.on_crash(a, k) if self.on_crash is not None else None
+            self.crashed[a] = {"agent": a, "tick": k, "time": k * self.tick_s, **(info or {})}
 
     def _progress(self, ticks_done: int, elapsed: float, c: dict) -> dict:
         return {"tick": ticks_done, "n_ticks": self.n_ticks, "sim_time": ticks_done * self.tick_s,

@@ -54,6 +54,7 @@ class DistributedRun:
     wall_s: float = 0.0
     timing: dict = field(default_factory=dict)
     metrics: dict | None = field(default=None, repr=False)
+    fault_events: object = field(default=None, repr=False)   # (M, 6) faults.EVENT_FIELDS or None
 
     def sim_result(self, scenario):
         """The histories as a ``SimResult`` (the same type the reference engine returns)."""
@@ -93,6 +94,7 @@ class _ChildMonitor(threading.Thread):
         super().__init__(name="zenform-child-monitor", daemon=True)
         self.procs, self.coordinator = procs, coordinator
         self.stop = threading.Event()
+        self.expected: set[int] = set()     # killed on purpose (fault injection: a crash)
 
     def run(self) -> None:
         pending = {p.sentinel: (i, p) for i, p in enumerate(self.procs)}
@@ -100,7 +102,7 @@ class _ChildMonitor(threading.Thread):
             for s in mp.connection.wait(list(pending), timeout=0.1):
                 i, p = pending.pop(s)
                 p.join(timeout=1.0)
-                if not self.stop.is_set():
+                if not self.stop.is_set() and i not in self.expected:
                     self.coordinator.fail(AgentLost(
                         i, self.coordinator.tick, f"its process (pid {p.pid}) exited with code {p.exitcode}"))
 
@@ -193,10 +195,22 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     return None
                 return {**kernel_box["after_last_tick"], "total_with_results": end["total"]}
 
+            def kill_crashed(a: int, k: int) -> dict:
+                """Fault injection: the agent's crash is a real SIGKILL of its process."""
+                p = procs[a]
+                monitor.expected.add(a)
+                os.kill(p.pid, signal.SIGKILL)
+                p.join(timeout=5.0)
+                for entry in processes:
+                    if entry.get("role") == "agent" and entry.get("index") == a:
+                        entry.update(crashed=True, killed_at_tick=k, signal="SIGKILL")
+                return {"pid": p.pid, "signal": "SIGKILL", "exitcode": p.exitcode}
+
             coord = Coordinator(session, scenario, run_id=run_id, startup_timeout=startup_timeout,
                                 wait_timeout=wait_timeout, progress=progress,
                                 progress_interval=progress_interval,
-                                after_ticks=sample_after_ticks, before_stop=sample_kernel)
+                                after_ticks=sample_after_ticks, before_stop=sample_kernel,
+                                on_crash=kill_crashed)
             ctx = mp.get_context("spawn")
             try:
                 for i in range(n):
@@ -237,10 +251,23 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                        wall_s=time.monotonic() - t_start)
     if rundir is not None:
         from zenform.runtime.metrics import DEFAULT_TOL
+        if run.fault_events is not None:
+            rundir.write_manifest(processes=processes)
         run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
                                     tol=DEFAULT_TOL if tol is None else tol,
                       info={"timing": run.timing, "wall_s": run.wall_s})
+        _write_faults(rundir.path, scenario, run)
     return run
+
+
+def _write_faults(path, scenario, run: DistributedRun) -> None:
+    """``faults.npz`` and the fault totals in ``traffic.json`` (faulted runs only)."""
+    if run.fault_events is None:
+        return
+    from zenform.runtime import faults
+    totals = faults.write_record(path, scenario, run.fault_events,
+                                 extra={"crashed": run.traffic.get("crashed", [])})
+    run.traffic.update(totals)
 
 
 def _linked(scenario) -> list[set[int]]:
@@ -277,11 +304,20 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
         "agents": {str(i): {k: c[k] for k in ("wait_s", "compute_s", "send_s")}
                    for i, c in sorted(counters.items())},
     }
+    events = None
+    if not getattr(scenario, "plain", True):
+        from zenform.runtime import faults
+        flat = [v for i in sorted(counters) for v in counters[i].get("fault_events", [])]
+        events = faults.event_array(faults.crash_events(scenario) + [tuple(flat[r:r + 6])
+                                                                     for r in range(0, len(flat), 6)])
+        traffic["crashed"] = report.counters.get("crashed", [])
+        for c in counters.values():
+            c.pop("fault_events", None)
     return DistributedRun(
         run_id=run_id, prefix=Keys(run_id).prefix, endpoint=endpoint, processes=processes,
         histories={i: r.history for i, r in sorted(report.results.items())},
         trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
-        traffic=traffic, wall_s=wall_s, timing=timing)
+        traffic=traffic, wall_s=wall_s, timing=timing, fault_events=events)
 
 
 def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None,
@@ -333,4 +369,5 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
         run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
                                     tol=DEFAULT_TOL if tol is None else tol,
                                     info={"timing": run.timing, "wall_s": run.wall_s})
+        _write_faults(rundir.path, scenario, run)
     return run

@@ -11,8 +11,10 @@ DEFAULT_TOL = 0.01
 
 def convergence_index(error: np.ndarray, tol: float) -> int | None:
     """First sample after which the largest |error| component of every follower stays
-    below ``tol``; None if the run ends above it."""
-    worst = np.abs(error).reshape(len(error), -1).max(axis=1)
+    below ``tol``; None if the run ends above it. A follower's NaN samples (after it
+    crashed) do not count: the followers still running decide."""
+    flat = np.abs(error).reshape(len(error), -1)
+    worst = np.where(np.isnan(flat), -np.inf, flat).max(axis=1)
     above = np.flatnonzero(worst >= tol)
     if len(above) == 0:
         return 0
@@ -34,10 +36,11 @@ def compute_metrics(result: SimResult, tick: float, tol: float = DEFAULT_TOL) ->
     if idx is not None:
         post_err = np.abs(result.error[idx:])
         post_u = result.u[idx:]
-        out["mean_abs_error_post"] = float(post_err.mean())
-        out["max_abs_error_post"] = float(post_err.max())
+        # nan-aware: a crashed follower's samples after its crash are NaN
+        out["mean_abs_error_post"] = float(np.nanmean(post_err))
+        out["max_abs_error_post"] = float(np.nanmax(post_err))
         # variance over time of each follower's each input component, averaged
-        out["control_variance_post"] = float(post_u.var(axis=0).mean()) if len(post_u) > 1 else 0.0
+        out["control_variance_post"] = float(np.nanmean(np.nanvar(post_u, axis=0))) if len(post_u) > 1 else 0.0
     else:
         out.update(mean_abs_error_post=None, max_abs_error_post=None, control_variance_post=None)
     intervals = trigger_intervals(result, tick)
@@ -56,5 +59,5 @@ def compute_metrics(result: SimResult, tick: float, tol: float = DEFAULT_TOL) ->
         out["broadcasts_per_tick_post"] = late / (result.n_followers * (len(result.t) - 1 - idx))
     else:
         out["broadcasts_per_tick_post"] = None
-    out["final_max_abs_error"] = float(np.abs(result.error[-1]).max())
+    out["final_max_abs_error"] = float(np.nanmax(np.abs(result.error[-1]))) if not np.all(np.isnan(result.error[-1])) else None
     return out

@@ -8,6 +8,12 @@ call per disturbance chunk (``NOISE_CHUNK`` ticks): the same ``_tick`` and trigg
 as ``FollowerAgent.step`` (which the distributed runtime calls), on the agents' own
 parameters, disturbance draws and state, without a Python round trip per tick.
 ``compiled=False`` steps the agents one tick at a time through ``FollowerAgent.step``.
+
+A scenario with faults or a Section 6 extension (``not scenario.plain``) runs stepwise too,
+each receiver holding its neighbours through a ``runtime.faults.Inbox`` (the fault
+decisions, delays and the predictor), exactly as each distributed agent process does; a
+crashed follower stops stepping at its crash tick. The fault events are in
+``result.info["faults"]`` (totals) and ``result.fault_events`` ((M, 6), ``faults.EVENT_FIELDS``).
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from zenform.agents import kernel
 from zenform.agents.agent import FollowerAgent
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import Scenario
+from zenform.runtime import faults
 from zenform.runtime.result import SimResult
 
 #: progress(ticks_done, n_ticks, broadcasts_so_far) is called about this often (s)
@@ -31,13 +38,53 @@ def run_reference(scenario: Scenario, *, compiled: bool = True,
                   progress: Callable[[int, int, int], None] | None = None) -> SimResult:
     """Simulate the scenario in-process and return the result (raises DivergenceError)."""
     agents = [FollowerAgent(scenario, i, compiled=compiled) for i in range(scenario.n_followers)]
-    if compiled:
+    events = held = None
+    if not scenario.plain:
+        events, held = _run_faulted(scenario, agents, progress)
+    elif compiled:
         _run_grouped(scenario, agents, progress)
     else:
         _run_stepwise(scenario, agents, progress)
     info = {"max_refine": int(max(a.max_refine_seen for a in agents))}
-    return SimResult.from_histories(scenario, [a.history() for a in agents],
-                                    [a.trigger_ticks for a in agents], info=info)
+    if events is not None:
+        info["faults"] = faults.summary(events, scenario)
+    result = SimResult.from_histories(scenario, [a.history() for a in agents],
+                                      [a.trigger_ticks for a in agents], info=info)
+    if events is not None:
+        result.fault_events = events
+        result.held_at_end = held       # per follower, the (K, 6) broadcasts it held last
+    return result
+
+
+def _run_faulted(scenario, agents, progress):
+    """Stepwise, every receiver through its ``Inbox``; returns the fault events and what
+    each follower held at the end (raw broadcasts, before the predictor)."""
+    n, n_ticks = len(agents), scenario.n_ticks
+    init = {i: a.initial_broadcast() for i, a in enumerate(agents)}
+    inboxes = [faults.Inbox(scenario, i, a.neighbours, init) for i, a in enumerate(agents)]
+    listeners = [[i for i in range(n) if j in inboxes[i].row] for j in range(n)]
+    crash = faults.crash_ticks(scenario)
+    seq = [0] * n
+    sent = 0
+    t_last = time.perf_counter()
+    for k in range(n_ticks):
+        fired = [i for i, a in enumerate(agents)
+                 if faults.alive(crash, i, k) and a.step(k, inboxes[i].held(k))]
+        for j in fired:                   # offered for tick k+1, after every agent stepped
+            seq[j] += 1
+            vec = agents[j].broadcast()
+            for i in listeners[j]:
+                if faults.receives(crash, i, k):
+                    inboxes[i].offer(j, seq[j], k, vec)
+        sent += len(fired)
+        if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k + 1 == n_ticks):
+            t_last = time.perf_counter()
+            progress(k + 1, n_ticks, sent)
+    events = faults.crash_events(scenario)
+    for box in inboxes:
+        box.finish()
+        events.extend(box.events)
+    return faults.event_array(events), [box.raw.copy() for box in inboxes]
 
 
 def _run_stepwise(scenario, agents, progress) -> None:

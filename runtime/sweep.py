@@ -1,7 +1,16 @@
 """Parameter sweeps: a grid of ``--set`` overrides times seeds, run in parallel processes.
 
-Each point runs the reference engine in memory; a diverging point is a row with its
-error, never a crash of the sweep. Output: ``sweep.csv``, ``sweep.md``, ``sweep.png``.
+Each point runs the reference engine in memory (or, with ``distributed=True``, the real
+runtime: router, coordinator and one process per follower, one point at a time by default);
+a diverging point is a row with its error, never a crash of the sweep. Output:
+``sweep.csv``, ``sweep.md``, ``sweep.json`` and ``sweep.png`` (convergence time, late
+formation error and broadcasts per second against the first varied key, one line per
+combination of the others, mean and spread over seeds).
+
+``mean_abs_error_late`` is the mean |error| over the second half of the run (every
+follower still running, axes, samples): unlike the post-convergence error it exists when
+a faulted run never settles within the tolerance. Fault totals come from the engines
+(``state_messages_dropped``, ``state_messages_delayed``).
 """
 
 from __future__ import annotations
@@ -23,7 +32,14 @@ from zenform.agents.scenario import load_scenario, parse_override
 
 METRIC_COLUMNS = ("convergence_time", "mean_abs_error_post", "max_abs_error_post",
                   "control_variance_post", "mean_trigger_interval", "min_trigger_interval",
-                  "triggers_total", "broadcasts_per_second", "broadcasts_per_tick_post")
+                  "triggers_total", "broadcasts_per_second", "broadcasts_per_tick_post",
+                  "mean_abs_error_late", "state_messages_dropped", "state_messages_delayed")
+
+
+def late_error(result) -> float:
+    """Mean |error| over the second half of the run (NaN rows of crashed followers skipped)."""
+    late = np.abs(result.error[len(result.t) // 2:])
+    return float(np.nanmean(late)) if np.isfinite(late).any() else float("nan")
 
 
 def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
@@ -56,20 +72,34 @@ def grid(vary: list[tuple[str, list[str]]], seeds: int, base_seed: int) -> list[
     return points
 
 
-def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float) -> dict:
+def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
+              distributed: bool = False) -> dict:
     """One sweep point, in a worker process."""
+    from zenform.runtime.errors import TransportError
     from zenform.runtime.jobs import simulate_in_memory
+    from zenform.runtime.metrics import compute_metrics
 
     sets = list(overrides) + [f"{k}={v}" for k, v in point["values"].items()] + [f"seed={point['seed']}"]
     row = {**point["values"], "seed": point["seed"]}
     t0 = time.perf_counter()
     try:
         scenario = load_scenario(scenario_path, sets)
-        result, metrics = simulate_in_memory(scenario, tol)
+        if distributed:
+            from zenform.runtime.launcher import run_distributed
+            run = run_distributed(scenario, figures=False)
+            result = run.sim_result(scenario)
+            metrics = compute_metrics(result, scenario.time.tick, tol)
+            fault_totals = run.traffic
+        else:
+            result, metrics = simulate_in_memory(scenario, tol)
+            fault_totals = result.info.get("faults", {})
+        metrics = dict(metrics, mean_abs_error_late=late_error(result),
+                       state_messages_dropped=fault_totals.get("state_messages_dropped", 0),
+                       state_messages_delayed=fault_totals.get("state_messages_delayed", 0))
         row.update({m: metrics.get(m) for m in METRIC_COLUMNS})
         row["max_refine"] = result.info.get("max_refine")
         row["error"] = ""
-    except (DivergenceError, ScenarioError) as exc:
+    except (DivergenceError, ScenarioError, TransportError) as exc:
         row.update({m: None for m in METRIC_COLUMNS})
         row["error"] = str(exc).replace("\n", " ")
     row["wall_s"] = round(time.perf_counter() - t0, 3)
@@ -78,7 +108,8 @@ def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float)
 
 def run_sweep(*, scenario_path: str, overrides: list[str], vary: list[str], seeds: int = 1,
               out: str | Path, tol: float = 0.01, workers: int | None = None,
-              progress: Callable[[int, int], None] | None = None) -> list[dict]:
+              progress: Callable[[int, int], None] | None = None,
+              distributed: bool = False) -> list[dict]:
     """Run the grid, write the table and the plot, return the rows."""
     base = load_scenario(scenario_path, overrides)       # fail early, before any worker
     spec = parse_vary(vary)
@@ -88,11 +119,12 @@ def run_sweep(*, scenario_path: str, overrides: list[str], vary: list[str], seed
     points = grid(spec, seeds, base.seed)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    workers = workers or max(1, min(len(points), os.cpu_count() or 1))
+    # a distributed point is already N + 1 processes: one point at a time unless asked
+    workers = workers or (1 if distributed else max(1, min(len(points), os.cpu_count() or 1)))
     rows: list[dict] = [None] * len(points)  # type: ignore[list-item]
     ctx = mp.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(run_point, scenario_path, list(overrides), p, tol): i for i, p in enumerate(points)}
+        futures = {pool.submit(run_point, scenario_path, list(overrides), p, tol, distributed): i for i, p in enumerate(points)}
         try:
             for n, fut in enumerate(as_completed(futures), 1):
                 rows[futures[fut]] = fut.result()
@@ -105,7 +137,9 @@ def run_sweep(*, scenario_path: str, overrides: list[str], vary: list[str], seed
     keys = [k for k, _ in spec]
     write_table(out, rows, keys)
     (out / "sweep.json").write_text(json.dumps({"scenario": scenario_path, "overrides": list(overrides),
-                                                "vary": vary, "seeds": seeds, "rows": rows}, indent=2))
+                                                "vary": vary, "seeds": seeds,
+                                                "engine": "distributed" if distributed else "reference",
+                                                "rows": rows}, indent=2))
     plot_sweep(out / "sweep.png", rows, keys)
     return rows
 
@@ -117,13 +151,16 @@ def write_table(out: Path, rows: list[dict], keys: list[str]) -> None:
         w.writeheader()
         w.writerows(rows)
     summary = summarise(rows, keys)
-    lines = ["| " + " | ".join(keys + ["runs", "convergence time (s)", "mean abs error post (m)", "broadcasts",
-                                       "broadcasts per tick post", "failed"]) + " |",
-             "|" + "---|" * (len(keys) + 6)]
+    lines = ["| " + " | ".join(keys + ["runs", "convergence time (s)", "mean abs error post (m)",
+                                       "mean abs error late (m)", "broadcasts per s", "dropped", "delayed",
+                                       "failed"]) + " |",
+             "|" + "---|" * (len(keys) + 8)]
     for s in summary:
         lines.append("| " + " | ".join([str(s[k]) for k in keys] + [
             str(s["runs"]), _pm(s["convergence_time"]), _pm(s["mean_abs_error_post"], "{:.2e}"),
-            _pm(s["triggers_total"], "{:.0f}"), _pm(s["broadcasts_per_tick_post"], "{:.3f}"), str(s["failed"])]) + " |")
+            _pm(s["mean_abs_error_late"], "{:.2e}"), _pm(s["broadcasts_per_second"], "{:.0f}"),
+            _pm(s["state_messages_dropped"], "{:.0f}"), _pm(s["state_messages_delayed"], "{:.0f}"),
+            str(s["failed"])]) + " |")
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
 
 
@@ -145,7 +182,7 @@ def summarise(rows: list[dict], keys: list[str]) -> list[dict]:
         s["runs"] = len(rs)
         s["failed"] = sum(1 for r in rs if r["error"] or r["convergence_time"] is None)
         for m in METRIC_COLUMNS:
-            vals = [r[m] for r in rs if r.get(m) is not None]
+            vals = [r[m] for r in rs if r.get(m) is not None and r.get(m) == r.get(m)]
             s[m] = (float(np.mean(vals)), float(np.std(vals))) if vals else None
         out.append(s)
     return out
@@ -168,7 +205,8 @@ def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
 
     summary = summarise(rows, keys)
     xkey, others = keys[0], keys[1:]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    panels = ("convergence_time", "mean_abs_error_late", "broadcasts_per_second")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     lines: dict[tuple, list[dict]] = {}
     for s in summary:
         lines.setdefault(tuple(s[k] for k in others), []).append(s)
@@ -176,7 +214,7 @@ def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
     for label, ss in lines.items():
         xs = [(_as_number(s[xkey]) if numeric else str(s[xkey])) for s in ss]
         name = ", ".join(f"{k}={v}" for k, v in zip(others, label)) or "all"
-        for ax, metric in zip(axes, ("convergence_time", "triggers_total")):
+        for ax, metric in zip(axes, panels):
             pts = [(x, s[metric]) for x, s in zip(xs, ss) if s[metric] is not None]
             if not pts:
                 continue
@@ -186,7 +224,9 @@ def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
             for x in failed:
                 ax.axvline(x, color="red", alpha=0.2)
     axes[0].set_ylabel("convergence time (s)")
-    axes[1].set_ylabel("broadcasts (total)")
+    axes[1].set_ylabel("mean |error|, second half of the run (m)")
+    axes[1].set_yscale("log")
+    axes[2].set_ylabel("broadcasts per simulated second")
     for ax in axes:
         ax.set_xlabel(xkey)
         if numeric:

@@ -10,6 +10,10 @@ sampled right after the last tick's acknowledgements (before the histories trave
 process closed its session. Both include Zenoh framing, session set-up and liveliness, and
 any other run sharing the router; ``null`` when the router is not hosted by the launcher.
 
+Fault injection (``runtime/faults.py``): ``state_messages_delivered`` counts what arrived on
+the wire; each receiver's ``Inbox`` then dropped ``state_messages_dropped`` of them and held
+back ``state_messages_delayed``, both totalled from the agents' own counters.
+
 The periodic baseline (computed, not run): every agent broadcasts at the end of every tick,
 ``N * n_ticks`` state messages, each delivered to every listener: ``n_links * n_ticks``.
 """
@@ -44,6 +48,9 @@ def build_traffic(scenario, run_id: str, agent_counters: dict[int, dict], coordi
             "state_payload_bytes_delivered": sum(ac["delivered_bytes_from"].values()),
             "acks_sent": ac["ack_sent"], "ack_payload_bytes": ac["ack_bytes"],
             "grants_received": ac["grants_received"],
+            "state_messages_dropped": int(ac.get("state_dropped", 0)),
+            "state_messages_delayed": int(ac.get("state_delayed", 0)),
+            **({"crashed_at_tick": ac["crashed_at_tick"]} if "crashed_at_tick" in ac else {}),
         }
     for j, i in link_list:
         ac = agent_counters[i]
@@ -72,6 +79,8 @@ def build_traffic(scenario, run_id: str, agent_counters: dict[int, dict], coordi
         "n_followers": n, "n_ticks": n_ticks, "simulated_seconds": sim_s, "links": len(link_list),
         "state_messages_sent": sent,
         "state_messages_delivered": delivered,
+        "state_messages_dropped": sum(a["state_messages_dropped"] for a in per_agent.values()),
+        "state_messages_delayed": sum(a["state_messages_delayed"] for a in per_agent.values()),
         "state_payload_bytes": state_bytes,
         "state_payload_bytes_delivered": sum(a["state_payload_bytes_delivered"] for a in per_agent.values()),
         "sync_messages": sync_messages,
