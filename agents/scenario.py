@@ -621,7 +621,9 @@ class _Reader:
                         self.get("time", "stability_factor"), self.get("time", "max_refine"))
         if duration is not None and tick is not None:
             ticks = duration / tick
-            if abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks) or round(ticks) < 1:
+            if not math.isfinite(ticks) or ticks > 1e12:
+                self.bad("time.duration", duration, f"is more than 10^12 ticks (tick = {tick})")
+            elif abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks) or round(ticks) < 1:
                 self.bad("time.duration", duration, f"must be a whole number of ticks (tick = {tick})")
         return spec
 

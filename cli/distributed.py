@@ -20,6 +20,34 @@ WaitOpt = Annotated[float, typer.Option(
     "--wait-timeout", help="Bounded wait (s) for any message owed within a tick; then a clear error.", min=0.1)]
 
 
+SecretOpt = Annotated[Optional[Path], typer.Option(
+    "--secret-file", help="The run secret (hex, a file only you can read, chmod 600); else $ZENFORM_SECRET. "
+                          "The coordinator creates the file if it does not exist; copy it to every agent host.")]
+
+
+def _secret(path: Path | None, *, create: bool) -> bytes | None:
+    """The run secret from ``--secret-file`` (made here if ``create`` and absent) or
+    ``$ZENFORM_SECRET``; None (with a warning) when neither is given."""
+    from zenform.runtime import codec
+
+    try:
+        if path is not None:
+            if create and not path.exists():
+                secret = codec.new_secret()
+                codec.write_secret_file(path, secret)
+                typer.echo(f"zenform: wrote a new run secret to {path} (mode 600); copy it to every "
+                           "agent host and pass --secret-file there", err=True)
+                return secret
+            return codec.read_secret_file(path)
+        secret = codec.secret_from_env()
+    except (OSError, ValueError) as exc:
+        fail(f"--secret-file: {exc}", EXIT_INPUT)
+    if secret is None:
+        typer.echo("zenform: warning: no --secret-file or $ZENFORM_SECRET: messages are tagged with a key "
+                   "derived from the run id, which rejects garbage but not a forger", err=True)
+    return secret
+
+
 class Mode(str, Enum):
     peer = "peer"
     client = "client"
@@ -115,7 +143,8 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
                 out: OutOpt = None, run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
                 overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = 10.0,
                 startup_timeout: Annotated[float, typer.Option(
-                    "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = 600.0) -> None:
+                    "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = 600.0,
+                secret_file: SecretOpt = None) -> None:
     """The clock of a multi-host run: waits for the agents, drives the ticks, writes the run directory."""
     from zenform.runtime.launcher import coordinate, new_run_id
     from zenform.runtime.rundir import default_run_dir
@@ -127,6 +156,8 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
     run_id = _check_run_id(run_id) or new_run_id()
     with errors_to_exit():
         sc = load(scenario, set_)
+    secret = _secret(secret_file, create=True)
+    with errors_to_exit():
         path = Path(out) if out else default_run_dir(sc, "run")
 
         def started(info):
@@ -137,7 +168,7 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
         result = coordinate(sc, run_id=run_id, connect=connect or None, listen=listen or None, out_dir=path,
                             progress=_progress_line(sc.time.tick, "coordinator "), figures=figures,
                             overwrite=overwrite, tol=tol, wait_timeout=wait_timeout,
-                            startup_timeout=startup_timeout, on_start=started)
+                            startup_timeout=startup_timeout, on_start=started, secret=secret)
     typer.echo(_summary(path, result))
 
 
@@ -150,7 +181,8 @@ def agent(scenario: ScenarioArg,
               "--listen", "-l", help="Peer mode: the endpoint this agent listens on.")] = None,
           wait_timeout: WaitOpt = 10.0,
           startup_timeout: Annotated[float, typer.Option(
-              "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)] = 600.0) -> None:
+              "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)] = 600.0,
+          secret_file: SecretOpt = None) -> None:
     """One follower of a multi-host run: joins the router, steps when granted, exits at the end."""
     from zenform.runtime.agent_process import run_agent
 
@@ -162,8 +194,10 @@ def agent(scenario: ScenarioArg,
         sc = load(scenario, set_)
     if index >= sc.n_followers:
         fail(f"--id {index}: the scenario has followers 0..{sc.n_followers - 1}", EXIT_INPUT)
+    secret = _secret(secret_file, create=False)
     with errors_to_exit():
         counters = run_agent(sc, index, run_id=run_id, connect=connect, mode=mode.value, listen=listen or None,
+                             secret=secret,
                              wait_timeout=wait_timeout, startup_timeout=startup_timeout)
     typer.echo(f"agent {index}: {counters['state_sent']} state messages sent, "
                f"{sum(counters['delivered_from'].values())} delivered to it, {counters['ack_sent']} acks")

@@ -115,21 +115,28 @@ def _wait_for_listeners(session, keys: Keys, me: str, listeners, timeout: float,
         sub.undeclare()
 
 
-def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Callable | str = DEFAULT_FACTORY,
+def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | None = None,
+              agent_factory: Callable | str = DEFAULT_FACTORY,
               wait_timeout: float = 10.0, startup_timeout: float = 60.0, mode: str = "client",
               listen=None) -> dict:
     """Run follower ``index`` of a distributed run until the coordinator stops it.
 
     ``connect``: the router endpoint(s) (``mode="client"``), or in ``mode="peer"`` the
     endpoints of the coordinator and of the agents this one exchanges states with, while it
-    listens on ``listen`` itself. Returns the agent's own counters (its history and
-    trigger ticks go to the coordinator as a ``Result``). Raises ``TransportError`` subclasses:
-    ``LockstepTimeout`` naming sender, receiver and tick; ``CoordinatorLost``.
+    listens on ``listen`` itself. ``secret``: the run's key for the message tags (None: the
+    insecure key derived from the run id, ``codec.insecure_secret``). Anything arriving that
+    is not a valid message of this run is rejected, counted by kind (``counters["rejected"]``)
+    and changes nothing. Returns the agent's own counters (its history and trigger ticks go
+    to the coordinator as a ``Result``; also, as far as they go, when the run is aborted).
+    Raises ``TransportError`` subclasses: ``LockstepTimeout`` naming sender, receiver and
+    tick; ``CoordinatorLost``.
     """
     factory = resolve_factory(agent_factory)
     agent = factory(scenario, int(index))
     i = int(index)
     keys = Keys(run_id)
+    cod = codec.Codec(run_id, codec.insecure_secret(run_id) if secret is None else secret)
+    reject = cod.reject
     nbrs = tuple(int(j) for j in agent.neighbours)
     row = {j: r for r, j in enumerate(nbrs)}
     init = initial_broadcasts(factory, scenario, nbrs)
@@ -147,11 +154,49 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
          "host": socket.gethostname()}
     seq = 0
     last_seq = {j: 0 for j in nbrs}
+    pending: dict[int, codec.State | None] = {j: None for j in nbrs}   # j's next state, early
     k = -1
     faulted = not getattr(scenario, "plain", True)
     inbox = faults.Inbox(scenario, i, nbrs, init) if faulted else None
     crash = faults.crash_ticks(scenario) if faulted else {}
     crash_at = crash.get(i)
+
+    def offer_state(j: int, st) -> None:
+        """Classify one message from ``agent/<j>/state``: j's next broadcast is kept in
+        ``pending[j]``; anything else is rejected by kind."""
+        if type(st) is not codec.State:
+            reject("unexpected")
+        elif st.sender != j:
+            reject("sender")
+        elif st.seq <= last_seq[j] or pending[j] is not None:
+            reject("replay")         # a copy of a broadcast already held or already used
+        elif st.seq != last_seq[j] + 1 or st.tick >= n_ticks or st.tick < k - 1:
+            reject("tick")
+        else:
+            pending[j] = st
+
+    def drain(j: int, sub) -> None:
+        """Read what waits on a state key this tick does not need (foreign traffic, or j's
+        broadcast of the tick being computed, which is kept)."""
+        while (sample := sub.try_recv()) is not None:
+            try:
+                offer_state(j, cod.decode(sample.payload.to_bytes(), codec.MAX_STATE))
+            except codec.Rejected as exc:
+                reject(exc.kind)
+
+    def record(crashed_at: int | None = None) -> codec.Result:
+        if inbox is not None:
+            inbox.finish()
+            _fault_counters(c, inbox)
+        if crashed_at is not None:
+            c["crashed_at_tick"] = int(crashed_at)
+        counters = dict(c)
+        counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
+        counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
+        counters["rejected"] = cod.counts()
+        counters["last_tick"] = int(k)
+        return codec.Result(run_id, i, dict(agent.history()),
+                            tuple(int(t) for t in agent.trigger_ticks), counters)
 
     with transport.open_session(mode, listen=listen, connect=connect) as session:
         grant_sub = transport.subscriber(session, keys.grant)
@@ -159,14 +204,17 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
         state_pub = transport.publisher(session, keys.state(i))
         ack_pub = transport.publisher(session, keys.ack(i))
         result_pub = transport.publisher(session, keys.result(i))
-        with transport.Watchdog(session) as wd:
+        published = [False]
+        with transport.Watchdog(session, cod) as wd:
             coordinator_seen = [False]
 
             def on_coordinator(sample: zenoh.Sample) -> None:
                 if sample.kind == zenoh.SampleKind.PUT:
                     coordinator_seen[0] = True
                 elif coordinator_seen[0]:
-                    wd.fail(CoordinatorLost(f"{me}: the coordinator's liveliness token disappeared"))
+                    lost = "" if transport.router_connected(session) or mode != "client" else \
+                        " (the router is unreachable)"
+                    wd.fail(CoordinatorLost(f"{me}: the coordinator's liveliness token disappeared{lost}"))
 
             live = session.liveliness().declare_subscriber(
                 keys.alive_coordinator, zenoh.handlers.FifoChannel(64), history=True)
@@ -185,29 +233,39 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                         raise LockstepTimeout(sender="coordinator", receiver=me, tick=k + 1,
                                               waited=startup_timeout if k < 0 else wait_timeout,
                                               what="grant")
-                    if type(msg) is codec.Stop:
+                    t = type(msg)
+                    if t is codec.Stop:
                         raise CoordinatorLost(f"{me}: the coordinator stopped the run at tick "
                                               f"{msg.tick}: {msg.reason}")
-                    if type(msg) is not codec.Grant or msg.run_id != run_id or msg.tick != k + 1:
-                        raise TransportError(f"{me}: expected the grant of tick {k + 1}, got {msg!r}")
+                    if t is not codec.Grant:
+                        reject("unexpected")
+                        continue
+                    if msg.tick != k + 1:
+                        reject("replay" if msg.tick <= k else "tick")
+                        continue
                     k = msg.tick
                     c["grants_received"] += 1
                     if crash_at is not None and k >= crash_at:
-                        return _crash(agent, c, inbox, run_id, i, k, result_pub, grant_sub, wd)
+                        published[0] = True
+                        return _crash(record(k), c, result_pub, grant_sub, wd)
                     deadline = time.monotonic() + wait_timeout
-                    for j in msg.broadcasters:
+                    owed = msg.broadcasters
+                    for j in owed:
                         r = row.get(j)
                         if r is None:
                             continue
-                        st = wd.recv(state_subs[j], keys.state(j), deadline)
-                        if st is None:
-                            raise LockstepTimeout(sender=f"agent {j}", receiver=me, tick=k - 1,
-                                                  waited=wait_timeout, what="state broadcast")
-                        if (type(st) is not codec.State or st.sender != j or st.tick != k - 1
-                                or st.seq != last_seq[j] + 1 or st.run_id != run_id):
+                        sub = state_subs[j]
+                        while pending[j] is None:
+                            st = wd.recv(sub, keys.state(j), deadline, codec.MAX_STATE)
+                            if st is None:
+                                raise LockstepTimeout(sender=f"agent {j}", receiver=me, tick=k - 1,
+                                                      waited=wait_timeout, what="state broadcast")
+                            offer_state(j, st)
+                        st, pending[j] = pending[j], None
+                        if st.tick != k - 1:
                             raise TransportError(
-                                f"{me}: expected agent {j}'s broadcast of tick {k - 1} (seq "
-                                f"{last_seq[j] + 1}), got {st!r}")
+                                f"{me}: agent {j}'s broadcast seq {st.seq} is of tick {st.tick}, "
+                                f"owed for tick {k - 1}")
                         last_seq[j] = st.seq
                         if inbox is not None:       # the fault decision, at the receiving end
                             inbox.offer(j, st.seq, st.tick, st.vector())
@@ -216,6 +274,9 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                             held[r, 3:6] = st.velocity
                         c["delivered_from"][j] += 1
                         c["delivered_bytes_from"][j] += codec.state_size(run_id, j, st.tick, st.seq)
+                    for j, sub in state_subs.items():
+                        if j not in owed:
+                            drain(j, sub)
                     t1 = perf()
                     c["wait_s"] += t1 - t0
                     if k >= n_ticks:
@@ -224,43 +285,49 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                     t2 = perf()
                     if triggered:
                         seq += 1
-                        payload = codec.encode(codec.state_from_vector(run_id, i, k, seq, agent.broadcast()))
+                        payload = cod.encode(codec.state_from_vector(run_id, i, k, seq, agent.broadcast()))
                         state_pub.put(payload)
                         c["state_sent"] += 1
                         c["state_bytes"] += len(payload)
-                    payload = codec.encode(codec.Ack(run_id, i, k, triggered, seq))
+                    payload = cod.encode(codec.Ack(run_id, i, k, triggered, seq))
                     ack_pub.put(payload)
                     c["ack_sent"] += 1
                     c["ack_bytes"] += len(payload)
                     c["compute_s"] += t2 - t1
                     c["send_s"] += perf() - t2
-                if inbox is not None:
-                    inbox.finish()
-                    _fault_counters(c, inbox)
-                counters = dict(c)
-                counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
-                counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
-                result = codec.Result(run_id, i, dict(agent.history()),
-                                      tuple(int(t) for t in agent.trigger_ticks), counters)
-                result_pub.put(codec.encode(result))
-                try:
-                    msg = wd.recv(grant_sub, keys.grant, time.monotonic() + max(wait_timeout, 30.0))
-                except CoordinatorLost:
-                    # The coordinator's token may go before we read its Stop: look for it.
-                    sample = grant_sub.try_recv()
-                    msg = codec.decode(sample.payload.to_bytes()) if sample is not None else None
-                    if type(msg) is not codec.Stop:
-                        raise
-                if msg is None:
-                    raise LockstepTimeout(sender="coordinator", receiver=me, tick=n_ticks,
-                                          waited=max(wait_timeout, 30.0), what="stop")
-                if type(msg) is not codec.Stop or not msg.ok:
+                result = record()
+                counters = result.counters
+                published[0] = True
+                result_pub.put(cod.encode(result))
+                while True:
+                    try:
+                        msg = wd.recv(grant_sub, keys.grant, time.monotonic() + max(wait_timeout, 30.0))
+                    except CoordinatorLost:
+                        # The coordinator's token may go before we read its Stop: look for it.
+                        msg = _find_stop(grant_sub, cod)
+                        if msg is None:
+                            raise
+                    if msg is None:
+                        raise LockstepTimeout(sender="coordinator", receiver=me, tick=n_ticks,
+                                              waited=max(wait_timeout, 30.0), what="stop")
+                    if type(msg) is codec.Stop:
+                        break
+                    reject("replay" if type(msg) is codec.Grant else "unexpected")
+                if not msg.ok:
                     raise CoordinatorLost(f"{me}: the run ended abnormally after the last tick: {msg!r}")
+                counters["rejected"] = cod.counts()
                 return counters
             except BaseException as exc:
+                if not published[0]:
+                    # A clean abort: hand over the record so far (the coordinator keeps it in
+                    # the run directory as the partial record), then say why.
+                    try:
+                        result_pub.put(cod.encode(record()))
+                    except Exception:
+                        pass
                 if not isinstance(exc, CoordinatorLost):
                     try:
-                        ack_pub.put(codec.encode(codec.Fault(run_id, i, max(k, 0), f"{type(exc).__name__}: {exc}")))
+                        ack_pub.put(cod.encode(codec.Fault(run_id, i, max(k, 0), f"{type(exc).__name__}: {exc}")))
                     except Exception:
                         pass
                 raise
@@ -271,28 +338,32 @@ def run_agent(scenario, index: int, *, run_id: str, connect, agent_factory: Call
                 live.undeclare()
 
 
+def _find_stop(sub, cod):
+    """A ``Stop`` already waiting in ``sub`` (foreign traffic skipped and counted), or None."""
+    while (sample := sub.try_recv()) is not None:
+        try:
+            msg = cod.decode(sample.payload.to_bytes())
+        except codec.Rejected as exc:
+            cod.reject(exc.kind)
+            continue
+        if type(msg) is codec.Stop:
+            return msg
+    return None
+
+
 def _fault_counters(c: dict, inbox) -> None:
     c["state_dropped"] = inbox.dropped
     c["state_delayed"] = inbox.delayed
     c["fault_events"] = inbox.flat_events()
 
 
-def _crash(agent, c: dict, inbox, run_id: str, i: int, k: int, result_pub, grant_sub, wd) -> dict:
+def _crash(result, c: dict, result_pub, grant_sub, wd) -> dict:
     """Crash before tick k: publish the record so far, then wait to be killed (SIGKILL by the
     launcher), or for the coordinator's Stop when no launcher holds this process."""
-    if inbox is not None:
-        inbox.finish()
-        _fault_counters(c, inbox)
-    c["crashed_at_tick"] = int(k)
-    counters = dict(c)
-    counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
-    counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
-    result_pub.put(codec.encode(codec.Result(run_id, i, dict(agent.history()),
-                                             tuple(int(t) for t in agent.trigger_ticks), counters)))
+    result_pub.put(wd.codec.encode(result))
     while True:
-        sample = grant_sub.try_recv()
-        if sample is not None and type(codec.decode(sample.payload.to_bytes())) is codec.Stop:
-            return counters
+        if _find_stop(grant_sub, wd.codec) is not None:
+            return result.counters
         wd.check()
         time.sleep(0.02)
 
@@ -321,11 +392,14 @@ def main(argv=None) -> None:
     ap.add_argument("--wait-timeout", type=float, default=10.0)
     ap.add_argument("--mode", choices=["client", "peer"], default="client")
     ap.add_argument("--listen", action="append")
+    ap.add_argument("--secret-file", help="the run secret (hex, mode 0600); else $ZENFORM_SECRET")
     a = ap.parse_args(argv)
     from zenform.agents.scenario import load_scenario
+    secret = codec.read_secret_file(a.secret_file) if a.secret_file else codec.secret_from_env()
     try:
         run_agent(load_scenario(a.scenario, a.set), a.id, run_id=a.run_id, connect=a.connect,
-                  agent_factory=a.factory, wait_timeout=a.wait_timeout, mode=a.mode, listen=a.listen)
+                  secret=secret, agent_factory=a.factory, wait_timeout=a.wait_timeout,
+                  mode=a.mode, listen=a.listen)
     except TransportError as exc:
         print(f"zenform agent: {exc}", file=sys.stderr)
         sys.exit(3)

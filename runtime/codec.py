@@ -1,31 +1,47 @@
-"""The wire format: every message of a distributed run, as msgpack, in a versioned envelope.
+"""The wire format: every message of a distributed run, as msgpack, in a versioned envelope,
+sealed with a message authentication code (MAC) keyed by the run's secret.
 
-Every payload is one msgpack array (packed with ``use_bin_type=True``) whose first two items
-are the schema version (currently ``1``) and the message type; floats are msgpack float64.
+A payload is ``body || tag``: ``body`` is one msgpack array (packed with
+``use_bin_type=True``) whose first two items are the schema version (currently ``2``) and the
+message type, floats as msgpack float64; ``tag`` is 16 raw bytes, keyed BLAKE2b-128
+(``hashlib.blake2b(body, key=secret, digest_size=16)``) over ``body``. A third-party reader
+with the secret strips the last 16 bytes and unpacks the rest with any msgpack library.
 
 ===========  ====  ==========================================================================
-message      type  msgpack array
+message      type  msgpack array (the body)
 ===========  ====  ==========================================================================
-``State``     1    ``[1, 1, run_id, sender, tick, seq, x, y, z, vx, vy, vz]``: agent
+``State``     1    ``[2, 1, run_id, sender, tick, seq, x, y, z, vx, vy, vz]``: agent
                    ``sender`` broadcast at the end of tick ``tick``; ``seq`` counts its
-                   broadcasts from 1. 84 bytes with a 19-character run id (< 100 with <= 24).
-``Grant``     2    ``[1, 2, run_id, tick, [j, ...]]``: compute tick ``tick``; the list is the
+                   broadcasts from 1. 100 bytes with the tag and a 19-character run id
+                   (<= 105 with the longest, 24-character, run id).
+``Grant``     2    ``[2, 2, run_id, tick, [j, ...]]``: compute tick ``tick``; the list is the
                    agents that broadcast at the end of tick ``tick - 1`` (empty for tick 0)
-``Ack``       3    ``[1, 3, run_id, sender, tick, broadcast, seq]``: ``sender`` finished tick
+``Ack``       3    ``[2, 3, run_id, sender, tick, broadcast, seq]``: ``sender`` finished tick
                    ``tick``; ``broadcast`` (bool) says whether it sent a ``State``
                    (with sequence number ``seq``; its last seq otherwise)
-``Stop``      4    ``[1, 4, run_id, ok, tick, reason]``: the run is over (``ok``) or aborted
-``Fault``     5    ``[1, 5, run_id, sender, tick, reason]``: agent ``sender`` failed
-``Result``    6    ``[1, 6, run_id, sender, {name: [dtype, [shape...], bytes]},
+``Stop``      4    ``[2, 4, run_id, ok, tick, reason]``: the run is over (``ok``) or aborted
+``Fault``     5    ``[2, 5, run_id, sender, tick, reason]``: agent ``sender`` failed
+``Result``    6    ``[2, 6, run_id, sender, {name: [dtype, [shape...], bytes]},
                    [trigger ticks...], {counter: value}]``
-``Wake``      7    ``[1, 7]``: a process-local wake-up of a blocked receive; never on the wire
+``Wake``      7    ``[2, 7]``: a process-local wake-up of a blocked receive; never on the wire
 ===========  ====  ==========================================================================
 
-``decode`` validates the whole structure and raises ``CodecError`` for anything malformed.
+``Codec(run_id, secret).decode`` checks, in this order, and raises ``Rejected`` (a
+``CodecError``) whose ``kind`` names the first check that failed: ``oversized`` (longer than
+the receiver's limit), ``truncated`` (too short, or msgpack ran out of input), ``garbage``
+(not msgpack), ``version`` (another schema), ``mac`` (the tag does not verify: not sealed
+with this run's secret, or altered), ``malformed`` (wrong layout or types), ``nonfinite``
+(a NaN or infinite State value), ``run_id`` (a sealed message of another run). Receivers add
+``sender``, ``tick``, ``replay`` and ``unexpected`` (``REJECT_KINDS``) from their own
+protocol state, and count every rejection by kind (``Codec.rejected``).
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
+import math
+from collections import Counter
 from dataclasses import dataclass, field
 
 import msgpack
@@ -33,7 +49,14 @@ import numpy as np
 
 from zenform.runtime.errors import CodecError
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+MAC_SIZE = 16
+SECRET_SIZE = 32
+MAX_STATE = 128            # a State is <= 105 bytes; anything longer on a state key is foreign
+MAX_CONTROL = 1 << 16      # Grant, Ack, Stop, Fault: a Grant of 10,000 broadcasters fits
+MAX_RESULT = 1 << 31       # a Result carries the whole history (300,000 ticks: ~100 MB)
+REJECT_KINDS = ("oversized", "truncated", "garbage", "version", "mac", "malformed", "nonfinite",
+                "run_id", "sender", "tick", "replay", "unexpected")
 
 T_STATE, T_GRANT, T_ACK, T_STOP, T_FAULT, T_RESULT, T_WAKE = 1, 2, 3, 4, 5, 6, 7
 
@@ -110,8 +133,8 @@ def state_from_vector(run_id: str, sender: int, tick: int, seq: int, xv) -> Stat
     return State(run_id, int(sender), int(tick), int(seq), (f[0], f[1], f[2]), (f[3], f[4], f[5]))
 
 
-def encode(msg) -> bytes:
-    """The msgpack payload of one message."""
+def encode_body(msg) -> bytes:
+    """The msgpack body of one message (without the tag): what the pinned-bytes test fixes."""
     t = type(msg)
     if t is State:
         return _pack([SCHEMA_VERSION, T_STATE, msg.run_id, msg.sender, msg.tick, msg.seq,
@@ -139,6 +162,14 @@ def encode(msg) -> bytes:
     raise CodecError(f"cannot encode {t.__name__}")
 
 
+class Rejected(CodecError):
+    """A payload that is not a valid message of this run; ``kind`` is one of ``REJECT_KINDS``."""
+
+    def __init__(self, kind: str, detail: str = ""):
+        self.kind = kind
+        super().__init__(f"{kind}: {detail}" if detail else kind)
+
+
 def _int(v, what: str) -> int:
     if type(v) is not int or v < 0:
         raise CodecError(f"{what} must be a non-negative integer, got {v!r}")
@@ -162,16 +193,31 @@ def _len(m: list, n: int, name: str) -> None:
         raise CodecError(f"a {name} message has {n} items, got {len(m)}")
 
 
-def decode(payload: bytes):
-    """The message in a payload; ``CodecError`` for anything that is not one."""
+def _unpack(body: bytes):
+    return msgpack.unpackb(body, raw=False, strict_map_key=False, use_list=True)
+
+
+def _classify_unparsable(payload: bytes) -> Rejected:
+    """Why ``body`` did not unpack: an unsealed or other-version message, truncation, garbage."""
+    u = msgpack.Unpacker(raw=False, strict_map_key=False, max_buffer_size=len(payload) + 1)
+    u.feed(payload)
     try:
-        m = msgpack.unpackb(payload, raw=False, strict_map_key=False, use_list=True)
+        m = u.unpack()
+    except msgpack.OutOfData:
+        return Rejected("truncated", "msgpack ran out of input")
     except Exception as exc:  # msgpack raises several unrelated types
-        raise CodecError(f"not msgpack: {exc}") from None
+        return Rejected("garbage", f"not msgpack: {type(exc).__name__}")
+    if type(m) is list and m and m[0] != SCHEMA_VERSION:
+        return Rejected("version", f"schema version {m[0]!r} is not {SCHEMA_VERSION}")
+    if len(payload) - u.tell() < MAC_SIZE:
+        return Rejected("truncated", f"{len(payload) - u.tell()} bytes of tag")
+    return Rejected("garbage", "not a sealed message")
+
+
+def decode_body(m):
+    """The message in an unpacked, authenticated body; ``Rejected('malformed')`` otherwise."""
     if type(m) is not list or len(m) < 2:
-        raise CodecError("a message is a msgpack array [version, type, ...]")
-    if m[0] != SCHEMA_VERSION or type(m[0]) is not int:
-        raise CodecError(f"schema version {m[0]!r} is not {SCHEMA_VERSION}")
+        raise Rejected("malformed", "a message is a msgpack array [version, type, ...]")
     t = m[1]
     if t == T_STATE and type(t) is int:
         _len(m, 12, "State")
@@ -179,6 +225,8 @@ def decode(payload: bytes):
         for v in fl:
             if type(v) is not float:
                 raise CodecError(f"State position/velocity entries must be float64, got {v!r}")
+            if not math.isfinite(v):
+                raise Rejected("nonfinite", f"State value {v!r} is not finite")
         return State(_str(m[2], "run_id"), _int(m[3], "sender"), _int(m[4], "tick"),
                      _int(m[5], "seq"), (fl[0], fl[1], fl[2]), (fl[3], fl[4], fl[5]))
     if t == T_ACK and type(t) is int:
@@ -218,6 +266,63 @@ def decode(payload: bytes):
     raise CodecError(f"unknown message type {t!r}")
 
 
+class Codec:
+    """Seal and open the messages of one run: ``encode`` appends the tag, ``decode`` checks
+    everything (see the module docstring) and raises ``Rejected``; ``reject(kind)`` counts."""
+
+    __slots__ = ("run_id", "_mac", "rejected")
+
+    def __init__(self, run_id: str, secret: bytes):
+        if not isinstance(secret, (bytes, bytearray)) or not 16 <= len(secret) <= 64:
+            raise ValueError("a run secret is 16 to 64 bytes (the launcher makes 32)")
+        self.run_id = run_id
+        self._mac = hashlib.blake2b(key=bytes(secret), digest_size=MAC_SIZE)
+        self.rejected: Counter = Counter()
+
+    def tag(self, body: bytes) -> bytes:
+        h = self._mac.copy()
+        h.update(body)
+        return h.digest()
+
+    def encode(self, msg) -> bytes:
+        body = encode_body(msg)
+        return body + self.tag(body)
+
+    def decode(self, payload, limit: int = MAX_CONTROL):
+        """The message in ``payload``, or ``Rejected(kind)``; nothing else escapes."""
+        n = len(payload)
+        if n > limit:
+            raise Rejected("oversized", f"{n} bytes, more than {limit}")
+        if n < MAC_SIZE + 3:
+            raise Rejected("truncated", f"{n} bytes")
+        body = payload[:-MAC_SIZE]
+        try:
+            m = _unpack(body)
+        except Exception:  # msgpack raises several unrelated types
+            raise _classify_unparsable(payload) from None
+        if type(m) is not list or len(m) < 2:
+            raise Rejected("malformed", "a message is a msgpack array [version, type, ...]")
+        if m[0] != SCHEMA_VERSION or type(m[0]) is not int:
+            raise Rejected("version", f"schema version {m[0]!r} is not {SCHEMA_VERSION}")
+        if not hmac.compare_digest(self.tag(body), payload[-MAC_SIZE:]):
+            raise Rejected("mac", "the tag does not verify with this run's secret")
+        try:
+            msg = decode_body(m)
+        except Rejected:
+            raise
+        except CodecError as exc:
+            raise Rejected("malformed", str(exc)) from None
+        if msg is not WAKE and msg.run_id != self.run_id:
+            raise Rejected("run_id", f"run id {msg.run_id!r} is not {self.run_id!r}")
+        return msg
+
+    def reject(self, kind: str) -> None:
+        self.rejected[kind] += 1
+
+    def counts(self) -> dict:
+        return {k: int(v) for k, v in sorted(self.rejected.items())}
+
+
 def _int_size(v: int) -> int:
     return 1 if v < 128 else 2 if v < 256 else 3 if v < 65536 else 5 if v < 1 << 32 else 9
 
@@ -228,5 +333,61 @@ def _str_size(s: str) -> int:
 
 
 def state_size(run_id: str, sender: int, tick: int, seq: int) -> int:
-    """The exact length of ``encode(State(run_id, sender, tick, seq, ...))``, without packing."""
-    return 3 + _str_size(run_id) + _int_size(sender) + _int_size(tick) + _int_size(seq) + 6 * 9
+    """The exact length of a sealed ``State(run_id, sender, tick, seq, ...)``, without packing."""
+    return MAC_SIZE + 3 + _str_size(run_id) + _int_size(sender) + _int_size(tick) + _int_size(seq) + 6 * 9
+
+
+# --- the run secret -------------------------------------------------------------------------
+
+SECRET_ENV = "ZENFORM_SECRET"
+
+
+def new_secret() -> bytes:
+    """A fresh per-run secret: 32 bytes from the OS's CSPRNG."""
+    import secrets
+    return secrets.token_bytes(SECRET_SIZE)
+
+
+def write_secret_file(path, secret: bytes) -> None:
+    """Write ``secret`` as hex to a new file readable only by its owner (mode 0600, O_EXCL)."""
+    import os
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(secret.hex() + "\n")
+
+
+def _parse_secret(text: str, where: str) -> bytes:
+    try:
+        secret = bytes.fromhex(text.strip())
+    except ValueError:
+        raise ValueError(f"{where}: a run secret is written in hex (64 hex digits)") from None
+    if not 16 <= len(secret) <= 64:
+        raise ValueError(f"{where}: a run secret is 16 to 64 bytes, got {len(secret)}")
+    return secret
+
+
+def read_secret_file(path) -> bytes:
+    """A secret from a file that only its owner may read (like ssh, refuses a group- or
+    world-readable file)."""
+    import os
+    import stat
+    st = os.stat(path)
+    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise ValueError(f"secret file {path}: mode {stat.S_IMODE(st.st_mode):o} lets others read it; "
+                         f"chmod 600 {path}")
+    with open(path) as fh:
+        return _parse_secret(fh.read(), f"secret file {path}")
+
+
+def secret_from_env(environ=None) -> bytes | None:
+    """The secret in ``$ZENFORM_SECRET`` (hex), or None."""
+    import os
+    value = (os.environ if environ is None else environ).get(SECRET_ENV)
+    return None if not value else _parse_secret(value, f"${SECRET_ENV}")
+
+
+def insecure_secret(run_id: str) -> bytes:
+    """The key used when no secret was given (multi-host commands without ``--secret-file``):
+    derived from the public run id, so the tag still rejects garbage and other runs' traffic
+    but proves nothing about the sender."""
+    return hashlib.blake2b(f"zenform-insecure/{run_id}".encode(), digest_size=SECRET_SIZE).digest()

@@ -24,6 +24,12 @@ Crashes (``[faults] crash``): an agent scheduled to crash before tick ``k_c`` an
 acknowledged tick ``k_c`` (so each has received the crashed agent's last broadcast) the
 coordinator calls ``on_crash(agent, tick)`` (the launcher SIGKILLs the process), stops
 expecting it and ignores the loss of its liveliness token; the run goes on without it.
+
+Hostile traffic: every payload is opened by the run's ``codec.Codec`` (tag, layout, run id);
+an acknowledgement from an agent the run does not have, of another tick, or a second one for
+the same tick, is rejected, counted by kind (``counters["rejected"]``) and otherwise ignored;
+so are liveliness tokens of agent indices outside ``0..N-1``. An abort (``Stop(ok=False)``)
+is followed by a bounded wait (2 s) for the surviving agents' records (``partial``).
 """
 
 from __future__ import annotations
@@ -36,8 +42,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from zenform.runtime import codec, transport
-from zenform.runtime.errors import (AgentFailed, AgentLost, LockstepTimeout, StartupTimeout,
-                                    TransportError)
+from zenform.runtime.errors import AgentFailed, AgentLost, LockstepTimeout, StartupTimeout
 from zenform.runtime.keys import Keys
 
 
@@ -60,7 +65,7 @@ class Coordinator:
     through it); the coordinator then stops the run and raises ``exc``.
     """
 
-    def __init__(self, session: zenoh.Session, scenario, *, run_id: str,
+    def __init__(self, session: zenoh.Session, scenario, *, run_id: str, secret: bytes | None = None,
                  startup_timeout: float = 60.0, wait_timeout: float = 10.0,
                  progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
                  after_ticks: Callable[[], None] | None = None,
@@ -69,6 +74,8 @@ class Coordinator:
         self.session = session
         self.keys = Keys(run_id)
         self.run_id = run_id
+        self.codec = codec.Codec(run_id, codec.insecure_secret(run_id) if secret is None else secret)
+        self.partial: dict[int, codec.Result] = {}   # records handed over on an abort
         self.n = int(scenario.n_followers)
         self.n_ticks = int(scenario.n_ticks)
         self.tick_s = float(scenario.time.tick)
@@ -104,13 +111,18 @@ class Coordinator:
             i = self.keys.agent_of(str(sample.key_expr))
         except ValueError:
             return
+        if not 0 <= i < self.n:
+            return      # a token for an agent this run does not have
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._present.add(i)
             else:
                 self._present.discard(i)
                 if self.running and i not in self._dead:
-                    self._wd.fail(AgentLost(i, self.tick))
+                    detail = "its liveliness token disappeared"
+                    if not transport.router_connected(self.session):
+                        detail += " (this process lost the router too)"
+                    self._wd.fail(AgentLost(i, self.tick, detail))
             self._cond.notify_all()
 
     def _on_ready(self, sample: zenoh.Sample) -> None:
@@ -118,6 +130,8 @@ class Coordinator:
             i = self.keys.agent_of(str(sample.key_expr))
         except ValueError:
             return
+        if not 0 <= i < self.n:
+            return      # a token for an agent this run does not have
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._ready.add(i)
@@ -148,7 +162,10 @@ class Coordinator:
         result_sub = transport.subscriber(self.session, keys.all_results)
         grant_pub = transport.publisher(self.session, keys.grant)
         wake_ack, wake_result = keys.ack(0), keys.result(0)
-        with transport.Watchdog(self.session) as wd:
+        cod, reject = self.codec, self.codec.reject
+        results: dict[int, codec.Result] = {}
+        self._results = results
+        with transport.Watchdog(self.session, cod) as wd:
             self._wd = wd
             for exc in self._pending:
                 wd.fail(exc)
@@ -167,10 +184,9 @@ class Coordinator:
                 perf = time.perf_counter
                 broadcasters: list[int] = []
                 seen = bytearray(n)
-                results: dict[int, codec.Result] = {}
                 for k in range(self.n_ticks + 1):
                     self.tick = k
-                    payload = codec.encode(codec.Grant(run_id, k, tuple(broadcasters)))
+                    payload = cod.encode(codec.Grant(run_id, k, tuple(broadcasters)))
                     grant_pub.put(payload)
                     c["grants_sent"] += 1
                     c["grant_bytes"] += len(payload)
@@ -191,23 +207,34 @@ class Coordinator:
                             raise LockstepTimeout(sender=missing, receiver="coordinator", tick=k,
                                                   waited=wait, what="acknowledgement")
                         t = type(msg)
-                        if t is codec.Ack and msg.tick == k and msg.run_id == run_id and msg.sender < n \
-                                and not seen[msg.sender]:
-                            seen[msg.sender] = 1
+                        if t is codec.Ack:
+                            a = msg.sender
+                            if a >= n:
+                                reject("sender")
+                                continue
+                            if msg.tick != k:
+                                reject("replay" if msg.tick < k else "tick")
+                                continue
+                            if seen[a]:
+                                reject("replay")
+                                continue
+                            seen[a] = 1
                             got += 1
                             if msg.broadcast:
                                 broadcasters.append(msg.sender)
                                 c["state_messages"] += 1
                                 c["state_bytes"] += codec.state_size(run_id, msg.sender, k, msg.seq)
-                        elif t is codec.Fault:
+                        elif t is codec.Fault and msg.sender < n and msg.tick <= k:
                             raise AgentFailed(msg.sender, msg.tick, msg.reason)
                         else:
-                            raise TransportError(f"coordinator: unexpected message at tick {k}: {msg!r}")
+                            reject("unexpected" if t is not codec.Fault else "tick")
                     c["wait_s"] += perf() - t0
                     c["acks_received"] += n - len(self._dead) - len(crashing)
                     if crashing:
                         self._crash(crashing, k, result_sub, wake_result, wd, results)
                     broadcasters.sort()
+                    if (k & 15) == 0:
+                        self._drain_results(result_sub)
                     if self.progress is not None and (k & 63) == 0 and time.monotonic() >= next_progress:
                         now = time.monotonic()
                         next_progress = now + self.progress_interval
@@ -218,21 +245,25 @@ class Coordinator:
                 c["grant_deliveries"] = n * c["grants_sent"]
                 deadline = time.monotonic() + max(self.wait_timeout, 30.0)
                 while len(results) < n:
-                    msg = wd.recv(result_sub, wake_result, deadline)
+                    msg = wd.recv(result_sub, wake_result, deadline, codec.MAX_RESULT)
                     if msg is None:
                         missing = ", ".join(f"agent {a}" for a in range(n) if a not in results)
                         raise LockstepTimeout(sender=missing, receiver="coordinator",
                                               tick=self.n_ticks, waited=max(self.wait_timeout, 30.0),
                                               what="result")
-                    if type(msg) is codec.Result and msg.run_id == run_id:
-                        results[msg.sender] = msg
+                    self._offer_result(msg)
                 while (msg := ack_sub.try_recv()) is not None:  # a late Fault after the last ack
-                    m = codec.decode(msg.payload.to_bytes())
-                    if type(m) is codec.Fault:
+                    try:
+                        m = cod.decode(msg.payload.to_bytes())
+                    except codec.Rejected as exc:
+                        reject(exc.kind)
+                        continue
+                    if type(m) is codec.Fault and m.sender < n:
                         raise AgentFailed(m.sender, m.tick, m.reason)
+                    reject("replay" if type(m) is codec.Ack else "unexpected")
                 self.running = False
                 kernel = self.before_stop() if self.before_stop is not None else None
-                grant_pub.put(codec.encode(codec.Stop(run_id, True, self.n_ticks, "complete")))
+                grant_pub.put(cod.encode(codec.Stop(run_id, True, self.n_ticks, "complete")))
                 # Keep our token until the agents have read the Stop and left: Zenoh may
                 # deliver the token's removal (control priority) before the Stop (data).
                 linger = time.monotonic() + 5.0
@@ -242,14 +273,18 @@ class Coordinator:
                 if self.progress is not None:
                     self.progress(self._progress(self.n_ticks, c["ticks_s"], c))
                 c["crashed"] = [self.crashed[a] for a in sorted(self.crashed)]
+                c["rejected"] = cod.counts()
                 return CoordinatorReport(run_id, self.n_ticks, results, c,
                                          time.monotonic() - t_start, kernel)
             except BaseException as exc:
                 self.running = False
                 try:
-                    grant_pub.put(codec.encode(codec.Stop(run_id, False, self.tick or 0,
-                                                          f"{type(exc).__name__}: {exc}")))
-                except Exception:
+                    grant_pub.put(cod.encode(codec.Stop(run_id, False, self.tick or 0,
+                                                        f"{type(exc).__name__}: {exc}")))
+                    if self.tick is not None:
+                        gone = getattr(exc, "agent", None)
+                        self._collect_partial(result_sub, exclude={gone} if isinstance(gone, int) else set())
+                except BaseException:
                     pass
                 raise
             finally:
@@ -262,21 +297,54 @@ class Coordinator:
     def _crash(self, agents, k, result_sub, wake_result, wd, results) -> None:
         """Collect the crashing agents' records, then have them killed (``on_crash``)."""
         deadline = time.monotonic() + max(self.wait_timeout, 30.0)
-        want = set(agents)
+        want = set(agents) - set(results)
         while want:
-            msg = wd.recv(result_sub, wake_result, deadline)
+            msg = wd.recv(result_sub, wake_result, deadline, codec.MAX_RESULT)
             if msg is None:
                 raise LockstepTimeout(sender=", ".join(f"agent {a}" for a in sorted(want)),
                                       receiver="coordinator", tick=k, waited=max(self.wait_timeout, 30.0),
                                       what="record of a crashing agent")
-            if type(msg) is codec.Result and msg.run_id == self.run_id and msg.sender in want:
-                results[msg.sender] = msg
-                want.discard(msg.sender)
+            self._offer_result(msg)
+            want -= set(results)
         for a in agents:
             with self._cond:
                 self._dead.add(a)
             info = self.on_crash(a, k) if self.on_crash is not None else None
             self.crashed[a] = {"agent": a, "tick": k, "time": k * self.tick_s, **(info or {})}
+
+    def _offer_result(self, msg) -> None:
+        if type(msg) is not codec.Result:
+            self.codec.reject("unexpected")
+        elif msg.sender >= self.n:
+            self.codec.reject("sender")
+        elif msg.sender in self._results:
+            self.codec.reject("replay")
+        else:
+            self._results[msg.sender] = msg
+
+    def _drain_results(self, sub) -> None:
+        """Read what waits on ``agent/*/result`` during the ticks (a crashing agent's record
+        is kept; foreign traffic is counted), so that nothing piles up there."""
+        while (sample := sub.try_recv()) is not None:
+            try:
+                self._offer_result(self.codec.decode(sample.payload.to_bytes(), codec.MAX_RESULT))
+            except codec.Rejected as exc:
+                self.codec.reject(exc.kind)
+
+    def _collect_partial(self, sub, wait: float = 2.0, exclude=frozenset()) -> None:
+        """After an abort: the records the surviving agents hand over (bounded wait)."""
+        deadline = time.monotonic() + wait
+        want = set(range(self.n)) - self._dead - set(exclude)
+        while not want <= set(self._results) and time.monotonic() < deadline:
+            sample = sub.try_recv()
+            if sample is None:
+                time.sleep(0.01)
+                continue
+            try:
+                self._offer_result(self.codec.decode(sample.payload.to_bytes(), codec.MAX_RESULT))
+            except codec.Rejected as exc:
+                self.codec.reject(exc.kind)
+        self.partial = dict(self._results)
 
     def _progress(self, ticks_done: int, elapsed: float, c: dict) -> dict:
         return {"tick": ticks_done, "n_ticks": self.n_ticks, "sim_time": ticks_done * self.tick_s,
@@ -286,6 +354,7 @@ class Coordinator:
 
 
 def run_coordinator(scenario, *, run_id: str, connect=None, listen=None, **options) -> CoordinatorReport:
+    # ``options`` include ``secret`` (the run's key; None: the insecure run-id key)
     """The coordinator as a process of its own (``zenform coordinator``).
 
     With ``connect``: a client of that router. With ``listen`` (and no ``connect``): it is

@@ -11,6 +11,13 @@ an existing router as a client. Every follower runs in a fresh process (``multip
 "spawn" context: a new interpreter, never a fork of a process holding a Zenoh session) that
 opens its own client session.
 
+Authenticity: the launcher makes a per-run secret (``secrets.token_bytes(32)``) and hands it
+to each agent inside the spawn ``spec`` dict, which ``multiprocessing`` pickles through the
+pipe it opens to the new interpreter: never on a command line, in the environment or on disk.
+Every message is sealed with it (``runtime/codec.py``). Before spawning, the launcher steps a
+throwaway agent once so that the numba kernel is compiled into the on-disk cache by one
+process, and the N agents load it instead of compiling it in parallel.
+
 Every started process is recorded (role and pid) for the manifest. Ctrl-C, SIGTERM and any
 failure terminate every child within 5 s: SIGTERM first, SIGKILL for stragglers; the agents
 also ask the kernel for SIGTERM when the launcher dies (``PR_SET_PDEATHSIG``) and exit by
@@ -30,8 +37,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from zenform.runtime import transport
-from zenform.runtime.agent_process import DEFAULT_FACTORY, agent_main
+from zenform.runtime import codec, transport
+from zenform.runtime.agent_process import (DEFAULT_FACTORY, agent_main, initial_broadcasts,
+                                           resolve_factory, warm_up)
 from zenform.runtime.coordinator import Coordinator
 from zenform.runtime.errors import AgentLost, RunAborted, TransportError
 from zenform.runtime.keys import Keys, check_run_id
@@ -112,7 +120,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
                     startup_timeout: float = 120.0, wait_timeout: float = 10.0,
                     on_start: Callable[[dict], None] | None = None, figures: bool = True,
-                    overwrite: bool = False, mode: str = "client", tol: float | None = None) -> DistributedRun:
+                    overwrite: bool = False, mode: str = "client", tol: float | None = None,
+                    secret: bytes | None = None, warm: bool = True) -> DistributedRun:
     """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
 
     ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
@@ -131,7 +140,11 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     or ``"peer"`` (without ``connect``: this process and every agent
     listen on their own free loopback port; each agent connects to the coordinator and to
     the lower-numbered agents it exchanges states with, so states take one hop). Raises ``TransportError`` subclasses naming agent and tick; ``KeyboardInterrupt`` /
-    ``RunAborted`` on Ctrl-C / SIGTERM. No child outlives it.
+    ``RunAborted`` on Ctrl-C / SIGTERM. No child outlives it. ``secret``: the run's key
+    (default: a fresh ``secrets.token_bytes(32)``), passed to the agents through the spawn
+    pipe. ``warm``: compile the agent's kernel into the on-disk cache here first.
+    A run that fails after tick 0 keeps what the agents had recorded: ``partial.npz`` in the
+    run directory (``manifest.partial`` says which agents and up to which tick).
     """
     run_id = check_run_id(run_id or new_run_id())
     keys = Keys(run_id)
@@ -159,7 +172,11 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     procs: list = []
     monitor = None
     ok = False
+    secret = codec.new_secret() if secret is None else secret
+    coord_box: list = []
     try:
+        if warm:
+            _warm_kernel_cache(agent_factory, scenario)
         agent_listen: list = [None] * n
         if mode == "peer":
             session, endpoint = _open_listening("peer")
@@ -201,6 +218,9 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                 monitor.expected.add(a)
                 os.kill(p.pid, signal.SIGKILL)
                 p.join(timeout=5.0)
+                deadline = time.monotonic() + 5.0   # the child monitor may be reaping it too
+                while p.exitcode is None and time.monotonic() < deadline:
+                    time.sleep(0.01)
                 for entry in processes:
                     if entry.get("role") == "agent" and entry.get("index") == a:
                         entry.update(crashed=True, killed_at_tick=k, signal="SIGKILL")
@@ -210,11 +230,12 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                                 wait_timeout=wait_timeout, progress=progress,
                                 progress_interval=progress_interval,
                                 after_ticks=sample_after_ticks, before_stop=sample_kernel,
-                                on_crash=kill_crashed)
+                                on_crash=kill_crashed, secret=secret)
+            coord_box.append(coord)
             ctx = mp.get_context("spawn")
             try:
                 for i in range(n):
-                    spec = {"scenario": scenario, "index": i, "run_id": run_id,
+                    spec = {"scenario": scenario, "index": i, "run_id": run_id, "secret": secret,
                             "connect": agent_connect[i], "listen": agent_listen[i], "mode": mode,
                             "agent_factory": agent_factory,
                             "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
@@ -242,6 +263,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     except BaseException as exc:
         if rundir is not None:
             rundir.fail(exc)
+            if coord_box and coord_box[0].partial:
+                _write_partial(rundir, coord_box[0])
         raise
     finally:
         if in_main and previous_term is not None:
@@ -258,6 +281,45 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                       info={"timing": run.timing, "wall_s": run.wall_s})
         _write_faults(rundir.path, scenario, run)
     return run
+
+
+def _warm_kernel_cache(agent_factory, scenario) -> None:
+    """Step a throwaway follower once in this process, so that a JIT-compiled kernel (numba,
+    ``cache=True``) is in the on-disk cache before N agents start and load it, instead of
+    compiling it N times at once (a fresh clone: ~64 s of start-up with 4 agents on 2 cores)."""
+    import numpy as np
+    factory = resolve_factory(agent_factory)
+    if int(scenario.n_followers) == 0:
+        return
+    nbrs = tuple(int(j) for j in factory(scenario, 0).neighbours)
+    init = initial_broadcasts(factory, scenario, nbrs)
+    held = np.array([init[j] for j in nbrs], dtype=np.float64).reshape(len(nbrs), 6)
+    warm_up(factory, scenario, 0, held)
+
+
+def _write_partial(rundir, coord) -> None:
+    """The records the agents handed over when the run was aborted: ``partial.npz`` holds
+    ``<field>.<i>`` (each agent's history arrays, NaN past its last tick) and
+    ``trigger_ticks.<i>``; the manifest (still ``complete: false``) says what is there."""
+    import io
+
+    import numpy as np
+
+    from zenform.runtime.rundir import atomic_write_bytes
+    arrays = {}
+    for i, r in sorted(coord.partial.items()):
+        for name, a in r.history.items():
+            arrays[f"{name}.{i}"] = a
+        arrays[f"trigger_ticks.{i}"] = np.asarray(r.trigger_ticks, dtype=np.int64)
+    bio = io.BytesIO()
+    np.savez_compressed(bio, **arrays)
+    atomic_write_bytes(rundir.path / "partial.npz", bio.getvalue())
+    rundir.write_manifest(partial={
+        "file": "partial.npz", "agents": sorted(coord.partial),
+        "last_tick": {str(i): r.counters.get("last_tick") for i, r in sorted(coord.partial.items())},
+        "coordinator_tick": coord.tick,
+        "rejected": {"coordinator": coord.codec.counts(),
+                     **{f"agent {i}": r.counters.get("rejected", {}) for i, r in sorted(coord.partial.items())}}})
 
 
 def _write_faults(path, scenario, run: DistributedRun) -> None:
@@ -323,13 +385,16 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
 def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None,
                progress: Callable[[dict], None] | None = None, startup_timeout: float = 600.0,
                wait_timeout: float = 10.0, figures: bool = True, overwrite: bool = False,
-               tol: float | None = None, on_start: Callable[[dict], None] | None = None) -> DistributedRun:
+               tol: float | None = None, on_start: Callable[[dict], None] | None = None,
+               secret: bytes | None = None) -> DistributedRun:
     """The coordinator of a multi-host run (``zenform coordinator``), into a run directory.
 
     The agents are started elsewhere (``zenform agent --id I --run-id RUN_ID``); this waits
     (``startup_timeout``) for all of them, drives the ticks and writes the run directory.
     ``connect``: the router's endpoint(s); or ``listen``: be the router. Kernel byte counts
-    are ``null`` (the router's sockets are not this process's).
+    are ``null`` (the router's sockets are not this process's). ``secret``: the run's key,
+    shared with the agents out of band (``--secret-file`` / ``$ZENFORM_SECRET``); None uses
+    the insecure key derived from the run id (tags then reject garbage, not spoofing).
     """
     from zenform.runtime.coordinator import run_coordinator
 
@@ -352,7 +417,7 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
     try:
         report = run_coordinator(scenario, run_id=run_id, connect=connect, listen=listen,
                                  startup_timeout=startup_timeout, wait_timeout=wait_timeout,
-                                 progress=progress)
+                                 progress=progress, secret=secret)
     except BaseException as exc:
         if rundir is not None:
             rundir.fail(exc)

@@ -131,8 +131,10 @@ def run_sweep(*, scenario_path: str, overrides: list[str], vary: list[str], seed
                 if progress:
                     progress(n, len(points))
         except KeyboardInterrupt:
-            for fut in futures:
-                fut.cancel()
+            # stop at once: cancel what has not started, end the workers mid-run
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
             raise
     keys = [k for k, _ in spec]
     write_table(out, rows, keys)

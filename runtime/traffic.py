@@ -14,6 +14,11 @@ Fault injection (``runtime/faults.py``): ``state_messages_delivered`` counts wha
 the wire; each receiver's ``Inbox`` then dropped ``state_messages_dropped`` of them and held
 back ``state_messages_delayed``, both totalled from the agents' own counters.
 
+Rejections (``runtime/codec.py``): every receiver counts, by kind, what arrived on its keys
+and was not a valid message of this run (bad tag, garbage, replays, ...): ``rejected``
+(totals by kind), ``rejected_by_receiver`` (``coordinator`` and ``agent <i>``) and
+``per_agent[i].rejected``. A clean run has ``rejected == {}``.
+
 The periodic baseline (computed, not run): every agent broadcasts at the end of every tick,
 ``N * n_ticks`` state messages, each delivered to every listener: ``n_links * n_ticks``.
 """
@@ -50,6 +55,7 @@ def build_traffic(scenario, run_id: str, agent_counters: dict[int, dict], coordi
             "grants_received": ac["grants_received"],
             "state_messages_dropped": int(ac.get("state_dropped", 0)),
             "state_messages_delayed": int(ac.get("state_delayed", 0)),
+            "rejected": dict(ac.get("rejected", {})),
             **({"crashed_at_tick": ac["crashed_at_tick"]} if "crashed_at_tick" in ac else {}),
         }
     for j, i in link_list:
@@ -73,6 +79,12 @@ def build_traffic(scenario, run_id: str, agent_counters: dict[int, dict], coordi
     baseline = n * n_ticks
     baseline_delivered = len(link_list) * n_ticks
     typical = codec.state_size(run_id, n - 1, max(n_ticks - 1, 0), n_ticks)
+    by_receiver = {"coordinator": dict(coordinator.get("rejected", {}))}
+    by_receiver.update({f"agent {i}": per_agent[str(i)]["rejected"] for i in range(n)})
+    rejected: dict[str, int] = {}
+    for counts in by_receiver.values():
+        for kind, v in counts.items():
+            rejected[kind] = rejected.get(kind, 0) + int(v)
     rate = (lambda v: v / sim_s) if sim_s > 0 else (lambda v: 0.0)
     return {
         "run_id": run_id,
@@ -103,6 +115,9 @@ def build_traffic(scenario, run_id: str, agent_counters: dict[int, dict], coordi
             "periodic_baseline_messages": rate(baseline),
             "kernel_bytes": None if kernel is None else rate(kernel["total"]),
         },
+        "rejected": dict(sorted(rejected.items())),
+        "rejected_total": sum(rejected.values()),
+        "rejected_by_receiver": by_receiver,
         "per_agent": per_agent,
         "per_link": per_link,
     }

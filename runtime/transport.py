@@ -5,7 +5,7 @@ topologies: a star (``client`` mode: one router listening on a TCP endpoint, eve
 process a client connected to it) and a peer mesh (``peer`` mode: every process listens on
 its own endpoint and connects to the processes it exchanges messages with, so a state
 message takes one hop instead of two). Multicast scouting is off, so a run only ever talks
-to the endpoints it is given.
+to the endpoints it is given; so is Zenoh's shared-memory transport (nothing in /dev/shm).
 
 Receiving: subscribers use FIFO channels read from the main loop (measured 15-35% faster
 than callbacks here). A channel's ``recv()`` has no timeout, so ``Watchdog`` gives it one: a
@@ -30,7 +30,6 @@ import zenoh
 from zenform.runtime import codec
 
 CHANNEL_CAPACITY = 1 << 16
-WAKE_BYTES = codec.encode(codec.WAKE)
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -60,6 +59,9 @@ def make_config(mode: str, *, listen: str | Sequence[str] | None = None,
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # No shared-memory transport: our payloads are small, runs span hosts, and a process
+    # killed by a signal would leave its /dev/shm/*.zenoh segments behind.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(_endpoints(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(_endpoints(connect)))
     if mode == "client":
@@ -112,15 +114,18 @@ def subscriber(session: zenoh.Session, key: str):
 class Watchdog:
     """Bounded ``recv`` on FIFO subscribers, and a thread that watches liveliness channels.
 
-    ``recv(sub, key, deadline)`` returns the decoded message, or ``None`` once ``deadline``
-    (a ``time.monotonic()`` value) has passed; if a failure was reported (``fail``), it raises
-    that failure instead. ``watch(sub, handler)`` has ``handler(sample)`` called on the
+    ``recv(sub, key, deadline)`` returns the next valid message (decoded by ``codec``, a
+    ``codec.Codec``; anything it rejects is counted by kind and skipped), or ``None`` once
+    ``deadline`` (a ``time.monotonic()`` value) has passed; if a failure was reported
+    (``fail``), it raises that failure instead. ``watch(sub, handler)`` has ``handler(sample)`` called on the
     watchdog thread for every sample of ``sub`` (a liveliness subscriber); the handler may
     call ``fail``.
     """
 
-    def __init__(self, session: zenoh.Session, *, poll: float = 0.02):
+    def __init__(self, session: zenoh.Session, codec_: codec.Codec, *, poll: float = 0.02):
         self._session = session
+        self.codec = codec_
+        self._wake = codec_.encode(codec.WAKE)
         self._poll = poll
         self._wait: tuple[int, str, float] | None = None
         self._n = 0
@@ -151,15 +156,23 @@ class Watchdog:
         if self.failures:
             raise self.failures[0]
 
-    def recv(self, sub, key: str, deadline: float):
+    def recv(self, sub, key: str, deadline: float, limit: int = codec.MAX_CONTROL):
         if self.failures:
             raise self.failures[0]
+        decode = self.codec.decode
         while True:
             self._n += 1
             self._wait = (self._n, key, deadline)
             sample = sub.recv()
             self._wait = None
-            msg = codec.decode(sample.payload.to_bytes())
+            try:
+                msg = decode(sample.payload.to_bytes(), limit)
+            except codec.Rejected as exc:
+                self.codec.reject(exc.kind)
+                if time.monotonic() >= deadline:   # a flood must not hide the deadline
+                    self.check()
+                    return None
+                continue
             if msg is codec.WAKE:
                 if self.failures:
                     raise self.failures[0]
@@ -186,7 +199,7 @@ class Watchdog:
             if self.failures or time.monotonic() >= deadline:
                 self._poked = n
                 try:
-                    self._session.put(key, WAKE_BYTES,
+                    self._session.put(key, self._wake,
                                       allowed_destination=zenoh.Locality.SESSION_LOCAL)
                 except Exception:
                     pass  # the session is closing; the main loop is leaving anyway
@@ -222,3 +235,11 @@ def tcp_bytes_on_port(port: int) -> dict | None:
     sockets = len(re.findall(r"^\S", out, flags=re.M))
     return {"port": port, "sockets": int(sockets), "router_sent": sent, "router_received": received,
             "total": sent + received}
+
+
+def router_connected(session: zenoh.Session) -> bool:
+    """Whether a client session still has its router (a peer or router session: True)."""
+    try:
+        return bool(list(session.info.routers_zid())) or session.info.zid() is None
+    except Exception:
+        return False

@@ -104,3 +104,34 @@ def test_python_dash_m(paper_path):
     r = subprocess.run([sys.executable, "-m", "zenform", "check", str(paper_path)], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0 and "T_max" in r.stdout
+
+
+def test_ctrl_c_on_sweep_stops_workers(tmp_path, paper_path):
+    """SIGINT to a running sweep: exit 130 at once, every worker process gone."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "zenform", "sweep", str(paper_path), "--set", "time.duration=60.0",
+                             "--vary", "trigger.eps_v=0.01,0.02,0.03", "--workers", "2", "--out", str(tmp_path / "sw")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        workers = []
+        while time.monotonic() < deadline and len(workers) < 2:      # wait for both workers
+            out = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "spawn_main"], capture_output=True, text=True)
+            workers = out.stdout.split()
+            time.sleep(0.2)
+        assert len(workers) >= 2, "workers did not start"
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 130
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and any(os.path.exists(f"/proc/{w}") for w in workers):
+            time.sleep(0.1)
+        assert not any(os.path.exists(f"/proc/{w}") for w in workers)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

@@ -26,6 +26,7 @@ from zenform_dummy_agent import DummyAgent, DummyScenario, ring
 
 pytestmark = pytest.mark.zenoh
 HERE = Path(__file__).parent
+SECRET = bytes(range(32))     # a fixed test key; the launcher makes a fresh one per run
 
 
 def in_process(scenario, factory=DummyAgent):
@@ -132,8 +133,10 @@ def test_missing_owed_state_is_an_error_naming_sender_receiver_and_tick():
     scenario = ring(2, 50)
     endpoint = transport.loopback_endpoint()
     keys = Keys("fake-run")
+    cod = codec.Codec(keys.run_id, SECRET)
     with transport.open_router(endpoint) as router:
-        coord = Coordinator(router, scenario, run_id=keys.run_id, startup_timeout=60, wait_timeout=5)
+        coord = Coordinator(router, scenario, run_id=keys.run_id, startup_timeout=60, wait_timeout=5,
+                            secret=SECRET)
         p = transport_process(scenario, endpoint, keys.run_id, wait_timeout=0.5)
 
         def fake():
@@ -143,10 +146,10 @@ def test_missing_owed_state_is_an_error_naming_sender_receiver_and_tick():
                 token = s.liveliness().declare_token(keys.alive_agent(1))
                 ready = s.liveliness().declare_token(keys.ready_agent(1))
                 while True:
-                    m = codec.decode(grants.recv().payload.to_bytes())
+                    m = cod.decode(grants.recv().payload.to_bytes())
                     if type(m) is codec.Stop:
                         break
-                    ack.put(codec.encode(codec.Ack(keys.run_id, 1, m.tick, True, m.tick + 1)))
+                    ack.put(cod.encode(codec.Ack(keys.run_id, 1, m.tick, True, m.tick + 1)))
                 ready.undeclare()
                 token.undeclare()
 
@@ -166,7 +169,7 @@ def test_missing_owed_state_is_an_error_naming_sender_receiver_and_tick():
 
 def transport_process(scenario, endpoint, run_id, wait_timeout):
     import multiprocessing as mp
-    spec = {"scenario": scenario, "index": 0, "run_id": run_id, "connect": [endpoint],
+    spec = {"scenario": scenario, "index": 0, "run_id": run_id, "connect": [endpoint], "secret": SECRET,
             "agent_factory": DummyAgent, "wait_timeout": wait_timeout, "startup_timeout": 60,
             "die_with_parent": True}
     p = mp.get_context("spawn").Process(target=agent_main, args=(spec,))
@@ -256,7 +259,7 @@ def test_agent_exits_by_itself_when_the_coordinator_token_goes():
         try:
             token = router.liveliness().declare_token(keys.alive_coordinator)
             alive_agents.recv()          # agent 0 is up and subscribed
-            router.put(keys.grant, codec.encode(codec.Grant(keys.run_id, 0, ())))
+            router.put(keys.grant, codec.Codec(keys.run_id, SECRET).encode(codec.Grant(keys.run_id, 0, ())))
             token.undeclare()            # the coordinator vanishes without a Stop
             p.join(timeout=5)            # well inside the agent's 60 s wait timeout
             assert p.exitcode == 3

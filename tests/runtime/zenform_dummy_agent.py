@@ -25,9 +25,16 @@ class DummyScenario:
     seed: int = 0
     threshold: float = 0.05
 
+    name: str = "dummy"
+
     @property
     def n_followers(self) -> int:
         return self.adjacency.shape[0]
+
+    @property
+    def resolved(self) -> dict:
+        """What a run directory's manifest records (only an aborted run's is written)."""
+        return {"n_followers": self.n_followers, "n_ticks": self.n_ticks, "seed": self.seed}
 
 
 def ring(n: int, n_ticks: int, **kw) -> DummyScenario:
@@ -47,7 +54,7 @@ class DummyAgent:
         self.x = rng.uniform(-1.0, 1.0, 3)
         self.v = np.zeros(3)
         self.dt = scenario.time.tick
-        self.threshold = scenario.threshold
+        self.threshold = getattr(scenario, "threshold", 0.05)
         self.omega = 1.0 + 0.25 * index
         self._last = self.initial_broadcast()
         self.trigger_ticks: list[int] = []
