@@ -19,6 +19,7 @@ import argparse
 import os
 import secrets
 import shutil
+import tempfile
 import signal
 import socket
 import subprocess
@@ -138,6 +139,18 @@ def run(scenario: str, sets: list[str], out: str, *, n: int | None = None, rate:
     zf = [python, "-m", "zenform"]
     set_args = [a for s in sets for a in ("--set", s)]
     run_id = "netns-" + secrets.token_hex(3)
+    secret_dir = tempfile.mkdtemp(prefix="zenform-netns-")        # 0700
+    secret = os.path.join(secret_dir, "secret")
+    fd = os.open(secret, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as fh:                                # the run's MAC key, never on argv
+        fh.write(secrets.token_hex(32))
+    try:
+        return _run_in(scenario, sets, out, n, rate, timeout, zf, set_args, run_id, secret)
+    finally:
+        shutil.rmtree(secret_dir, ignore_errors=True)
+
+
+def _run_in(scenario, sets, out, n, rate, timeout, zf, set_args, run_id, secret) -> dict:
     with Namespaces(n, rate) as nets:
         port = _free_port(nets.router_ip)
         endpoint = f"tcp/{nets.router_ip}:{port}"
@@ -148,12 +161,12 @@ def run(scenario: str, sets: list[str], out: str, *, n: int | None = None, rate:
             procs.append(router)
             coord = subprocess.Popen([*zf, "coordinator", scenario, *set_args, "--connect", endpoint,
                                       "--run-id", run_id, "--out", out, "--no-figures", "--overwrite",
-                                      "--startup-timeout", "120"],
+                                      "--startup-timeout", "120", "--secret-file", secret],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             procs.append(coord)
             agents = [subprocess.Popen(["ip", "netns", "exec", ns, *zf, "agent", scenario, *set_args,
                                         "--id", str(i), "--run-id", run_id, "--connect", endpoint,
-                                        "--startup-timeout", "120"],
+                                        "--startup-timeout", "120", "--secret-file", secret],
                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
                       for i, ns in enumerate(nets.names)]
             procs.extend(agents)
