@@ -102,7 +102,17 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
                            "unless --connect). peer: every process listens on its own loopback port and "
                            "connects to those it talks to (states take one hop, more sockets).")] = None,
         run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
-        overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = 10.0) -> None:
+        overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = 10.0,
+        rerun: Annotated[bool, typer.Option(
+            "--rerun", help="Stream the run live to a rerun viewer started here (every agent logs its part).")] = False,
+        rerun_connect: Annotated[Optional[str], typer.Option(
+            "--rerun-connect", help="Stream the run live to an open rerun viewer, e.g. "
+                                    "rerun+http://127.0.0.1:9876/proxy.")] = None,
+        rrd: Annotated[Optional[Path], typer.Option(
+            "--rrd", help="Save the run as one rerun recording (.rrd) instead, outside the run directory.")] = None,
+        rerun_stride: Annotated[int, typer.Option(
+            "--rerun-stride", help="Log 3-D geometry every N-th tick (time series and trigger events: every one).",
+            min=1)] = 10) -> None:
     """Run a scenario with one OS process per follower over Zenoh, in lock-step, into a run directory."""
     from zenform.runtime.launcher import run_distributed
     from zenform.runtime.rundir import default_run_dir
@@ -112,13 +122,32 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         fail("--mode peer starts its own mesh on this machine; with --connect use --mode client", EXIT_INPUT)
     connect = _check_endpoints("--connect", connect)
     run_id = _check_run_id(run_id)
+    if sum([bool(rerun), rerun_connect is not None, rrd is not None]) > 1:
+        fail("give one of --rerun, --rerun-connect URL and --rrd FILE", EXIT_INPUT)
+    recording = None
+    if rrd is not None:
+        recording = {"rrd": str(rrd), "stride": rerun_stride}
+    elif rerun_connect is not None:
+        recording = {"connect": rerun_connect, "stride": rerun_stride}
+    elif rerun:
+        recording = {"spawn": True, "stride": rerun_stride}
     with errors_to_exit():
         sc = load(scenario, set_)
         path = Path(out) if out else default_run_dir(sc, "run")
+        if rrd is not None and path.resolve() in rrd.resolve().parents:
+            fail("--rrd: put the recording outside the run directory", EXIT_INPUT)
         result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
                                  progress=_progress_line(sc.time.tick, "run "), figures=figures,
-                                 overwrite=overwrite, tol=tol, wait_timeout=wait_timeout)
+                                 overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording)
     typer.echo(_summary(path, result))
+    if result.recording:
+        where = result.recording.get("rrd") or result.recording.get("connect")
+        if result.recording.get("error"):
+            typer.echo(f"zenform: the rerun recording is incomplete: {result.recording['error']}", err=True)
+        elif result.recording.get("rrd"):
+            typer.echo(f"rerun recording: {where} (open it with: rerun {where})")
+        else:
+            typer.echo(f"rerun recording streamed to {where}")
 
 
 def router(listen: Annotated[list[str], typer.Option(

@@ -118,7 +118,7 @@ def _wait_for_listeners(session, keys: Keys, me: str, listeners, timeout: float,
 def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | None = None,
               agent_factory: Callable | str = DEFAULT_FACTORY,
               wait_timeout: float = 10.0, startup_timeout: float = 60.0, mode: str = "client",
-              listen=None) -> dict:
+              listen=None, recording: dict | None = None) -> dict:
     """Run follower ``index`` of a distributed run until the coordinator stops it.
 
     ``connect``: the router endpoint(s) (``mode="client"``), or in ``mode="peer"`` the
@@ -129,7 +129,8 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
     and changes nothing. Returns the agent's own counters (its history and trigger ticks go
     to the coordinator as a ``Result``; also, as far as they go, when the run is aborted).
     Raises ``TransportError`` subclasses: ``LockstepTimeout`` naming sender, receiver and
-    tick; ``CoordinatorLost``.
+    tick; ``CoordinatorLost``. ``recording``: log this agent's part of the run into the shared
+    rerun recording (``open_recorder``); None (the default) imports no rerun at all.
     """
     factory = resolve_factory(agent_factory)
     agent = factory(scenario, int(index))
@@ -146,6 +147,7 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
     n_ticks = int(scenario.n_ticks)
     me = f"agent {i}"
     warm_up(factory, scenario, i, held)
+    rec = open_recorder(recording, scenario, i, run_id)
 
     c = {"state_sent": 0, "state_bytes": 0, "ack_sent": 0, "ack_bytes": 0,
          "grants_received": 0,
@@ -247,6 +249,8 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
                     c["grants_received"] += 1
                     if crash_at is not None and k >= crash_at:
                         published[0] = True
+                        if rec is not None:
+                            rec.finish(agent, k)     # before the launcher's SIGKILL
                         return _crash(record(k), c, result_pub, grant_sub, wd)
                     deadline = time.monotonic() + wait_timeout
                     owed = msg.broadcasters
@@ -268,8 +272,13 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
                                 f"owed for tick {k - 1}")
                         last_seq[j] = st.seq
                         if inbox is not None:       # the fault decision, at the receiving end
+                            before = inbox.dropped
                             inbox.offer(j, st.seq, st.tick, st.vector())
+                            if rec is not None:
+                                rec.received(j, st.tick, st.position, inbox.dropped > before)
                         else:
+                            if rec is not None:
+                                rec.received(j, st.tick, st.position, False)
                             held[r, 0:3] = st.position
                             held[r, 3:6] = st.velocity
                         c["delivered_from"][j] += 1
@@ -281,9 +290,13 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
                     c["wait_s"] += t1 - t0
                     if k >= n_ticks:
                         break
+                    if rec is not None:
+                        rec.maybe_flush(agent, k)
                     triggered = bool(agent.step(k, held if inbox is None else inbox.held(k)))
                     t2 = perf()
                     if triggered:
+                        if rec is not None:
+                            rec.broadcast(k)
                         seq += 1
                         payload = cod.encode(codec.state_from_vector(run_id, i, k, seq, agent.broadcast()))
                         state_pub.put(payload)
@@ -295,6 +308,8 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
                     c["ack_bytes"] += len(payload)
                     c["compute_s"] += t2 - t1
                     c["send_s"] += perf() - t2
+                if rec is not None:
+                    rec.finish(agent, n_ticks)
                 result = record()
                 counters = result.counters
                 published[0] = True
@@ -332,10 +347,31 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
                         pass
                 raise
             finally:
+                if rec is not None:
+                    rec.finish(agent, k)        # what an aborted run got to (no-op when done)
                 if ready is not None:
                     ready.undeclare()
                 token.undeclare()
                 live.undeclare()
+
+
+def open_recorder(recording: dict | None, scenario, i: int, run_id: str):
+    """An ``AgentRecorder`` for ``recording`` = {"rrd": PART_FILE} or {"connect": URL}
+    (optional "stride", "trail"), or None. Imports rerun only here (analytics off first, by
+    importing ``zenform.runtime.recording``); a failure warns and the agent runs unrecorded."""
+    if not recording:
+        return None
+    try:
+        from zenform.runtime import recording as rec_mod
+        stream = rec_mod.open_stream(run_id, rrd=recording.get("rrd"), connect=recording.get("connect"))
+        return rec_mod.AgentRecorder(stream, scenario, i,
+                                     stride=int(recording.get("stride", rec_mod.DEFAULT_STRIDE)),
+                                     trail=float(recording.get("trail", rec_mod.DEFAULT_TRAIL)),
+                                     flush_timeout=None if recording.get("rrd") else 3.0)
+    except Exception as exc:  # noqa: BLE001 - visualisation never stops a run
+        import warnings
+        warnings.warn(f"agent {i}: rerun recording disabled: {type(exc).__name__}: {exc}", RuntimeWarning)
+        return None
 
 
 def _find_stop(sub, cod):

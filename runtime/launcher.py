@@ -63,6 +63,7 @@ class DistributedRun:
     timing: dict = field(default_factory=dict)
     metrics: dict | None = field(default=None, repr=False)
     fault_events: object = field(default=None, repr=False)   # (M, 6) faults.EVENT_FIELDS or None
+    recording: dict | None = None        # where the rerun recording went (``recording=``)
 
     def sim_result(self, scenario):
         """The histories as a ``SimResult`` (the same type the reference engine returns)."""
@@ -121,7 +122,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     startup_timeout: float = 120.0, wait_timeout: float = 10.0,
                     on_start: Callable[[dict], None] | None = None, figures: bool = True,
                     overwrite: bool = False, mode: str = "client", tol: float | None = None,
-                    secret: bytes | None = None, warm: bool = True) -> DistributedRun:
+                    secret: bytes | None = None, warm: bool = True,
+                    recording: dict | None = None) -> DistributedRun:
     """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
 
     ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
@@ -145,6 +147,11 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     pipe. ``warm``: compile the agent's kernel into the on-disk cache here first.
     A run that fails after tick 0 keeps what the agents had recorded: ``partial.npz`` in the
     run directory (``manifest.partial`` says which agents and up to which tick).
+    ``recording``: stream the run into one rerun recording (application "zenform", recording
+    id = the run id), every agent logging its own part: ``{"rrd": FILE}`` (each process writes
+    a part, merged into FILE at the end), ``{"spawn": True}`` (a viewer started here) or
+    ``{"connect": URL}``; optional ``"stride"``, ``"trail"``. Non-strict: it never changes or
+    stops the run. None: rerun is not imported.
     """
     run_id = check_run_id(run_id or new_run_id())
     keys = Keys(run_id)
@@ -174,6 +181,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     ok = False
     secret = codec.new_secret() if secret is None else secret
     coord_box: list = []
+    live = _LiveRecording(recording, scenario, run_id) if recording else None
     try:
         if warm:
             _warm_kernel_cache(agent_factory, scenario)
@@ -240,6 +248,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                             "agent_factory": agent_factory,
                             "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
                             "die_with_parent": True}
+                    if live is not None and live.agent_spec(i) is not None:
+                        spec["recording"] = live.agent_spec(i)
                     p = ctx.Process(target=agent_main, args=(spec,), name=f"zenform-agent-{i}")
                     p.start()
                     procs.append(p)
@@ -261,6 +271,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     monitor.stop.set()
                 _reap(procs, grace=3.0 if ok else 0.0)
     except BaseException as exc:
+        if live is not None:
+            live.close(None)
         if rundir is not None:
             rundir.fail(exc)
             if coord_box and coord_box[0].partial:
@@ -272,6 +284,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
 
     run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
                        wall_s=time.monotonic() - t_start)
+    if live is not None:
+        run.recording = live.close(run.sim_result(scenario))
     if rundir is not None:
         from zenform.runtime.metrics import DEFAULT_TOL
         if run.fault_events is not None:
@@ -281,6 +295,79 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                       info={"timing": run.timing, "wall_s": run.wall_s})
         _write_faults(rundir.path, scenario, run)
     return run
+
+
+class _LiveRecording:
+    """The launcher's side of a live rerun recording: opens its own stream (the blueprint,
+    the leader; after the run the formation polygon), tells each agent where to log, and for
+    an ``.rrd`` merges the per-process parts into the file at the end. Never raises."""
+
+    def __init__(self, recording: dict, scenario, run_id: str):
+        import tempfile
+        import warnings
+
+        from zenform.runtime import recording as rec_mod   # analytics off, then rerun
+
+        self.mod, self.scenario, self.run_id = rec_mod, scenario, run_id
+        self.options = {k: recording[k] for k in ("stride", "trail") if recording.get(k) is not None}
+        self.rrd = recording.get("rrd")
+        self.parts_dir = None
+        self.connect = recording.get("connect")
+        self.stream = None
+        try:
+            if self.rrd is not None:
+                out = os.path.abspath(str(self.rrd))
+                self.rrd = out
+                self.parts_dir = tempfile.mkdtemp(prefix=".zenform-rrd-", dir=os.path.dirname(out) or ".")
+                self.stream = rec_mod.open_stream(run_id, rrd=os.path.join(self.parts_dir, "launcher.rrd"))
+            elif recording.get("spawn"):
+                port = int(recording.get("port", 9876))
+                self.stream = rec_mod.open_stream(run_id, spawn=False)
+                self.stream.spawn(port=port)
+                self.connect = f"rerun+http://127.0.0.1:{port}/proxy"
+            else:
+                self.stream = rec_mod.open_stream(run_id, connect=self.connect)
+            self.stream.send_recording_name(f"{getattr(scenario, 'name', 'run')} (distributed {run_id})")
+            rec_mod.log_shared(self.stream, scenario, stride=int(self.options.get("stride", rec_mod.DEFAULT_STRIDE)))
+        except Exception as exc:  # noqa: BLE001
+            warnings.warn(f"rerun recording: {type(exc).__name__}: {exc}; the run continues", RuntimeWarning)
+
+    def agent_spec(self, i: int) -> dict | None:
+        if self.parts_dir is not None:
+            return {"rrd": os.path.join(self.parts_dir, f"agent-{i}.rrd"), **self.options}
+        if self.connect is not None:
+            return {"connect": self.connect, **self.options}
+        return None
+
+    def close(self, result) -> dict:
+        """Log the parts that need the whole run (``result``; None after a failure), flush,
+        and merge an ``.rrd``. Returns {"rrd": FILE} or {"connect": URL} (+ "error")."""
+        import shutil
+        import warnings
+
+        out: dict = {"rrd": self.rrd} if self.rrd is not None else {"connect": self.connect}
+        try:
+            if self.stream is not None:
+                if result is not None:
+                    self.mod.log_shared(self.stream, self.scenario, result,
+                                        stride=int(self.options.get("stride", self.mod.DEFAULT_STRIDE)))
+                if self.parts_dir is not None:
+                    self.stream.flush()
+                else:                       # a viewer that went away must not hold us up
+                    self.stream.flush(timeout_sec=3.0)
+                self.stream.disconnect()
+                self.stream = None
+            if self.parts_dir is not None:
+                parts = sorted(os.path.join(self.parts_dir, f) for f in os.listdir(self.parts_dir)
+                               if f.endswith(".rrd"))
+                self.mod.merge_rrd(parts, self.rrd)
+                shutil.rmtree(self.parts_dir, ignore_errors=True)
+                self.parts_dir = None
+        except Exception as exc:  # noqa: BLE001
+            out["error"] = f"{type(exc).__name__}: {exc}"
+            where = f" (the parts are kept in {self.parts_dir})" if self.parts_dir else ""
+            warnings.warn(f"rerun recording: {out['error']}{where}", RuntimeWarning)
+        return out
 
 
 def _warm_kernel_cache(agent_factory, scenario) -> None:

@@ -490,6 +490,243 @@ def log_agent_tick(stream: rr.RecordingStream, i: int, tick: int, x, desired, tr
         _warn_once(f"follower {i}", exc)
 
 
-__all__ = ["APPLICATION_ID", "SWARM_THRESHOLD", "TIMELINE", "analytics_off", "default_blueprint",
+# ----------------------------------------------------------------------------- live, per agent process
+
+MERGE_TIMEOUT = 300.0
+
+
+class AgentRecorder:
+    """What one follower's process logs of a live distributed run, in small column batches.
+
+    The agent already records its history (``agent._rec``, or ``agent.history()``), so the
+    per-tick cost is a list append on a broadcast or a delivery; every ``flush_ticks`` ticks
+    (and at the end) the samples since the last flush go out as ``send_columns``, the same
+    entities ``log_run`` writes: ``world/followers/{i}`` (+ ``/trail``), ``world/desired/{i}``
+    (every ``stride``-th sample), ``plots/error/{i}``, ``plots/u/{i}`` (every sample),
+    ``plots/trigger_interval/{i}`` and a row of ``events/triggers`` per broadcast it sent, and,
+    as the receiver, ``world/broadcasts/{j}/{i}``: an arrow from sender j's broadcast position to
+    its own at the tick it was sent, grey and labelled "dropped" where the fault inbox dropped it.
+    Non-strict: a failure warns once and logging stops; the run goes on unchanged.
+    """
+
+    def __init__(self, stream, scenario, i: int, *, stride: int = DEFAULT_STRIDE,
+                 trail: float = DEFAULT_TRAIL, flush_ticks: int = 250, flush_timeout: float | None = None):
+        self.stream, self.scenario, self.i = stream, scenario, int(i)
+        self.flush_timeout = flush_timeout    # a viewer that is not there must not hold the run up
+        self.n = int(scenario.n_followers)
+        self.tick = float(scenario.time.tick)
+        self.n_ticks = int(scenario.n_ticks)
+        self.stride = max(1, int(stride))
+        self.window = max(TRAIL_SEGMENTS, int(round(trail / (self.tick * self.stride))))
+        self.flush_ticks = max(1, int(flush_ticks))
+        self.color = _palette(self.n)[self.i]
+        self.fan = sorted(listeners(scenario, self.i))
+        self.done = 0                       # samples [0, done) are logged
+        self.sent: list[int] = []           # ticks k of our broadcasts (sample k + 1)
+        self.prev_sent = -1
+        self.arrivals: list[tuple[int, int, np.ndarray, bool]] = []   # (sample, j, x_j, dropped)
+        self.ok = True
+        self.triggers_logged = 0
+        self._guard(self._statics)
+
+    # -- hooks called by the agent loop (cheap)
+    def broadcast(self, k: int) -> None:
+        self.sent.append(int(k))
+
+    def received(self, j: int, sent_tick: int, position, dropped: bool) -> None:
+        self.arrivals.append((int(sent_tick) + 1, int(j), np.asarray(position, dtype=np.float32), bool(dropped)))
+
+    def maybe_flush(self, agent, k: int) -> None:
+        if self.ok and k - self.done >= self.flush_ticks:
+            self._guard(self._flush, agent, k, False)
+
+    def finish(self, agent, k: int) -> None:
+        """Log what is left up to sample ``k`` (the last one the record holds), flush and
+        close the stream. Called once; later calls do nothing."""
+        if self.stream is None:
+            return
+        if self.ok and k >= 0:
+            self._guard(self._flush, agent, min(int(k), self.n_ticks), True)
+        try:
+            if self.flush_timeout is None:
+                self.stream.flush()
+            else:
+                self.stream.flush(timeout_sec=self.flush_timeout)
+            self.stream.disconnect()
+        except Exception as exc:  # noqa: BLE001
+            _warn_once(f"follower {self.i}", exc)
+        self.stream = None
+
+    # -- internals
+    def _guard(self, fn, *args) -> None:
+        try:
+            fn(*args)
+        except Exception as exc:  # noqa: BLE001 - visualisation never stops a run
+            self.ok = False
+            _warn_once(f"follower {self.i}", exc)
+
+    def _statics(self) -> None:
+        s, i, c = self.stream, self.i, self.color
+        pos = np.asarray(self.scenario.followers.positions, dtype=float).reshape(-1, 3)
+        self.radius = float(max(0.02, 0.02 * np.ptp(pos, axis=0).max()))
+        s.log(f"world/followers/{i}", rr.Points3D.from_fields(colors=[c], radii=[self.radius],
+                                                              labels=[f"follower {i}"]), static=True)
+        s.log(f"world/desired/{i}", rr.Points3D.from_fields(colors=[_rgba(c, 0.5)], radii=[self.radius * 0.6]),
+              static=True)
+        for name in ("error", "u"):
+            s.log(f"plots/{name}/{i}", rr.SeriesLines(names=[f"{i} x", f"{i} y", f"{i} z"],
+                                                      colors=[c, (c * 0.7).astype(np.uint8), (c * 0.4).astype(np.uint8)],
+                                                      widths=[1.0]), static=True)
+        s.log(f"plots/trigger_interval/{i}", rr.SeriesPoints(names=[f"follower {i}"], colors=[c], markers=["circle"],
+                                                             marker_sizes=[1.5]), static=True)
+
+    def _flush(self, agent, upto: int, final: bool) -> None:
+        """Log samples [done, upto] (the agent's record holds samples 0..upto)."""
+        s, i, tick = self.stream, self.i, self.tick
+        a, b = self.done, int(upto) + 1
+        if b > a:
+            rec = getattr(agent, "_rec", None) or agent.history()
+            x = np.asarray(rec["x"], dtype=float)
+            u = np.asarray(rec["u"], dtype=float)
+            ks = np.arange(a, b)
+            t = ks * tick
+            x0, _ = leader_trajectory(self.scenario.leader, t)
+            sigma, _ = formation_trajectory(self.scenario.formation, t)
+            err = x[a:b] - x0 - sigma[:, i]
+            s.send_columns(f"plots/error/{i}", indexes=[_time(ks, tick)],
+                           columns=rr.Scalars.columns(scalars=err.reshape(-1)).partition(np.full(len(ks), 3)))
+            s.send_columns(f"plots/u/{i}", indexes=[_time(ks, tick)],
+                           columns=rr.Scalars.columns(scalars=u[a:b].reshape(-1)).partition(np.full(len(ks), 3)))
+            geo = ks[ks % self.stride == 0]
+            if final and self.n_ticks not in geo and a <= self.n_ticks < b:
+                geo = np.append(geo, self.n_ticks)
+            if len(geo):
+                pts = x[geo].astype(np.float32)
+                mine = (geo - a)
+                s.send_columns(f"world/followers/{i}", indexes=[_time(geo, tick)],
+                               columns=rr.Points3D.columns(positions=pts))
+                s.send_columns(f"world/desired/{i}", indexes=[_time(geo, tick)],
+                               columns=rr.Points3D.columns(positions=(x0[mine] + sigma[mine, i]).astype(np.float32)))
+                # trails: the geometry samples before this batch give the window its past
+                all_geo = np.arange(0, geo[0], self.stride)
+                past = all_geo[max(0, len(all_geo) - self.window):]
+                hist = np.concatenate([x[past], x[geo]]).astype(np.float32)
+                strips = _trails(hist, self.window, TRAIL_SEGMENTS)[len(past):]
+                step = max(1, self.window // 100)
+                if step > 1:
+                    strips = strips[:, :, ::step]
+                fade = np.tile(_fade(self.color, TRAIL_SEGMENTS), (len(geo), 1))
+                s.send_columns(f"world/followers/{i}/trail", indexes=[_time(geo, tick)],
+                               columns=rr.LineStrips3D.columns(strips=strips.reshape(-1, *strips.shape[2:]),
+                                                               colors=fade).partition(np.full(len(geo), TRAIL_SEGMENTS)))
+            self.done = b
+            self._arrows(x, upto, final)
+        self._triggers(upto)
+
+    def _triggers(self, upto: int) -> None:
+        ready = [k for k in self.sent if k + 1 <= upto]
+        if not ready:
+            return
+        self.sent = self.sent[len(ready):]
+        k = np.asarray(ready, dtype=np.int64)
+        interval = np.diff(np.concatenate([[self.prev_sent], k])) * self.tick
+        self.prev_sent = int(k[-1])
+        s, i = self.stream, self.i
+        s.send_columns("events/triggers", indexes=[_time(k + 1, self.tick)],
+                       columns=rr.TextLog.columns(text=[f"follower {i} broadcast to {self.fan}"] * len(k),
+                                                  color=np.tile(self.color, (len(k), 1))))
+        s.send_columns(f"plots/trigger_interval/{i}", indexes=[_time(k + 1, self.tick)],
+                       columns=rr.Scalars.columns(scalars=interval))
+        self.triggers_logged += len(k)
+
+    def _arrows(self, x: np.ndarray, upto: int, final: bool) -> None:
+        """Arrows j -> me of the deliveries up to ``upto`` (those at ``upto`` itself wait for
+        the next batch unless ``final``: their clearing row depends on the next tick)."""
+        take = [r for r in self.arrivals if r[0] < upto or final]
+        if not take:
+            return
+        self.arrivals = [r for r in self.arrivals if not (r[0] < upto or final)]
+        by_sender: dict[int, list] = {}
+        for r in take:
+            by_sender.setdefault(r[1], []).append(r)
+        me = self.i
+        for j, rows in by_sender.items():
+            samples = np.array([r[0] for r in rows], dtype=np.int64)
+            origins = np.stack([r[2] for r in rows]).astype(np.float32)
+            vectors = (x[samples].astype(np.float32) - origins)
+            dropped = np.array([r[3] for r in rows])
+            colors = np.where(dropped[:, None], np.array([[150, 150, 150, 200]], np.uint8),
+                              _rgba(_palette(self.n)[j], 0.9)[None, :]).astype(np.uint8)
+            labels = np.where(dropped, "dropped", "")
+            clear = np.setdiff1d(samples + 1, samples)
+            clear = clear[clear <= self.n_ticks]
+            all_rows = np.concatenate([samples, clear])
+            lengths = np.concatenate([np.ones(len(samples), np.int64), np.zeros(len(clear), np.int64)])
+            order = np.argsort(all_rows, kind="stable")
+            self.stream.send_columns(
+                f"world/broadcasts/{j}/{me}", indexes=[_time(all_rows[order], self.tick)],
+                columns=rr.Arrows3D.columns(origins=origins, vectors=vectors, colors=colors,
+                                            labels=labels.tolist(),
+                                            radii=np.full(len(samples), -1.5, dtype=np.float32))
+                .partition(lengths[order]))
+
+
+def log_shared(stream, scenario, result=None, *, stride: int = DEFAULT_STRIDE, blueprint: bool = True) -> None:
+    """The parts of a live run no single agent owns, logged by the launcher: the blueprint,
+    the leader (``world/leader`` every ``stride``-th sample, ``world/leader/path``) before the
+    run, and with ``result`` (after it) the formation polygon ``world/formation``, actual and
+    desired. Non-strict."""
+    try:
+        n, tick = int(scenario.n_followers), float(scenario.time.tick)
+        idx = _geometry_samples(int(scenario.n_ticks) + 1, stride)
+        t = idx * tick
+        x0, _ = leader_trajectory(scenario.leader, t)
+        if result is None:
+            if blueprint:
+                stream.send_blueprint(default_blueprint(n))
+            stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            stream.log("world/leader", rr.Points3D.from_fields(colors=[[20, 20, 20]], radii=[0.03],
+                                                               labels=["leader"]), static=True)
+            stream.send_columns("world/leader", indexes=[_time(idx, tick)],
+                                columns=rr.Points3D.columns(positions=x0.astype(np.float32)))
+            stream.log("world/leader/path", rr.LineStrips3D([x0.astype(np.float32)], colors=[[60, 60, 60, 120]],
+                                                            radii=rr.Radius.ui_points(1.0)), static=True)
+        else:
+            sigma, _ = formation_trajectory(scenario.formation, t)
+            desired = x0[:, None, :] + sigma
+            order = polygon_order(scenario)
+            closed = np.concatenate([order, order[:1]])
+            poly = np.stack([result.x[idx][:, closed], desired[:, closed]], axis=1).astype(np.float32)
+            stream.log("world/formation", rr.LineStrips3D.from_fields(
+                colors=[[200, 30, 30], [120, 120, 120, 110]], labels=["formation", "desired formation"],
+                show_labels=False), static=True)
+            stream.send_columns("world/formation", indexes=[_time(idx, tick)],
+                                columns=rr.LineStrips3D.columns(strips=poly.reshape(-1, n + 1, 3))
+                                .partition(np.full(len(idx), 2)))
+        stream.flush()
+    except Exception as exc:  # noqa: BLE001
+        _warn_once("launcher", exc)
+
+
+def merge_rrd(parts: list[str | Path], out: str | Path, *, timeout: float = MERGE_TIMEOUT) -> None:
+    """Merge the per-process ``.rrd`` parts into ``out`` with rerun's own ``rerun rrd merge``
+    (run as ``python -m rerun_cli``; analytics are off, see ``analytics_off``). Raises
+    ``RuntimeError`` with rerun's message on failure."""
+    import subprocess
+
+    parts = [str(p) for p in parts if Path(p).exists() and Path(p).stat().st_size > 0]
+    if not parts:
+        raise RuntimeError("no recording part was written")
+    tmp = Path(out).with_name(f".{Path(out).name}.{os.getpid()}.tmp.rrd")
+    cmd = [sys.executable, "-m", "rerun_cli", "rrd", "merge", "--continue-on-error", *parts, "-o", str(tmp)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, "RUST_LOG": "warn"})
+    if done.returncode != 0 or not tmp.exists():
+        tmp.unlink(missing_ok=True)
+        raise RuntimeError(f"rerun rrd merge failed ({done.returncode}): {done.stderr.strip()[-500:]}")
+    os.replace(tmp, out)
+
+
+__all__ = ["APPLICATION_ID", "AgentRecorder", "log_shared", "merge_rrd", "SWARM_THRESHOLD", "TIMELINE", "analytics_off", "default_blueprint",
            "log_agent_tick", "log_run", "new_trail", "open_stream",
            "recording_id_for", "replay_run"]
