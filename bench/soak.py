@@ -91,7 +91,9 @@ def soak(ticks: int, every: float, dummy: bool = False) -> dict:
                               progress_interval=0.5)
     finally:
         state["stop"].set()
-    during = [s for s in samples if 0 < s[1] < ticks]
+    # only samples taken while the clock was still advancing: after the last tick the
+    # agents pack and ship their whole histories (tens of MB each), which is not growth
+    during = [s for prev, s in zip(samples, samples[1:]) if 0 < s[1] < ticks and s[1] > prev[1]]
     warm_tick = max(ticks // 10, min(30_000, ticks // 2))
     warm = [s for s in during if s[1] >= warm_tick]
     growth = {}
