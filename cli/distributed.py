@@ -90,10 +90,14 @@ def _summary(path: Path, run) -> str:
     conv = m["convergence_time"]
     conv_s = "not reached" if conv is None else f"{conv:.3f} s"
     tps = run.timing.get("ticks_per_s")
+    hosts = [p for p in run.processes if p.get("role") in ("agent", "agents")]
+    n_agents = run.traffic["n_followers"]
+    procs = (f"{n_agents} agent processes" if len(hosts) == n_agents
+             else f"{n_agents} agents in {len(hosts)} processes")
     kernel = "" if t["kernel_bytes"] is None else f", {t['kernel_bytes']:,} B on the wire"
     return (f"{path}: convergence {conv_s}, {t['state_messages_sent']} state messages "
             f"({t['event_to_periodic_ratio']:.1%} of periodic), {t['sync_messages']} sync messages{kernel}; "
-            f"{run.traffic['n_followers']} agent processes, {tps or 0:.0f} ticks/s, {run.wall_s:.1f} s wall")
+            f"{procs}, {tps or 0:.0f} ticks/s, {run.wall_s:.1f} s wall")
 
 
 def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect: ConnectOpt = None,
@@ -112,7 +116,12 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
             "--rrd", help="Save the run as one rerun recording (.rrd) instead, outside the run directory.")] = None,
         rerun_stride: Annotated[int, typer.Option(
             "--rerun-stride", help="Log 3-D geometry every N-th tick (time series and trigger events: every one).",
-            min=1)] = 10) -> None:
+            min=1)] = 10,
+        agents_per_process: Annotated[int, typer.Option(
+            "--agents-per-process", help="Scale mode: host K followers per OS process (one thread and "
+                                               "one Zenoh session each; every follower is still its own "
+                                               "participant on its own keys). 1 (default): one process each.",
+            min=1)] = 1) -> None:
     """Run a scenario with one OS process per follower over Zenoh, in lock-step, into a run directory."""
     from zenform.runtime.launcher import run_distributed
     from zenform.runtime.rundir import default_run_dir
@@ -133,12 +142,20 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         recording = {"spawn": True, "stride": rerun_stride}
     with errors_to_exit():
         sc = load(scenario, set_)
+    if agents_per_process > 1:
+        from zenform.runtime.launcher import check_agents_per_process
+        try:
+            check_agents_per_process(sc, agents_per_process)
+        except ValueError as exc:
+            fail(f"--agents-per-process: {exc}", EXIT_INPUT)
+    with errors_to_exit():
         path = Path(out) if out else default_run_dir(sc, "run")
         if rrd is not None and path.resolve() in rrd.resolve().parents:
             fail("--rrd: put the recording outside the run directory", EXIT_INPUT)
         result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
                                  progress=_progress_line(sc.time.tick, "run "), figures=figures,
-                                 overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording)
+                                 overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording,
+                                 agents_per_process=agents_per_process)
     typer.echo(_summary(path, result))
     if result.recording:
         where = result.recording.get("rrd") or result.recording.get("connect")

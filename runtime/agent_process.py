@@ -13,7 +13,9 @@ agent scheduled to crash before tick ``k_c`` publishes its ``Result`` (its recor
 crash) when it gets ``Grant(k_c)`` and then waits: the launcher SIGKILLs it.
 
 Entry points: ``run_agent(...)`` (a function, used by ``zenform agent --id I``),
-``agent_main(spec)`` (the target of the launcher's spawned processes) and
+``agent_main(spec)`` (the target of the launcher's spawned processes),
+``agent_group_main(spec)`` (scale mode: K agents in one process, one thread and one Zenoh
+session each, ``run_agent_group``) and
 ``python -m zenform.runtime.agent_process --id I --run-id R --connect E --scenario PATH``.
 """
 
@@ -33,7 +35,7 @@ import numpy as np
 import zenoh
 
 from zenform.runtime import codec, faults, transport
-from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, TransportError
+from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, NeighbourLost, TransportError
 from zenform.runtime.keys import Keys
 
 DEFAULT_FACTORY = "zenform.agents.agent:FollowerAgent"
@@ -210,10 +212,13 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
         with transport.Watchdog(session, cod) as wd:
             coordinator_seen = [False]
 
+            coordinator_gone = [False]
+
             def on_coordinator(sample: zenoh.Sample) -> None:
                 if sample.kind == zenoh.SampleKind.PUT:
                     coordinator_seen[0] = True
                 elif coordinator_seen[0]:
+                    coordinator_gone[0] = True
                     lost = "" if transport.router_connected(session) or mode != "client" else \
                         " (the router is unreachable)"
                     wd.fail(CoordinatorLost(f"{me}: the coordinator's liveliness token disappeared{lost}"))
@@ -221,6 +226,26 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
             live = session.liveliness().declare_subscriber(
                 keys.alive_coordinator, zenoh.handlers.FifoChannel(64), history=True)
             wd.watch(live, on_coordinator)
+            nbrs_seen: set[int] = set()
+
+            def on_neighbour(sample: zenoh.Sample) -> None:
+                """A neighbour's token gone mid-run: stop waiting for its state (the wait
+                would last wait_timeout and miss the coordinator's partial-record window).
+                Scheduled crashes are the fault schedule's business, not a failure."""
+                try:
+                    j = keys.agent_of(str(sample.key_expr))
+                except ValueError:
+                    return
+                if j not in state_subs:
+                    return
+                if sample.kind == zenoh.SampleKind.PUT:
+                    nbrs_seen.add(j)
+                elif j in nbrs_seen and j not in crash and 0 <= k < n_ticks:
+                    wd.fail(NeighbourLost(f"{me}: neighbour agent {j} disappeared at tick {k}"))
+
+            nbr_live = session.liveliness().declare_subscriber(
+                keys.all_alive_agents, zenoh.handlers.FifoChannel(1024), history=True)
+            wd.watch(nbr_live, on_neighbour)
             token = session.liveliness().declare_token(keys.alive_agent(i))
             ready = None
             try:
@@ -338,6 +363,11 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
                     # the run directory as the partial record), then say why.
                     try:
                         result_pub.put(cod.encode(record()))
+                        # keep the session open until the coordinator has collected (it drops
+                        # its token when done): closing at once can lose a queued large put
+                        linger = time.monotonic() + 3.0
+                        while not coordinator_gone[0] and time.monotonic() < linger:
+                            time.sleep(0.01)
                     except Exception:
                         pass
                 if not isinstance(exc, CoordinatorLost):
@@ -353,6 +383,7 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
                     ready.undeclare()
                 token.undeclare()
                 live.undeclare()
+                nbr_live.undeclare()
 
 
 def open_recorder(recording: dict | None, scenario, i: int, run_id: str):
@@ -411,6 +442,51 @@ def agent_main(spec: dict) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher decides; it terminates us
     try:
         run_agent(spec.pop("scenario"), spec.pop("index"), **spec)
+    except TransportError as exc:
+        print(f"zenform agent: {exc}", file=sys.stderr)
+        sys.exit(3)
+
+
+def run_agent_group(scenario, agents: list[dict], **common) -> dict[int, dict]:
+    """Scale mode: several followers in this process, each a full ``run_agent`` (its own
+    Zenoh session, liveliness tokens, subscriptions, publishers and watchdog) on its own
+    thread. ``agents``: one dict per follower with ``index`` and optionally ``connect``,
+    ``listen``, ``recording`` (overriding ``common``). The threads only block in Zenoh
+    channel receives, which release the GIL; Zenoh sessions are thread-safe and share the
+    process's Zenoh runtime. Returns each agent's counters; if any agent raised, the first
+    failure (a ``TransportError`` preferred) is raised once every thread has ended."""
+    import threading
+
+    out: dict[int, dict] = {}
+    errors: list[tuple[int, BaseException]] = []
+
+    def one(a: dict) -> None:
+        kw = {**common, **{k: v for k, v in a.items() if k != "index"}}
+        try:
+            out[int(a["index"])] = run_agent(scenario, int(a["index"]), **kw)
+        except BaseException as exc:  # noqa: BLE001 - reported after the join
+            errors.append((int(a["index"]), exc))
+
+    threads = [threading.Thread(target=one, args=(a,), name=f"zenform-agent-{a['index']}", daemon=True)
+               for a in agents]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if errors:
+        errors.sort(key=lambda e: (not isinstance(e[1], TransportError), e[0]))
+        raise errors[0][1]
+    return out
+
+
+def agent_group_main(spec: dict) -> None:
+    """Target of a spawned scale-mode process: ``spec`` holds ``run_agent_group``'s arguments
+    (``agents``: the per-follower part; the rest is shared)."""
+    if spec.pop("die_with_parent", False):
+        _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        run_agent_group(spec.pop("scenario"), spec.pop("agents"), **spec)
     except TransportError as exc:
         print(f"zenform agent: {exc}", file=sys.stderr)
         sys.exit(3)

@@ -53,5 +53,10 @@ class CoordinatorLost(TransportError):
     """The coordinator disappeared or stopped the run; raised inside agent processes."""
 
 
+class NeighbourLost(CoordinatorLost):
+    """Inside an agent: a neighbour it listens to vanished mid-run. The coordinator ends the
+    run (it sees the loss too); the agent hands over its record and leaves, without a Fault."""
+
+
 class RunAborted(TransportError):
     """The run was stopped from outside (Ctrl-C, SIGTERM) or by the coordinator with a reason."""

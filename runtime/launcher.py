@@ -38,8 +38,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from zenform.runtime import codec, transport
-from zenform.runtime.agent_process import (DEFAULT_FACTORY, agent_main, initial_broadcasts,
-                                           resolve_factory, warm_up)
+from zenform.runtime.agent_process import (DEFAULT_FACTORY, agent_group_main, agent_main,
+                                           initial_broadcasts, resolve_factory, warm_up)
 from zenform.runtime.coordinator import Coordinator
 from zenform.runtime.errors import AgentLost, RunAborted, TransportError
 from zenform.runtime.keys import Keys, check_run_id
@@ -74,6 +74,21 @@ class DistributedRun:
                                         info={"engine": "distributed", "run_id": self.run_id})
 
 
+def check_agents_per_process(scenario, k: int | None) -> int:
+    """``agents_per_process`` as an int >= 1 (None: 1, one process per follower); a
+    ``ValueError`` for K > 1 with crash faults, whose SIGKILL would take K agents down."""
+    per = 1 if k is None else int(k)
+    if per < 1 or (k is not None and per != k):
+        raise ValueError(f"agents_per_process {k!r}: give a whole number >= 1")
+    if per > 1 and not getattr(scenario, "plain", True):
+        from zenform.runtime import faults
+        if faults.crash_ticks(scenario):
+            raise ValueError(f"[faults] crash needs one process per agent (a crash is a SIGKILL of "
+                             f"the agent's process, which would take all {per} agents it hosts): "
+                             f"drop --agents-per-process or the crash faults")
+    return per
+
+
 def new_run_id() -> str:
     return time.strftime("r%Y%m%dT%H%M%S") + "-" + secrets.token_hex(3)
 
@@ -99,21 +114,25 @@ def _reap(procs: list, *, grace: float) -> None:
 class _ChildMonitor(threading.Thread):
     """Reports an agent process that exits before the run is over to the coordinator."""
 
-    def __init__(self, procs: list, coordinator: Coordinator):
+    def __init__(self, procs: list, coordinator: Coordinator, hosted: list[list[int]] | None = None):
         super().__init__(name="zenform-child-monitor", daemon=True)
         self.procs, self.coordinator = procs, coordinator
+        self.hosted = hosted or [[i] for i in range(len(procs))]   # agent indices per process
         self.stop = threading.Event()
         self.expected: set[int] = set()     # killed on purpose (fault injection: a crash)
 
     def run(self) -> None:
-        pending = {p.sentinel: (i, p) for i, p in enumerate(self.procs)}
+        pending = {p.sentinel: (q, p) for q, p in enumerate(self.procs)}
         while pending and not self.stop.is_set():
             for s in mp.connection.wait(list(pending), timeout=0.1):
-                i, p = pending.pop(s)
+                q, p = pending.pop(s)
                 p.join(timeout=1.0)
-                if not self.stop.is_set() and i not in self.expected:
+                lost = [i for i in self.hosted[q] if i not in self.expected]
+                if not self.stop.is_set() and lost:
+                    also = f" (hosting agents {', '.join(map(str, self.hosted[q]))})" if len(self.hosted[q]) > 1 else ""
                     self.coordinator.fail(AgentLost(
-                        i, self.coordinator.tick, f"its process (pid {p.pid}) exited with code {p.exitcode}"))
+                        lost[0], self.coordinator.tick,
+                        f"its process (pid {p.pid}){also} exited with code {p.exitcode}"))
 
 
 def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY, out_dir=None,
@@ -123,8 +142,16 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     on_start: Callable[[dict], None] | None = None, figures: bool = True,
                     overwrite: bool = False, mode: str = "client", tol: float | None = None,
                     secret: bytes | None = None, warm: bool = True,
-                    recording: dict | None = None) -> DistributedRun:
+                    recording: dict | None = None,
+                    agents_per_process: int | None = None) -> DistributedRun:
     """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
+
+    ``agents_per_process`` K (scale mode, K > 1): each process hosts K followers (the last
+    one fewer), every one still its own Zenoh participant (own session, liveliness tokens,
+    subscriptions and publishers, one thread each: ``agent_process.run_agent_group``), so
+    messages, traffic counts and results are those of one process per follower; the
+    manifest lists each such process as ``{"role": "agents", "indices": [...], "pid": ...}``.
+    Crash faults (a SIGKILL of the agent's process) are refused in scale mode (ValueError).
 
     ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
     ``"module:attr"``). ``connect``: an existing router's endpoint; otherwise this process
@@ -173,6 +200,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
 
     if mode not in ("peer", "client"):
         raise ValueError(f"mode {mode!r} is neither 'peer' nor 'client'")
+    per = check_agents_per_process(scenario, agents_per_process)
     if mode == "peer" and not hosted:
         raise ValueError("peer mode starts its own mesh on loopback; an existing router (--connect) "
                          "needs --mode client")
@@ -221,7 +249,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                 return {**kernel_box["after_last_tick"], "total_with_results": end["total"]}
 
             def kill_crashed(a: int, k: int) -> dict:
-                """Fault injection: the agent's crash is a real SIGKILL of its process."""
+                """Fault injection: the agent's crash is a real SIGKILL of its process
+                (one process per agent: scale mode refuses crash faults)."""
                 p = procs[a]
                 monitor.expected.add(a)
                 os.kill(p.pid, signal.SIGKILL)
@@ -242,7 +271,27 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
             coord_box.append(coord)
             ctx = mp.get_context("spawn")
             try:
-                for i in range(n):
+                hosted_by = [list(range(s, min(s + per, n))) for s in range(0, n, per)]
+                for group in (hosted_by if per > 1 else []):
+                    agents = []
+                    for i in group:
+                        a = {"index": i, "connect": agent_connect[i], "listen": agent_listen[i]}
+                        if live is not None and live.agent_spec(i) is not None:
+                            a["recording"] = live.agent_spec(i)
+                        agents.append(a)
+                    spec = {"scenario": scenario, "agents": agents, "run_id": run_id, "secret": secret,
+                            "mode": mode, "agent_factory": agent_factory,
+                            "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
+                            "die_with_parent": True}
+                    p = ctx.Process(target=agent_group_main, args=(spec,),
+                                    name=f"zenform-agents-{group[0]}-{group[-1]}")
+                    p.start()
+                    procs.append(p)
+                    entry = {"role": "agents", "indices": group, "pid": p.pid}
+                    if mode == "peer":
+                        entry["endpoints"] = [agent_listen[i] for i in group]
+                    processes.append(entry)
+                for i in (range(n) if per == 1 else []):
                     spec = {"scenario": scenario, "index": i, "run_id": run_id, "secret": secret,
                             "connect": agent_connect[i], "listen": agent_listen[i], "mode": mode,
                             "agent_factory": agent_factory,
@@ -255,7 +304,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     procs.append(p)
                     processes.append({"role": "agent", "index": i, "pid": p.pid,
                                       **({"endpoint": agent_listen[i]} if agent_listen[i] else {})})
-                monitor = _ChildMonitor(procs, coord)
+                monitor = _ChildMonitor(procs, coord, hosted_by if per > 1 else None)
                 monitor.start()
                 if rundir is not None:
                     rundir.write_manifest(router_endpoint=endpoint, transport_mode=mode,
