@@ -106,13 +106,18 @@ class Coordinator:
         with self._cond:
             self._cond.notify_all()
 
-    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+    def _token_agent(self, sample: zenoh.Sample) -> int | None:
+        """The follower a liveliness sample is about; None for a key of no agent of this run."""
         try:
             i = self.keys.agent_of(str(sample.key_expr))
         except ValueError:
+            return None
+        return i if 0 <= i < self.n else None
+
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        i = self._token_agent(sample)
+        if i is None:
             return
-        if not 0 <= i < self.n:
-            return      # a token for an agent this run does not have
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._present.add(i)
@@ -126,12 +131,9 @@ class Coordinator:
             self._cond.notify_all()
 
     def _on_ready(self, sample: zenoh.Sample) -> None:
-        try:
-            i = self.keys.agent_of(str(sample.key_expr))
-        except ValueError:
+        i = self._token_agent(sample)
+        if i is None:
             return
-        if not 0 <= i < self.n:
-            return      # a token for an agent this run does not have
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._ready.add(i)

@@ -336,14 +336,20 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     if live is not None:
         run.recording = live.close(run.sim_result(scenario))
     if rundir is not None:
-        from zenform.runtime.metrics import DEFAULT_TOL
-        if run.fault_events is not None:
-            rundir.write_manifest(processes=processes)
-        run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
-                                    tol=DEFAULT_TOL if tol is None else tol,
-                      info={"timing": run.timing, "wall_s": run.wall_s})
-        _write_faults(rundir.path, scenario, run)
+        _finish_rundir(rundir, scenario, run, processes, figures, tol)
     return run
+
+
+def _finish_rundir(rundir, scenario, run: "DistributedRun", processes: list[dict], figures: bool,
+                   tol: float | None) -> None:
+    """The end of a distributed run's directory: processes, results, traffic, faults."""
+    from zenform.runtime.metrics import DEFAULT_TOL
+
+    rundir.write_manifest(processes=processes)
+    run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
+                                tol=DEFAULT_TOL if tol is None else tol,
+                                info={"timing": run.timing, "wall_s": run.wall_s})
+    _write_faults(rundir.path, scenario, run)
 
 
 class _LiveRecording:
@@ -565,10 +571,5 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
     run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
                        wall_s=time.monotonic() - t_start)
     if rundir is not None:
-        from zenform.runtime.metrics import DEFAULT_TOL
-        rundir.write_manifest(processes=processes)
-        run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
-                                    tol=DEFAULT_TOL if tol is None else tol,
-                                    info={"timing": run.timing, "wall_s": run.wall_s})
-        _write_faults(rundir.path, scenario, run)
+        _finish_rundir(rundir, scenario, run, processes, figures, tol)
     return run
