@@ -70,7 +70,7 @@ def warm_up(factory: Callable, scenario, index: int, held: np.ndarray) -> None:
         factory(scenario, index).step(0, held.copy())
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Linux: have the kernel send SIGTERM to this process when its parent dies."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
@@ -438,7 +438,7 @@ def _crash(result, c: dict, result_pub, grant_sub, wd) -> dict:
 def agent_main(spec: dict) -> None:
     """Target of a spawned agent process: ``spec`` holds ``run_agent``'s arguments."""
     if spec.pop("die_with_parent", False):
-        _die_with_parent()
+        die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher decides; it terminates us
     try:
         run_agent(spec.pop("scenario"), spec.pop("index"), **spec)
@@ -483,7 +483,7 @@ def agent_group_main(spec: dict) -> None:
     """Target of a spawned scale-mode process: ``spec`` holds ``run_agent_group``'s arguments
     (``agents``: the per-follower part; the rest is shared)."""
     if spec.pop("die_with_parent", False):
-        _die_with_parent()
+        die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         run_agent_group(spec.pop("scenario"), spec.pop("agents"), **spec)

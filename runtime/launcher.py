@@ -41,7 +41,7 @@ from zenform.runtime import codec, transport
 from zenform.runtime.agent_process import (DEFAULT_FACTORY, agent_group_main, agent_main,
                                            initial_broadcasts, resolve_factory, warm_up)
 from zenform.runtime.coordinator import Coordinator
-from zenform.runtime.errors import AgentLost, RunAborted, TransportError
+from zenform.runtime.errors import AgentLost, RunAborted
 from zenform.runtime.keys import Keys, check_run_id
 from zenform.runtime.traffic import build_traffic
 
@@ -215,7 +215,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
             _warm_kernel_cache(agent_factory, scenario)
         agent_listen: list = [None] * n
         if mode == "peer":
-            session, endpoint = _open_listening("peer")
+            session, endpoint = transport.open_listening("peer")
             agent_listen = [transport.loopback_endpoint() for _ in range(n)]
             linked = _linked(scenario)
             agent_connect = [[endpoint] + [agent_listen[j] for j in sorted(linked[i]) if j < i]
@@ -224,7 +224,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
             processes.append({"role": "coordinator", "pid": os.getpid(), "endpoint": endpoint})
         else:
             if hosted:
-                session, endpoint = _open_listening("router")
+                session, endpoint = transport.open_listening("router")
                 processes.append({"role": "router", "pid": os.getpid(), "endpoint": endpoint})
             else:
                 endpoint = connect if isinstance(connect, str) else connect[0]
@@ -480,17 +480,6 @@ def _linked(scenario) -> list[set[int]]:
     a = np.asarray(scenario.adjacency) > 0
     n = a.shape[0]
     return [{int(j) for j in range(n) if j != i and (a[i, j] or a[j, i])} for i in range(n)]
-
-
-def _open_listening(mode: str):
-    last = None
-    for _ in range(5):
-        endpoint = transport.loopback_endpoint()
-        try:
-            return transport.open_session(mode, listen=endpoint), endpoint
-        except Exception as exc:  # the free port was taken in between: try another
-            last = exc
-    raise TransportError(f"could not open a Zenoh {mode} session on loopback: {last}")
 
 
 def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],

@@ -243,3 +243,18 @@ def router_connected(session: zenoh.Session) -> bool:
         return bool(list(session.info.routers_zid())) or session.info.zid() is None
     except Exception:
         return False
+
+
+def open_listening(mode: str, attempts: int = 5):
+    """A session of ``mode`` listening on a free loopback port: ``(session, endpoint)``. The
+    free port can be taken between choosing and binding it, so a few are tried."""
+    from zenform.runtime.errors import TransportError
+
+    last = None
+    for _ in range(attempts):
+        endpoint = loopback_endpoint()
+        try:
+            return open_session(mode, listen=endpoint), endpoint
+        except Exception as exc:  # the free port was taken in between: try another
+            last = exc
+    raise TransportError(f"could not open a Zenoh {mode} session on loopback: {last}")

@@ -9,9 +9,7 @@ then SIGKILL), also on Ctrl-C. Children ask the kernel for SIGTERM when the pare
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing as mp
-import os
 import signal
 import socket
 import statistics
@@ -72,16 +70,12 @@ def free_port_pair(host: str = "127.0.0.1", tries: int = 50) -> int:
 
 
 def die_with_parent() -> None:
-    """Linux: SIGTERM this process when its parent dies. SIGTERM keeps its default action
-    (exit at once, also while blocked in C); Ctrl-C is left to the parent, which reaps."""
+    """Linux: SIGTERM this process when its parent dies (the runtime's own mechanism); Ctrl-C
+    is left to the parent, which reaps."""
+    from zenform.runtime.agent_process import die_with_parent as runtime_die_with_parent
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
-        if os.getppid() == 1:
-            os.kill(os.getpid(), signal.SIGTERM)
-    except OSError:
-        pass
+    runtime_die_with_parent()
 
 
 class Children:

@@ -181,14 +181,11 @@ def _agent(i, n, ticks, prefix, mode, connect, listen, deadline) -> dict:
 
 def _open_listening(mode: str):
     from zenform.runtime import transport
-    last = None
-    for _ in range(5):
-        endpoint = transport.loopback_endpoint()
-        try:
-            return transport.open_session(mode, listen=endpoint), endpoint
-        except Exception as exc:  # the free port was taken in between
-            last = exc
-    raise PeerRunFailed(f"could not open a Zenoh {mode} session on loopback: {last}")
+    from zenform.runtime.errors import TransportError
+    try:
+        return transport.open_listening(mode)
+    except TransportError as exc:
+        raise PeerRunFailed(str(exc)) from None
 
 
 def run_once(n: int, ticks: int, mode: str = "peer", timeout: float = 120.0) -> dict:
