@@ -17,7 +17,6 @@ functions of agents/ and are tested equal.
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 from pathlib import Path
 from typing import NamedTuple
@@ -228,47 +227,53 @@ def _tick_times(P, k, table, everyone):
             _time_values(P, t + h, table[3 * s + 2], everyone)
 
 
-@register_jitable
-def rates(P, tv, state, held, noise, s_j, sd_j, out, aux):
-    """Right-hand side of the agent's closed loop; returns a stiffness estimate.
+@register_jitable(inline='always')
+def axis_rates(P, tv, c, x, v, delta, af, held, d, s_j, sd_j):
+    """Right-hand side of the agent's closed loop on axis ``c`` (every law of Section 5 is
+    diagonal, so the axes are independent within a tick).
 
-    ``tv`` holds the leader and formation values at the evaluation time (``_time_values``).
-    ``out`` (4, 3) receives ``(x', v', delta', alpha_f')``; ``aux`` (4, 3) receives
-    ``(u, W_hat, W, alpha)``.
-    """
+    ``tv`` holds the leader and formation values at the evaluation time (``_time_values``);
+    ``held`` (K, 6) the neighbours' last broadcasts, ``d`` the disturbance draw; ``s_j``,
+    ``sd_j`` (K,) are scratch. Returns ``(x', v', delta', alpha_f', u, W_hat, W, alpha,
+    E)``, E the formation error (14)."""
     g = P.vec
-    K = P.nbr.shape[0]
-    for r in range(K):
+    for r in range(P.nbr.shape[0]):
         base = 6 + 6 * P.nbr[r]
-        for c in range(3):
-            s_j[r, c] = tv[base + c]
-            sd_j[r, c] = tv[base + 3 + c]
+        s_j[r] = tv[base + c]
+        sd_j[r] = tv[base + 3 + c]
     own = 6 + 6 * P.index
     a, b, degree, p, q, use_q, mode, width = P.a, P.b, P.degree, P.p, P.q, P.use_q, P.sign_mode, P.width
     m, tf, a_f = P.input_gain, P.tf, P.a_f
+    e1 = formation_error(x, tv[own + c], tv[c], b, a, held[:, c], s_j)                    # (14)
+    ff = feedforward(a, held[:, 3 + c], sd_j, b, tv[3 + c], degree, tv[own + 3 + c])
+    alpha = virtual_control(e1, ff, degree, g[K4, c], g[K5, c], g[K6, c], g[GAMMA, c],
+                            p, q, use_q, mode, width)                                     # (13)
+    af_dot = filter_rate(af, alpha, tf, a_f, p, q, use_q, mode, width)                    # (15)
+    e2 = v - af                                                                           # (16)
+    w_hat = observer_estimate(v - delta, g[K1, c], g[K2, c], g[K3, c], p, q, mode, width)  # (5)
+    u = control_law(e2, w_hat, af_dot, g[K7, c], g[K8, c], g[K9, c], p, q, use_q, m)      # (18)
+    w = lumped_disturbance(v, g[GRAVITY, c], g[DRAG, c], d)                               # (3)
+    # (1) with P = I, Q = 0; (4); (15)
+    return v, acceleration(w, m, u), observer_rate(w_hat, m, u), af_dot, u, w_hat, w, alpha, e1
+
+
+@register_jitable
+def rates(P, tv, state, held, noise, s_j, sd_j, out, aux):
+    """``axis_rates`` on every axis of the (4, 3) ``state`` into ``out`` (x', v', delta',
+    alpha_f') and ``aux`` (u, W_hat, W, alpha); returns the largest stiffness estimate
+    (``stiffness``; 0 unless adaptive)."""
     lam = 0.0
     for c in range(3):
-        x, v, delta, af = state[X, c], state[V, c], state[DELTA, c], state[AF, c]
-        e1 = formation_error(x, tv[own + c], tv[c], b, a, held[:, c], s_j[:, c])            # (14)
-        ff = feedforward(a, held[:, 3 + c], sd_j[:, c], b, tv[3 + c], degree, tv[own + 3 + c])
-        alpha = virtual_control(e1, ff, degree, g[K4, c], g[K5, c], g[K6, c], g[GAMMA, c],
-                                 p, q, use_q, mode, width)                                 # (13)
-        af_dot = filter_rate(af, alpha, tf, a_f, p, q, use_q, mode, width)                 # (15)
-        e2 = v - af                                                                        # (16)
-        w_hat = observer_estimate(v - delta, g[K1, c], g[K2, c], g[K3, c], p, q, mode, width)  # (5)
-        u = control_law(e2, w_hat, af_dot, g[K7, c], g[K8, c], g[K9, c], p, q, use_q, m)     # (18)
-        w = lumped_disturbance(v, g[GRAVITY, c], g[DRAG, c], noise[c])                      # (3)
-        out[X, c] = v                                                                      # (1), P = I, Q = 0
-        out[V, c] = acceleration(w, m, u)                                                  # (1)
-        out[DELTA, c] = observer_rate(w_hat, m, u)                                         # (4)
-        out[AF, c] = af_dot                                                                # (15)
-        aux[U, c] = u
-        aux[W_HAT, c] = w_hat
-        aux[W, c] = w
-        aux[ALPHA, c] = alpha
+        r = axis_rates(P, tv, c, state[X, c], state[V, c], state[DELTA, c], state[AF, c],
+                       held, noise[c], s_j, sd_j)
+        for i in range(4):
+            out[i, c] = r[i]
+            aux[i, c] = r[4 + i]
         if P.adaptive:
-            lam = max(lam, stiffness(q, use_q, tf, g[K2, c], g[K4, c], g[K6, c], g[K7, c],
-                                     g[K9, c], e1, e2, af - alpha, v - delta))
+            g = P.vec
+            lam = max(lam, stiffness(P.q, P.use_q, P.tf, g[K2, c], g[K4, c], g[K6, c], g[K7, c],
+                                     g[K9, c], r[8], state[V, c] - state[AF, c],
+                                     state[AF, c] - r[7], state[V, c] - state[DELTA, c]))
     return lam
 
 
@@ -297,29 +302,86 @@ def stiffness(q, use_q, tf, k2, k4, k6, k7, k9, e1, e2, at, pi):
 
 
 @register_jitable
-def _step(P, tvs, r0, h, state, held, noise, s_j, sd_j, kk, tmp, aux, aux_tmp, have_k1):
-    """One explicit Euler or classical RK4 step of length h from the time of row ``r0`` of
-    ``tvs`` (RK4: rows r0 + 1, r0 + 2 at t + h/2, t + h). ``kk[0]`` already holds the rates
-    at (t, state) when ``have_k1``. The stage loop keeps one call site of ``rates``."""
+def _step(P, tvs, h, state, held, noise, s_j, sd_j, kk, tmp, aux, aux_tmp):
+    """One explicit Euler or classical RK4 step of length h on all axes at once (the
+    adaptive scheme, whose step couples the axes through the stiffness estimate); ``tvs``
+    rows 0, 1, 2 are the times t, t + h/2, t + h and ``kk[0]`` already holds the rates at
+    (t, state)."""
     if P.integrator == EULER:
-        if not have_k1:
-            rates(P, tvs[r0], state, held, noise, s_j, sd_j, kk[0], aux)
         for i in range(4):
             for c in range(3):
                 state[i, c] += h * kk[0, i, c]
         return
-    for stage in range(0 if not have_k1 else 1, 4):
-        if stage == 0:
-            rates(P, tvs[r0], state, held, noise, s_j, sd_j, kk[0], aux)
-            continue
+    for stage in range(1, 4):
         w = h if stage == 3 else 0.5 * h
         for i in range(4):
             for c in range(3):
                 tmp[i, c] = state[i, c] + w * kk[stage - 1, i, c]
-        rates(P, tvs[r0 + (2 if stage == 3 else 1)], tmp, held, noise, s_j, sd_j, kk[stage], aux_tmp)
+        rates(P, tvs[2 if stage == 3 else 1], tmp, held, noise, s_j, sd_j, kk[stage], aux_tmp)
     for i in range(4):
         for c in range(3):
             state[i, c] += h / 6.0 * (kk[0, i, c] + 2.0 * kk[1, i, c] + 2.0 * kk[2, i, c] + kk[3, i, c])
+
+
+@register_jitable
+def _finite(x, v, delta, af):
+    return abs(x) < EXPLODED and abs(v) < EXPLODED and abs(delta) < EXPLODED and abs(af) < EXPLODED
+
+
+@register_jitable
+def _axis_euler(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
+    """Axis ``c`` of a tick through its fixed substeps by explicit Euler, on scalars (the
+    axes are independent within a tick: ``axis_rates``); ``table`` rows are ``_tick_times``.
+    Returns False when the state diverges."""
+    h = P.tick / P.substeps
+    x, v, de, af = state[X, c], state[V, c], state[DELTA, c], state[AF, c]
+    for s in range(P.substeps):
+        r = axis_rates(P, table[s], c, x, v, de, af, held, noise[s, c], s_j, sd_j)
+        if s == 0:
+            for i in range(4):
+                aux_first[i, c] = r[4 + i]
+        x += h * r[0]
+        v += h * r[1]
+        de += h * r[2]
+        af += h * r[3]
+        if not _finite(x, v, de, af):
+            return False
+    for i in range(4):
+        aux_last[i, c] = r[4 + i]
+    state[X, c], state[V, c], state[DELTA, c], state[AF, c] = x, v, de, af
+    return True
+
+
+@register_jitable
+def _axis_rk4(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
+    """``_axis_euler`` with classical RK4 steps (``table`` rows 3s, 3s+1, 3s+2 are t_s,
+    t_s + h/2, t_s + h)."""
+    h = P.tick / P.substeps
+    hh = 0.5 * h
+    w6 = h / 6.0
+    x, v, de, af = state[X, c], state[V, c], state[DELTA, c], state[AF, c]
+    for s in range(P.substeps):
+        d = noise[s, c]
+        r = axis_rates(P, table[3 * s], c, x, v, de, af, held, d, s_j, sd_j)
+        if s == 0:
+            for i in range(4):
+                aux_first[i, c] = r[4 + i]
+        r2 = axis_rates(P, table[3 * s + 1], c, x + hh * r[0], v + hh * r[1], de + hh * r[2],
+                        af + hh * r[3], held, d, s_j, sd_j)
+        r3 = axis_rates(P, table[3 * s + 1], c, x + hh * r2[0], v + hh * r2[1],
+                        de + hh * r2[2], af + hh * r2[3], held, d, s_j, sd_j)
+        r4 = axis_rates(P, table[3 * s + 2], c, x + h * r3[0], v + h * r3[1], de + h * r3[2],
+                        af + h * r3[3], held, d, s_j, sd_j)
+        x += w6 * (r[0] + 2.0 * r2[0] + 2.0 * r3[0] + r4[0])
+        v += w6 * (r[1] + 2.0 * r2[1] + 2.0 * r3[1] + r4[1])
+        de += w6 * (r[2] + 2.0 * r2[2] + 2.0 * r3[2] + r4[2])
+        af += w6 * (r[3] + 2.0 * r2[3] + 2.0 * r3[3] + r4[3])
+        if not _finite(x, v, de, af):
+            return False
+    for i in range(4):
+        aux_last[i, c] = r[4 + i]
+    state[X, c], state[V, c], state[DELTA, c], state[AF, c] = x, v, de, af
+    return True
 
 
 @register_jitable
@@ -327,51 +389,65 @@ def _tick(P, k, state, held, noise, table, aux_first, aux_last, everyone):
     """Integrate tick k (from t = k*tick to (k+1)*tick) in place; the one tick of every
     engine. ``table`` holds ``_tick_times`` for fixed substeps (unused when adaptive).
     Returns (status, largest refinement)."""
+    if not P.adaptive:
+        return _fixed_tick(P, state, held, noise, table, aux_first, aux_last)
+    return _adaptive_tick(P, k, state, held, noise, aux_first, aux_last, everyone)
+
+
+@register_jitable
+def _fixed_tick(P, state, held, noise, table, aux_first, aux_last):
+    """A tick of fixed substeps, one axis after the other."""
     K = P.nbr.shape[0]
-    s_j = np.empty((K, 3))
-    sd_j = np.empty((K, 3))
+    s_j = np.empty(K)
+    sd_j = np.empty(K)
+    for c in range(3):
+        if P.integrator == EULER:
+            ok = _axis_euler(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j)
+        else:
+            ok = _axis_rk4(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j)
+        if not ok:
+            return DIVERGED, 1
+    return OK, 1
+
+
+@register_jitable
+def _adaptive_tick(P, k, state, held, noise, aux_first, aux_last, everyone):
+    """A tick of stiffness-adaptive steps inside each substep: dt = stability_factor / lambda."""
+    K = P.nbr.shape[0]
+    s_j = np.empty(K)
+    sd_j = np.empty(K)
     kk = np.empty((4, 4, 3))
     tmp = np.empty((4, 3))
     aux_tmp = np.empty((4, 3))
+    tvs = np.empty((3, 6 + 6 * P.phases.shape[0]))
     h = P.tick / P.substeps
     t_tick = k * P.tick
-    rk4 = P.integrator != EULER
     most = 1
-    if P.adaptive:
-        tvs = np.empty((3, 6 + 6 * P.phases.shape[0]))
     for s in range(P.substeps):
         t = t_tick + s * h
-        if P.adaptive:
-            # stiffness-adaptive steps inside the substep: dt = stability_factor / lambda
-            tau = 0.0
-            steps = 0
-            while tau < h:
-                ts = t + tau
-                _time_values(P, ts, tvs[0], everyone)
-                lam = rates(P, tvs[0], state, held, noise[s], s_j, sd_j, kk[0], aux_last)
-                dt = h - tau
-                if lam * dt > P.stability_factor:
-                    dt = P.stability_factor / lam
-                if rk4:
-                    _time_values(P, ts + 0.5 * dt, tvs[1], everyone)
-                    _time_values(P, ts + dt, tvs[2], everyone)
-                _step(P, tvs, 0, dt, state, held, noise[s], s_j, sd_j, kk, tmp, aux_last, aux_tmp, True)
-                if s == 0 and steps == 0:
-                    aux_first[:, :] = aux_last
-                tau = h if dt == h - tau else tau + dt
-                steps += 1
-                if steps > P.max_refine:
-                    return TOO_STIFF, steps
-            most = max(most, steps)
-        else:
-            _step(P, table, 3 * s if rk4 else s, h, state, held, noise[s], s_j, sd_j, kk, tmp,
-                  aux_last, aux_tmp, False)
-            if s == 0:
+        tau = 0.0
+        steps = 0
+        while tau < h:
+            ts = t + tau
+            _time_values(P, ts, tvs[0], everyone)
+            lam = rates(P, tvs[0], state, held, noise[s], s_j, sd_j, kk[0], aux_last)
+            dt = h - tau
+            if lam * dt > P.stability_factor:
+                dt = P.stability_factor / lam
+            if P.integrator != EULER:
+                _time_values(P, ts + 0.5 * dt, tvs[1], everyone)
+                _time_values(P, ts + dt, tvs[2], everyone)
+            _step(P, tvs, dt, state, held, noise[s], s_j, sd_j, kk, tmp, aux_last, aux_tmp)
+            if s == 0 and steps == 0:
                 aux_first[:, :] = aux_last
+            tau = h if dt == h - tau else tau + dt
+            steps += 1
+            if steps > P.max_refine:
+                return TOO_STIFF, steps
+        most = max(most, steps)
         for i in range(4):
             for c in range(3):
-                z = state[i, c]
-                if not (abs(z) < EXPLODED):
+                if not (abs(state[i, c]) < EXPLODED):
                     return DIVERGED, most
     return OK, most
 
@@ -489,7 +565,7 @@ def initial_filter(P, state, held):
     aux = np.empty((4, 3))
     tv = np.empty(6 + 6 * P.phases.shape[0])
     _time_values(P, 0.0, tv, False)
-    rates(P, tv, state, held, np.zeros(3), np.empty((K, 3)), np.empty((K, 3)), out, aux)
+    rates(P, tv, state, held, np.zeros(3), np.empty(K), np.empty(K), out, aux)
     state[AF, :] = aux[ALPHA, :]
 
 

@@ -32,8 +32,36 @@ from zenform.runtime import codec
 CHANNEL_CAPACITY = 1 << 16
 
 
+def _ephemeral_range() -> tuple[int, int]:
+    """The kernel's range for outgoing connections' local ports (Linux; else IANA's)."""
+    try:
+        lo, hi = (int(v) for v in open("/proc/sys/net/ipv4/ip_local_port_range").read().split())
+        return lo, hi
+    except (OSError, ValueError):
+        return 49152, 65535
+
+
 def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port that was free a moment ago (the OS picks it)."""
+    """A TCP port that was free a moment ago, outside the ephemeral range.
+
+    A port the OS hands out for ``bind(0)`` lies in the ephemeral range, where every
+    outgoing connection also takes its local port: between choosing a listening port and
+    the process that binds it, a Zenoh session connecting elsewhere could take it (seen
+    here: "Address already in use" at a peer's start-up). Ports below the range are never
+    taken that way; one is picked at random and checked by binding it.
+    """
+    import random
+
+    lo, hi = _ephemeral_range()
+    span = (10000, lo - 1) if lo > 12000 else (hi + 1, 65535)
+    for _ in range(64):
+        port = random.randint(*span)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind((host, port))
+            except OSError:
+                continue
+            return port
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return s.getsockname()[1]

@@ -49,9 +49,9 @@ def linked(a, i: int) -> tuple[int, ...]:
 
 
 def free_port(host: str = "127.0.0.1") -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
+    """The runtime's choice: free a moment ago, outside the ephemeral range."""
+    from zenform.runtime.transport import free_port as runtime_free_port
+    return runtime_free_port(host)
 
 
 def free_port_pair(host: str = "127.0.0.1", tries: int = 50) -> int:
