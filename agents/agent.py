@@ -7,6 +7,7 @@ The in-process reference engine and every distributed agent process drive the sa
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -81,6 +82,37 @@ def disturbance_streams(scenario: Scenario) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in children]
 
 
+class Disturbance:
+    """Follower i's ``d_i`` (Section 5): one Gaussian draw per substep and axis, scaled by
+    ``disturbance_std``, from its own generator, drawn ``NOISE_CHUNK`` ticks at a time
+    (the values do not depend on the chunking: the generator fills in order)."""
+
+    def __init__(self, rng: np.random.Generator, std: np.ndarray, substeps: int):
+        self._rng = rng
+        self._std = np.asarray(std, dtype=float)
+        self.substeps = int(substeps)
+        self.drawn = 0                  # ticks drawn so far
+
+    def fill(self, out: np.ndarray) -> None:
+        """Draw the next ``len(out)`` ticks into ``out`` (T, substeps, 3), in place."""
+        self._rng.standard_normal(out=out)
+        out *= self._std
+        self.drawn += len(out)
+
+
+class KernelBuffers(NamedTuple):
+    """The arrays the compiled step reads and writes in place (``kernel.agent_step``), for
+    an engine that steps a group of agents in one compiled call (``runtime/reference.py``):
+    it stacks them, runs, and writes them back with ``restore``."""
+
+    packed: tuple          # kernel.pack(params)
+    state: np.ndarray      # (4, 3) x, v, delta, alpha_f
+    last: np.ndarray       # (6,) the last broadcast
+    record: np.ndarray     # (5, n_ticks + 1, 3), rows kernel.RECORD_ROWS
+    aux_first: np.ndarray  # (4, 3)
+    aux_last: np.ndarray   # (4, 3)
+
+
 class FollowerAgent:
     """Follower ``index`` of a scenario, stepped one tick at a time."""
 
@@ -96,8 +128,8 @@ class FollowerAgent:
         self._eps = agent_thresholds(scenario, index)
         tr = scenario.trigger
         self._forcing = tr.period_ticks > 0 or tr.loss_compensation == "silence"
-        self._rng = disturbance_streams(scenario)[index]
-        self._std = scenario.followers.disturbance_std
+        self.disturbance = Disturbance(disturbance_streams(scenario)[index],
+                                       scenario.followers.disturbance_std, scenario.time.substeps)
         self._noise = np.empty((0, scenario.time.substeps, 3))
         self._noise_start = 0
         self.state = AgentState(np.zeros((4, 3)))
@@ -128,21 +160,40 @@ class FollowerAgent:
     def _noise_for(self, k: int) -> np.ndarray:
         i = k - self._noise_start
         if i >= len(self._noise) or i < 0:
-            if k != self._noise_start + len(self._noise):
+            if k != self._noise_start + len(self._noise) or k != self.disturbance.drawn:
                 raise ValueError(f"ticks must be stepped in order (asked {k})")
             self._noise_start = k
-            self._noise = self._rng.standard_normal((NOISE_CHUNK, *self._noise.shape[1:])) * self._std
+            self._noise = np.empty((NOISE_CHUNK, self.disturbance.substeps, 3))
+            self.disturbance.fill(self._noise)
             i = 0
         return self._noise[i]
+
+    def start(self, held: np.ndarray) -> None:
+        """What the first ``step`` does first: ``alpha_f(0) = alpha(0)`` with the
+        neighbours' initial broadcasts ``held`` (K, 6)."""
+        if not self._started:
+            kernel.initial_filter(self.params, self.state.buffer,
+                                  np.ascontiguousarray(held, dtype=float).reshape(len(self.neighbours), 6))
+            self._started = True
+
+    def kernel_buffers(self) -> KernelBuffers:
+        """The compiled step's in-place arrays (the agent's own, not copies)."""
+        if not self._compiled:
+            raise ValueError("kernel_buffers needs a compiled agent")
+        return KernelBuffers(self._packed, self.state.buffer, self._last, self._rec_buf,
+                             self._aux_first, self._aux_last)
+
+    def add_triggers(self, ticks, max_refine: int) -> None:
+        """Record trigger ticks and the largest refinement of steps made outside ``step``."""
+        self.trigger_ticks.extend(int(k) for k in ticks)
+        self.max_refine_seen = max(self.max_refine_seen, int(max_refine))
 
     def step(self, k: int, held: np.ndarray) -> bool:
         """Integrate tick k with the neighbours' broadcasts ``held`` (K, 6) in neighbour
         order; return True if the agent triggers (broadcasts) at the end of the tick."""
         held = np.ascontiguousarray(held, dtype=float).reshape(len(self.neighbours), 6)
         buf = self.state.buffer
-        if not self._started:
-            kernel.initial_filter(self.params, buf, held)
-            self._started = True
+        self.start(held)
         if self._compiled:          # tick, record rows and trigger (11) in one compiled call
             status, refine, fired = kernel.agent_step(
                 *self._packed, k, buf, held, self._noise_for(k), self._aux_first, self._aux_last,
@@ -165,7 +216,8 @@ class FollowerAgent:
             x, v = buf[kernel.X], buf[kernel.V]
             fired = should_trigger(x, v, self._last[:3], self._last[3:], *self._eps)   # (11)
             if fired:
-                self._last = np.concatenate([x, v])
+                self._last[:3] = x
+                self._last[3:] = v
         if not fired and self._forcing and forced_broadcast(
                 self.scenario, k, self.trigger_ticks[-1] if self.trigger_ticks else -1):
             self._last[:3] = buf[kernel.X]      # periodic baseline or silence re-broadcast

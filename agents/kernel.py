@@ -53,12 +53,12 @@ def _cache_dir() -> str:
 
 
 def compiled(fn):
-    """``njit(cache=True)`` with the cache in ``_cache_dir()`` (numba's global setting is
-    left as it was)."""
+    """``njit(cache=True, nogil=True)`` with the cache in ``_cache_dir()`` (numba's global
+    setting is left as it was)."""
     old = numba_config.CACHE_DIR
     numba_config.CACHE_DIR = _cache_dir()
     try:
-        return njit(cache=True, error_model="numpy")(fn)
+        return njit(cache=True, error_model="numpy", nogil=True)(fn)
     finally:
         numba_config.CACHE_DIR = old
 

@@ -110,7 +110,7 @@ def _cbrt(x):
     return ym * _from_bits((e3 + 1023) << 52)          # ldexp(ym, e3), exact: 2^e3 is normal
 
 
-@overload(cbrt, inline="always")
+@overload(cbrt)
 def _cbrt_overload(z):
     if isinstance(z, types.Float):
         return lambda z: _cbrt(z)

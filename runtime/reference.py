@@ -24,7 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from zenform.agents import kernel
-from zenform.agents.agent import FollowerAgent
+from zenform.agents.agent import NOISE_CHUNK, FollowerAgent
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import Scenario
 from zenform.runtime import faults
@@ -104,57 +104,66 @@ def _run_stepwise(scenario, agents, progress) -> None:
 
 
 def _run_grouped(scenario, agents, progress) -> None:
-    """The stepwise loop with the ticks of all agents in ``kernel.group_ticks``; the agents'
-    state, records, last broadcasts and trigger lists are updated as ``step`` would."""
+    """All agents' ticks in ``kernel.group_ticks``, one compiled call per ``NOISE_CHUNK``
+    ticks, on the agents' own buffers (``FollowerAgent.kernel_buffers``), which end as
+    ``step`` would have left them. The kernel releases the GIL: the next chunk's
+    disturbance is drawn on a second thread while it runs (double-buffered; the same values
+    as drawing tick by tick)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     n = len(agents)
     n_ticks = scenario.n_ticks
     bcast = np.array([a.initial_broadcast() for a in agents])     # (N, 6) last broadcasts
-    for i, a in enumerate(agents):                                # what step(0, ...) does first
-        kernel.initial_filter(a.params, a.state.buffer, bcast[np.asarray(a.neighbours, dtype=np.int64)])
-        a._started = True
-    packed = [a._packed for a in agents]
+    for a in agents:
+        a.start(bcast[np.asarray(a.neighbours, dtype=np.int64)])
+    bufs = [a.kernel_buffers() for a in agents]
+    packed = [b.packed for b in bufs]
     fp, ip, vec = (np.stack([p[j] for p in packed]) for j in range(3))
     nbr = np.concatenate([p[3] for p in packed]).astype(np.int64)
     wts = np.concatenate([p[4] for p in packed]).astype(float)
     nbr_start = np.concatenate([[0], np.cumsum([len(p[3]) for p in packed])]).astype(np.int64)
     phases, offsets = packed[0][5], packed[0][6]
-    states = np.stack([a.state.buffer for a in agents])
-    last = np.stack([a._last for a in agents])
-    rec = np.stack([a._rec_buf for a in agents])
-    aux_first = np.stack([a._aux_first for a in agents])
-    aux_last = np.stack([a._aux_last for a in agents])
+    states, last, rec, aux_first, aux_last = (
+        np.stack([getattr(b, name) for b in bufs]) for name in ("state", "last", "record", "aux_first", "aux_last"))
     refine = np.array([a.max_refine_seen for a in agents], dtype=np.int64)
     eps_x, eps_v = agents[0]._eps
+    chunk = NOISE_CHUNK
+    noise = [np.empty((n, chunk, scenario.time.substeps, 3)) for _ in range(2)]
+
+    def draw(out: np.ndarray) -> np.ndarray:
+        for i, a in enumerate(agents):
+            a.disturbance.fill(out[i])
+        return out
+
     sent = 0
     t_last = time.perf_counter()
-    k0 = 0
-    while k0 < n_ticks:
-        for a in agents:
-            a._noise_for(k0)              # draws the agent's next chunk, as step(k0) would
-        chunk = agents[0]._noise_start + len(agents[0]._noise) - k0
-        nk = min(chunk, n_ticks - k0)
-        noise = np.stack([a._noise[k0 - a._noise_start:] for a in agents])
-        fired = np.empty((n, nk), dtype=np.int64)
-        n_fired = np.zeros(n, dtype=np.int64)
-        status, who, k_bad = kernel.group_ticks(
-            fp, ip, vec, nbr, nbr_start, wts, phases, offsets, k0, nk, states, bcast, noise,
-            aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, refine)
-        for i, a in enumerate(agents):
-            a.trigger_ticks.extend(fired[i, :n_fired[i]].tolist())
-            a.max_refine_seen = int(refine[i])
-        if status != kernel.OK:
-            a = agents[who]
-            detail = ("non-finite or exploding state" if status == kernel.DIVERGED else
-                      f"needs {refine[who]} sub-substeps, above time.max_refine = {a.params.max_refine}")
-            raise DivergenceError(who, int(k_bad), k_bad * a.params.tick, detail)
-        sent += int(n_fired.sum())
-        k0 += nk
-        if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k0 == n_ticks):
-            t_last = time.perf_counter()
-            progress(k0, n_ticks, sent)
-    for i, a in enumerate(agents):
-        a.state.buffer[:] = states[i]
-        a._last = last[i].copy()
-        a._rec_buf[:] = rec[i]
-        a._aux_first[:] = aux_first[i]
-        a._aux_last[:] = aux_last[i]
+    with ThreadPoolExecutor(1, thread_name_prefix="zenform-noise") as pool:
+        ahead = pool.submit(draw, noise[0])
+        for c, k0 in enumerate(range(0, n_ticks, chunk)):
+            this = ahead.result()
+            if k0 + chunk < n_ticks:
+                ahead = pool.submit(draw, noise[(c + 1) % 2])
+            nk = min(chunk, n_ticks - k0)
+            fired = np.empty((n, nk), dtype=np.int64)
+            n_fired = np.zeros(n, dtype=np.int64)
+            status, who, k_bad = kernel.group_ticks(
+                fp, ip, vec, nbr, nbr_start, wts, phases, offsets, k0, nk, states, bcast, this,
+                aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, refine)
+            for i, a in enumerate(agents):
+                a.add_triggers(fired[i, :n_fired[i]], refine[i])
+            if status != kernel.OK:
+                ahead.cancel()
+                a = agents[who]
+                detail = ("non-finite or exploding state" if status == kernel.DIVERGED else
+                          f"needs {refine[who]} sub-substeps, above time.max_refine = {a.params.max_refine}")
+                raise DivergenceError(who, int(k_bad), k_bad * a.params.tick, detail)
+            sent += int(n_fired.sum())
+            if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k0 + nk == n_ticks):
+                t_last = time.perf_counter()
+                progress(k0 + nk, n_ticks, sent)
+    for i, b in enumerate(bufs):
+        b.state[:] = states[i]
+        b.last[:] = last[i]
+        b.record[:] = rec[i]
+        b.aux_first[:] = aux_first[i]
+        b.aux_last[:] = aux_last[i]
