@@ -78,15 +78,21 @@ def reference_ticks_per_s(scenario, factory) -> float:
     return scenario.n_ticks / (time.perf_counter() - t0)
 
 
-def one(scenario, factory, mode: str = "peer") -> dict:
-    run = run_distributed(scenario, agent_factory=factory, wait_timeout=30.0, mode=mode)
+def one(scenario, factory, mode: str = "peer", agents_per_process: int | None = None) -> dict:
+    run = run_distributed(scenario, agent_factory=factory, wait_timeout=30.0, mode=mode,
+                          agents_per_process=agents_per_process)
     t = run.timing
     n_ticks = scenario.n_ticks
-    per = {k: statistics.fmean(a[k] for a in t["agents"].values()) / n_ticks * 1e6
-           for k in ("wait_s", "compute_s", "send_s")}
+    per = {k: statistics.fmean(a.get(k, float("nan")) for a in t["agents"].values()) / n_ticks * 1e6
+           for k in ("wait_s", "compute_s", "send_s", "cpu_main_s", "cpu_other_s")}
+    coord_cpu = t.get("coordinator_cpu_s", {})
     return {"ticks_per_s": t["ticks_per_s"], "startup_s": t["startup_s"],
             "wait_us": per["wait_s"], "compute_us": per["compute_s"], "send_us": per["send_s"],
             "coord_wait_us": t["coordinator_wait_s"] / n_ticks * 1e6,
+            # CPU per agent-tick: the agent's main thread, and its other threads (Zenoh's, the watchdog)
+            "cpu_main_us": per["cpu_main_s"], "cpu_other_us": per["cpu_other_s"],
+            "coord_cpu_main_us": coord_cpu.get("cpu_main_s", float("nan")) / n_ticks * 1e6,
+            "coord_cpu_other_us": coord_cpu.get("cpu_other_s", float("nan")) / n_ticks * 1e6,
             "state_messages": run.traffic["state_messages_sent"],
             "ratio_to_periodic": run.traffic["ratio_to_periodic"],
             "kernel_bytes_per_tick": (run.traffic["kernel_bytes"] or 0) / n_ticks}

@@ -14,8 +14,8 @@ crash) when it gets ``Grant(k_c)`` and then waits: the launcher SIGKILLs it.
 
 Entry points: ``run_agent(...)`` (a function, used by ``zenform agent --id I``),
 ``agent_main(spec)`` (the target of the launcher's spawned processes),
-``agent_group_main(spec)`` (scale mode: K agents in one process, one thread and one Zenoh
-session each, ``run_agent_group``) and
+``agent_group_main(spec)`` (scale mode: K agents in one process, one Zenoh session each,
+driven round-robin by one thread, ``run_agent_group``) and
 ``python -m zenform.runtime.agent_process --id I --run-id R --connect E --scenario PATH``.
 """
 
@@ -34,7 +34,7 @@ from collections.abc import Callable
 import numpy as np
 import zenoh
 
-from zenform.runtime import codec, faults, transport
+from zenform.runtime import codec, cpu, faults, transport
 from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, NeighbourLost, TransportError
 from zenform.runtime.keys import Keys
 
@@ -117,11 +117,33 @@ def _wait_for_listeners(session, keys: Keys, me: str, listeners, timeout: float,
         sub.undeclare()
 
 
-def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | None = None,
-              agent_factory: Callable | str = DEFAULT_FACTORY,
-              wait_timeout: float = 10.0, startup_timeout: float = 60.0, mode: str = "client",
-              listen=None, recording: dict | None = None) -> dict:
-    """Run follower ``index`` of a distributed run until the coordinator stops it.
+#: where ``agent_phases`` pauses: alive token declared; ready; a tick done; Result published
+DECLARED, READY, TICK, PUBLISHED = "declared", "ready", "tick", "published"
+
+
+def run_agent(scenario, index: int, **options) -> dict:
+    """Run follower ``index`` of a distributed run until the coordinator stops it
+    (``agent_phases`` driven to its end); returns the agent's counters."""
+    phases = agent_phases(scenario, index, **options)
+    while True:
+        try:
+            next(phases)
+        except StopIteration as done:
+            return done.value
+
+
+def agent_phases(scenario, index: int, *, run_id: str, connect, secret: bytes | None = None,
+                 agent_factory: Callable | str = DEFAULT_FACTORY,
+                 wait_timeout: float = 10.0, startup_timeout: float = 60.0, mode: str = "client",
+                 listen=None, recording: dict | None = None):
+    """Follower ``index`` of a distributed run as a generator: it runs until the coordinator
+    stops it, pausing (``yield``) at the points where another agent of the same thread may
+    have to act before this one can go on: ``DECLARED`` (its alive token is out; next it
+    waits for its listeners' tokens), ``READY`` (next it waits for the first grant), ``TICK``
+    (a tick's ack is sent; next it waits for the next grant) and ``PUBLISHED`` (its Result is
+    out; next it waits for Stop). Every wait within a phase is for something the rest of
+    the run has already sent, so one thread can drive several agents round-robin
+    (``run_agent_group``). The generator's value (``StopIteration.value``) is the counters.
 
     ``connect``: the router endpoint(s) (``mode="client"``), or in ``mode="peer"`` the
     endpoints of the coordinator and of the agents this one exchanges states with, while it
@@ -188,7 +210,10 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
             except codec.Rejected as exc:
                 reject(exc.kind)
 
+    cpu_start = [None]             # cpu.thread_split() at the first grant
+
     def record(crashed_at: int | None = None) -> codec.Result:
+        c.update(cpu.since(cpu_start[0]))
         if inbox is not None:
             inbox.finish()
             _fault_counters(c, inbox)
@@ -249,10 +274,13 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
             token = session.liveliness().declare_token(keys.alive_agent(i))
             ready = None
             try:
+                yield DECLARED
                 _wait_for_listeners(session, keys, me, listeners_of(scenario, i), startup_timeout, wd)
                 ready = session.liveliness().declare_token(keys.ready_agent(i))
+                yield READY
                 deadline = time.monotonic() + startup_timeout
                 perf = time.perf_counter
+                cpu_start[0] = cpu.thread_split()
                 while True:
                     t0 = perf()
                     msg = wd.recv(grant_sub, keys.grant, deadline)
@@ -333,12 +361,14 @@ def run_agent(scenario, index: int, *, run_id: str, connect, secret: bytes | Non
                     c["ack_bytes"] += len(payload)
                     c["compute_s"] += t2 - t1
                     c["send_s"] += perf() - t2
+                    yield TICK
                 if rec is not None:
                     rec.finish(agent, n_ticks)
                 result = record()
                 counters = result.counters
                 published[0] = True
                 result_pub.put(cod.encode(result))
+                yield PUBLISHED
                 while True:
                     try:
                         msg = wd.recv(grant_sub, keys.grant, time.monotonic() + max(wait_timeout, 30.0))
@@ -448,31 +478,35 @@ def agent_main(spec: dict) -> None:
 
 
 def run_agent_group(scenario, agents: list[dict], **common) -> dict[int, dict]:
-    """Scale mode: several followers in this process, each a full ``run_agent`` (its own
-    Zenoh session, liveliness tokens, subscriptions, publishers and watchdog) on its own
-    thread. ``agents``: one dict per follower with ``index`` and optionally ``connect``,
-    ``listen``, ``recording`` (overriding ``common``). The threads only block in Zenoh
-    channel receives, which release the GIL; Zenoh sessions are thread-safe and share the
-    process's Zenoh runtime. Returns each agent's counters; if any agent raised, the first
-    failure (a ``TransportError`` preferred) is raised once every thread has ended."""
-    import threading
-
+    """Scale mode: several followers in this process, each a full agent (its own Zenoh
+    session, liveliness tokens, subscriptions, publishers and watchdog: its own participant
+    on its own keys), all driven by this one thread, round-robin over their
+    ``agent_phases``: every agent does its tick k before any does k + 1, as the lock-step
+    asks, and no thread hand-off or GIL contention between them. ``agents``: one dict per
+    follower with ``index`` and optionally ``connect``, ``listen``, ``recording``
+    (overriding ``common``). Returns each agent's counters; if any agent raised, the
+    others go on until they end (the coordinator stops them) and the first failure (a
+    ``TransportError`` preferred) is raised."""
     out: dict[int, dict] = {}
     errors: list[tuple[int, BaseException]] = []
-
-    def one(a: dict) -> None:
+    running = {}
+    for a in agents:
         kw = {**common, **{k: v for k, v in a.items() if k != "index"}}
-        try:
-            out[int(a["index"])] = run_agent(scenario, int(a["index"]), **kw)
-        except BaseException as exc:  # noqa: BLE001 - reported after the join
-            errors.append((int(a["index"]), exc))
-
-    threads = [threading.Thread(target=one, args=(a,), name=f"zenform-agent-{a['index']}", daemon=True)
-               for a in agents]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+        running[int(a["index"])] = agent_phases(scenario, int(a["index"]), **kw)
+    try:
+        while running:
+            for i, phases in list(running.items()):
+                try:
+                    next(phases)
+                except StopIteration as done:
+                    out[i] = done.value
+                    del running[i]
+                except Exception as exc:  # noqa: BLE001 - reported once all have ended
+                    errors.append((i, exc))
+                    del running[i]
+    finally:
+        for phases in running.values():      # interrupted: every agent's finally runs
+            phases.close()
     if errors:
         errors.sort(key=lambda e: (not isinstance(e[1], TransportError), e[0]))
         raise errors[0][1]

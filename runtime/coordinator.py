@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from zenform.runtime import codec, transport
+from zenform.runtime import codec, cpu, transport
 from zenform.runtime.errors import AgentFailed, AgentLost, LockstepTimeout, StartupTimeout
 from zenform.runtime.keys import Keys
 
@@ -184,6 +184,7 @@ class Coordinator:
                 t_ticks = time.monotonic()
                 next_progress = t_ticks + self.progress_interval
                 perf = time.perf_counter
+                cpu_start = cpu.thread_split()
                 broadcasters: list[int] = []
                 seen = bytearray(n)
                 for k in range(self.n_ticks + 1):
@@ -242,6 +243,7 @@ class Coordinator:
                         next_progress = now + self.progress_interval
                         self.progress(self._progress(k + 1, now - t_ticks, c))
                 c["ticks_s"] = time.monotonic() - t_ticks
+                c.update(cpu.since(cpu_start))
                 if self.after_ticks is not None:
                     self.after_ticks()
                 c["grant_deliveries"] = n * c["grants_sent"]

@@ -494,7 +494,10 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
         "startup_s": report.counters["startup_s"], "ticks_s": ticks_s,
         "ticks_per_s": scenario.n_ticks / ticks_s if ticks_s > 0 else None,
         "coordinator_wait_s": report.counters["wait_s"],
-        "agents": {str(i): {k: c[k] for k in ("wait_s", "compute_s", "send_s")}
+        "coordinator_cpu_s": {k: report.counters[k] for k in ("cpu_main_s", "cpu_other_s")
+                              if k in report.counters},
+        "agents": {str(i): {k: c[k] for k in ("wait_s", "compute_s", "send_s", "cpu_main_s", "cpu_other_s")
+                            if k in c}
                    for i, c in sorted(counters.items())},
     }
     events = None

@@ -31,6 +31,19 @@ from zenform.runtime import codec
 
 CHANNEL_CAPACITY = 1 << 16
 
+#: Zenoh's runtime threads, unless the user set ``ZENOH_RUNTIME``: one receive worker (its
+#: default is two; one measured 4-10% faster here, the messages being small and few)
+ZENOH_RUNTIME = "(rx: (worker_threads: 1))"
+
+
+def configure_runtime() -> None:
+    """Set ``ZENOH_RUNTIME`` (read once, when a process opens its first session) to
+    ``ZENOH_RUNTIME`` unless it is set already; spawned processes inherit it. An empty
+    value would make Zenoh panic at open, so it counts as unset."""
+    import os
+    if not os.environ.get("ZENOH_RUNTIME"):
+        os.environ["ZENOH_RUNTIME"] = ZENOH_RUNTIME
+
 
 def _ephemeral_range() -> tuple[int, int]:
     """The kernel's range for outgoing connections' local ports (Linux; else IANA's)."""
@@ -104,16 +117,19 @@ def make_config(mode: str, *, listen: str | Sequence[str] | None = None,
 
 def open_router(listen: str | Sequence[str]) -> zenoh.Session:
     """Open a router session listening on ``listen``; use it in a ``with`` block."""
+    configure_runtime()
     return zenoh.open(make_config("router", listen=listen))
 
 
 def open_client(connect: str | Sequence[str]) -> zenoh.Session:
     """Open a client session connected to the router at ``connect``; use it in a ``with`` block."""
+    configure_runtime()
     return zenoh.open(make_config("client", connect=connect))
 
 
 def open_session(mode: str, *, listen=None, connect=None) -> zenoh.Session:
     """Open a ``client`` (connect to a router) or ``peer`` (listen and connect) session."""
+    configure_runtime()
     if mode == "client":
         return open_client(connect)
     if mode == "peer":
