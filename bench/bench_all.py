@@ -9,7 +9,9 @@ Rows (ticks per second are medians of ``--repeats`` runs, with min-max):
   (bench/bench_engine.py's runs, short durations);
 - zenform distributed runtime, the paper's law (``FollowerAgent``), N followers: the paper
   scenario for N = 4, for other N the paper scenario with a ring graph
-  (bench/bench_runtime.py's ``real_scenario`` and ``one``), in peer and client mode;
+  (bench/bench_runtime.py's ``real_scenario`` and ``one``), in peer and client mode, with
+  one process per follower and in scale mode with K followers per process (``--per-process``,
+  default 1 4 8; each follower is still its own Zenoh session on its own keys);
 - HELICS (bench/peers/helics_lockstep.py): one value federate per process, zmq, ipc and tcp
   cores, the fastest reported; skipped when ``helics`` is not installed (``.[bench]``);
 - a bare Zenoh barrier (bench/peers/zenoh_barrier.py): the ceiling for a Python
@@ -20,7 +22,7 @@ Rows (ticks per second are medians of ``--repeats`` runs, with min-max):
   against periodic broadcast.
 
 The peers' lock-step job does a toy step per tick; zenform's agents run the paper's law
-(about 150 us of compute per agent-tick), so the ratios include that compute.
+(about 40 us of compute per agent-tick), so the ratios include that compute.
 Writes bench/results/all.json (``--json PATH``; ``-`` for nowhere; ``--smoke`` writes
 bench/results/all-smoke.json unless told otherwise).
 """
@@ -74,17 +76,24 @@ def engine_part(short: float) -> dict:
 
 # ---------------------------------------------------------------- zenform runtime
 
-def zenform_part(sizes, modes, ticks, repeats, agent: str, log) -> dict:
+def config_name(mode: str, k: int) -> str:
+    """``peer`` / ``client`` for one process per follower, ``peer, 4/proc`` in scale mode."""
+    return mode if k == 1 else f"{mode}, {k}/proc"
+
+
+def zenform_part(sizes, modes, ticks, repeats, agent: str, log, per_process=(1,)) -> dict:
+    """Every (mode, agents per process K) configuration with K <= N; K = 1 is one process
+    per follower, K > 1 scale mode (``--agents-per-process K``)."""
     rows = []
     for n in sizes:
         t = ticks_for(n, ticks)
         make = bench_runtime.real_scenario if agent == "real" else bench_runtime.dummy_scenario
         scenario, factory = make(n, t)
-        for mode in modes:
+        for mode, k in [(m, k) for k in per_process for m in modes if k <= n]:
             vals, runs, errors = [], [], []
             for _ in range(repeats):
                 try:
-                    r = bench_runtime.one(scenario, factory, mode)
+                    r = bench_runtime.one(scenario, factory, mode, k if k > 1 else None)
                     runs.append(r)
                     vals.append(r["ticks_per_s"])
                 except RunAborted:
@@ -92,15 +101,15 @@ def zenform_part(sizes, modes, ticks, repeats, agent: str, log) -> dict:
                 except (TransportError, TimeoutError) as exc:  # reported; the others still count
                     vals.append(None)
                     errors.append(f"{type(exc).__name__}: {exc}")
-            row = {"n": n, "mode": mode, "agent": agent, "ticks": t, "repeats": repeats,
-                   **summarize(vals), "errors": errors}
+            row = {"n": n, "mode": mode, "agents_per_process": k, "config": config_name(mode, k),
+                   "agent": agent, "ticks": t, "repeats": repeats, **summarize(vals), "errors": errors}
             if runs:
                 med = sorted(runs, key=lambda r: r["ticks_per_s"])[len(runs) // 2]
                 row["median_run"] = med
             rows.append(row)
-            log(f"zenform {mode:6} N={n:<3} {_fmt(row)} ticks/s"
+            log(f"zenform {row['config']:14} N={n:<3} {_fmt(row)} ticks/s"
                 + (f"  errors: {errors[0]}" if errors else ""))
-    return {"system": "zenform", "agent": agent, "rows": rows, "best": _best(rows, sizes, "mode")}
+    return {"system": "zenform", "agent": agent, "rows": rows, "best": _best(rows, sizes, "config")}
 
 
 # ---------------------------------------------------------------- peers
@@ -191,8 +200,9 @@ def ratios(out: dict, sizes) -> dict:
         b = out.get(peer, {}).get("best", {})
         res[f"zenform_over_{peer}"] = {str(n): (z[str(n)]["median"] / b[str(n)]["median"])
                                        if str(n) in z and str(n) in b else None for n in sizes}
-    # like with like: the same transport mode for zenform and the bare barrier
-    zr = {(r["n"], r["mode"]): r["median"] for r in out.get("zenform", {}).get("rows", [])}
+    # like with like: one process per follower in the same transport mode, zenform and barrier
+    zr = {(r["n"], r["mode"]): r["median"] for r in out.get("zenform", {}).get("rows", [])
+          if r.get("agents_per_process", 1) == 1}
     br = {(r["n"], r["mode"]): r["median"] for r in out.get("barrier", {}).get("rows", [])}
     res["zenform_over_barrier_same_mode"] = {
         f"{n}/{m}": zr[(n, m)] / br[(n, m)] for (n, m) in zr
@@ -230,8 +240,8 @@ def table(out: dict, sizes) -> str:
 
     if "zenform" in out:
         agent = "paper law" if out["zenform"]["agent"] == "real" else "toy agent"
-        best_line("zenform", f"zenform runtime ({agent}), best", "mode")
-        rows_of("zenform", "mode")
+        best_line("zenform", f"zenform runtime ({agent}), best", "config")
+        rows_of("zenform", "config")
     if "helics" in out:
         if out["helics"].get("skipped"):
             line("HELICS: skipped, not installed", ["-"] + [""] * (len(sizes) - 1))
@@ -249,7 +259,7 @@ def table(out: dict, sizes) -> str:
     same = r.get("zenform_over_barrier_same_mode", {})
     for m in ("peer", "client"):
         if any(k.endswith("/" + m) for k in same):
-            line(f"  same mode: {m}", [f"{same[f'{n}/{m}']:.2f}" if f"{n}/{m}" in same else "-"
+            line(f"  process per agent, {m}", [f"{same[f'{n}/{m}']:.2f}" if f"{n}/{m}" in same else "-"
                                        for n in sizes])
     if "engine" in out:
         e = out["engine"]
@@ -286,6 +296,9 @@ def main(argv=None) -> dict:
                     help=f"ticks per run for every N (default per N: {DEFAULT_TICKS})")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip", nargs="+", choices=PARTS, default=[])
+    ap.add_argument("--per-process", type=int, nargs="+", default=[1, 4, 8], metavar="K",
+                    help="zenform configurations: agents per process (1: one process per follower; "
+                         "K > 1: scale mode); those above N are skipped")
     ap.add_argument("--helics-cores", nargs="+", choices=helics_lockstep.CORES,
                     default=list(helics_lockstep.CORES))
     ap.add_argument("--modes", nargs="+", choices=("peer", "client"), default=["peer", "client"],
@@ -300,7 +313,7 @@ def main(argv=None) -> dict:
     traffic_n = 4
     if a.smoke:
         a.sizes, a.ticks, a.repeats, a.traffic_ticks, a.engine_duration = [2], 150, 1, 150, 0.005
-        a.agent, a.timeout, traffic_n = "dummy", 40.0, 2
+        a.agent, a.timeout, traffic_n, a.per_process = "dummy", 40.0, 2, [1, 2]
     json_path = a.json or str(ROOT / "bench" / "results" / ("all-smoke.json" if a.smoke else "all.json"))
 
     def log(msg):
@@ -339,7 +352,7 @@ def _main(a, json_path, traffic_n, argv, log) -> dict:
         out["engine"]["part_wall_s"] = time.monotonic() - t_part
     if "zenform" not in a.skip:
         t_part = time.monotonic()
-        out["zenform"] = zenform_part(a.sizes, a.modes, a.ticks, a.repeats, a.agent, log)
+        out["zenform"] = zenform_part(a.sizes, a.modes, a.ticks, a.repeats, a.agent, log, a.per_process)
         out["zenform"]["part_wall_s"] = time.monotonic() - t_part
     if "helics" not in a.skip:
         if helics_lockstep.available():
