@@ -353,6 +353,51 @@ def _axis_euler(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j)
 
 
 @register_jitable
+def _euler_3axes(P, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
+    """``_axis_euler`` on the three axes at once: the same operations per axis, interleaved
+    in one substep loop so the processor overlaps the axes' dependency chains (the loop is
+    latency-bound: each substep waits on the last). Returns False when the state diverges."""
+    h = P.tick / P.substeps
+    x0, v0, d0, f0 = state[X, 0], state[V, 0], state[DELTA, 0], state[AF, 0]
+    x1, v1, d1, f1 = state[X, 1], state[V, 1], state[DELTA, 1], state[AF, 1]
+    x2, v2, d2, f2 = state[X, 2], state[V, 2], state[DELTA, 2], state[AF, 2]
+    s0, s1, s2 = s_j[0], s_j[1], s_j[2]
+    e0, e1, e2 = sd_j[0], sd_j[1], sd_j[2]
+    for s in range(P.substeps):
+        tv = table[s]
+        r0 = axis_rates(P, tv, 0, x0, v0, d0, f0, held, noise[s, 0], s0, e0)
+        r1 = axis_rates(P, tv, 1, x1, v1, d1, f1, held, noise[s, 1], s1, e1)
+        r2 = axis_rates(P, tv, 2, x2, v2, d2, f2, held, noise[s, 2], s2, e2)
+        if s == 0:
+            for i in range(4):
+                aux_first[i, 0] = r0[4 + i]
+                aux_first[i, 1] = r1[4 + i]
+                aux_first[i, 2] = r2[4 + i]
+        x0 += h * r0[0]
+        v0 += h * r0[1]
+        d0 += h * r0[2]
+        f0 += h * r0[3]
+        x1 += h * r1[0]
+        v1 += h * r1[1]
+        d1 += h * r1[2]
+        f1 += h * r1[3]
+        x2 += h * r2[0]
+        v2 += h * r2[1]
+        d2 += h * r2[2]
+        f2 += h * r2[3]
+        if not (_finite(x0, v0, d0, f0) and _finite(x1, v1, d1, f1) and _finite(x2, v2, d2, f2)):
+            return False
+    for i in range(4):
+        aux_last[i, 0] = r0[4 + i]
+        aux_last[i, 1] = r1[4 + i]
+        aux_last[i, 2] = r2[4 + i]
+    state[X, 0], state[V, 0], state[DELTA, 0], state[AF, 0] = x0, v0, d0, f0
+    state[X, 1], state[V, 1], state[DELTA, 1], state[AF, 1] = x1, v1, d1, f1
+    state[X, 2], state[V, 2], state[DELTA, 2], state[AF, 2] = x2, v2, d2, f2
+    return True
+
+
+@register_jitable
 def _axis_rk4(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
     """``_axis_euler`` with classical RK4 steps (``table`` rows 3s, 3s+1, 3s+2 are t_s,
     t_s + h/2, t_s + h)."""
@@ -398,6 +443,12 @@ def _tick(P, k, state, held, noise, table, aux_first, aux_last, everyone):
 def _fixed_tick(P, state, held, noise, table, aux_first, aux_last):
     """A tick of fixed substeps, one axis after the other."""
     K = P.nbr.shape[0]
+    if P.integrator == EULER:
+        s_j = np.empty((3, K))
+        sd_j = np.empty((3, K))
+        if not _euler_3axes(P, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
+            return DIVERGED, 1
+        return OK, 1
     s_j = np.empty(K)
     sd_j = np.empty(K)
     for c in range(3):
