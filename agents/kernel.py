@@ -329,34 +329,12 @@ def _finite(x, v, delta, af):
 
 
 @register_jitable
-def _axis_euler(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
-    """Axis ``c`` of a tick through its fixed substeps by explicit Euler, on scalars (the
-    axes are independent within a tick: ``axis_rates``); ``table`` rows are ``_tick_times``.
-    Returns False when the state diverges."""
-    h = P.tick / P.substeps
-    x, v, de, af = state[X, c], state[V, c], state[DELTA, c], state[AF, c]
-    for s in range(P.substeps):
-        r = axis_rates(P, table[s], c, x, v, de, af, held, noise[s, c], s_j, sd_j)
-        if s == 0:
-            for i in range(4):
-                aux_first[i, c] = r[4 + i]
-        x += h * r[0]
-        v += h * r[1]
-        de += h * r[2]
-        af += h * r[3]
-        if not _finite(x, v, de, af):
-            return False
-    for i in range(4):
-        aux_last[i, c] = r[4 + i]
-    state[X, c], state[V, c], state[DELTA, c], state[AF, c] = x, v, de, af
-    return True
-
-
-@register_jitable
 def _euler_3axes(P, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
-    """``_axis_euler`` on the three axes at once: the same operations per axis, interleaved
-    in one substep loop so the processor overlaps the axes' dependency chains (the loop is
-    latency-bound: each substep waits on the last). Returns False when the state diverges."""
+    """A tick's fixed substeps by explicit Euler, on scalars: the axes are independent
+    within a tick (``axis_rates``), and stepping them interleaved in one substep loop lets
+    the processor overlap their dependency chains (the loop is latency-bound: each substep
+    waits on the last). ``table`` rows are ``_tick_times``. Returns False when the state
+    diverges."""
     h = P.tick / P.substeps
     x0, v0, d0, f0 = state[X, 0], state[V, 0], state[DELTA, 0], state[AF, 0]
     x1, v1, d1, f1 = state[X, 1], state[V, 1], state[DELTA, 1], state[AF, 1]
@@ -399,8 +377,9 @@ def _euler_3axes(P, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
 
 @register_jitable
 def _axis_rk4(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
-    """``_axis_euler`` with classical RK4 steps (``table`` rows 3s, 3s+1, 3s+2 are t_s,
-    t_s + h/2, t_s + h)."""
+    """Axis ``c`` of a tick through its fixed substeps by classical RK4, on scalars
+    (``table`` rows 3s, 3s+1, 3s+2 are t_s, t_s + h/2, t_s + h). Returns False when the
+    state diverges."""
     h = P.tick / P.substeps
     hh = 0.5 * h
     w6 = h / 6.0
@@ -441,7 +420,8 @@ def _tick(P, k, state, held, noise, table, aux_first, aux_last, everyone):
 
 @register_jitable
 def _fixed_tick(P, state, held, noise, table, aux_first, aux_last):
-    """A tick of fixed substeps, one axis after the other."""
+    """A tick of fixed substeps: Euler on the three axes interleaved, RK4 one axis after
+    the other."""
     K = P.nbr.shape[0]
     if P.integrator == EULER:
         s_j = np.empty((3, K))
@@ -452,11 +432,7 @@ def _fixed_tick(P, state, held, noise, table, aux_first, aux_last):
     s_j = np.empty(K)
     sd_j = np.empty(K)
     for c in range(3):
-        if P.integrator == EULER:
-            ok = _axis_euler(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j)
-        else:
-            ok = _axis_rk4(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j)
-        if not ok:
+        if not _axis_rk4(P, c, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
             return DIVERGED, 1
     return OK, 1
 

@@ -228,7 +228,7 @@ def table(out: dict, sizes) -> str:
                 keys.append(r[key])
         for kv in keys:
             by_n = {r["n"]: r for r in p["rows"] if r[key] == kv}
-            line(f"  {kv}", [_fmt(by_n.get(n)) for n in sizes])
+            line(f"  {kv}", [_fmt(by_n[n]) if n in by_n else "-" for n in sizes])
 
     def best_line(part, label, key):
         p = out.get(part)

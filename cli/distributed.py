@@ -93,7 +93,7 @@ def _summary(path: Path, run) -> str:
     hosts = [p for p in run.processes if p.get("role") in ("agent", "agents")]
     n_agents = run.traffic["n_followers"]
     procs = (f"{n_agents} agent processes" if len(hosts) == n_agents
-             else f"{n_agents} agents in {len(hosts)} processes")
+             else f"{n_agents} agents in {len(hosts)} process{'es' if len(hosts) != 1 else ''}")
     kernel = "" if t["kernel_bytes"] is None else f", {t['kernel_bytes']:,} B on the wire"
     return (f"{path}: convergence {conv_s}, {t['state_messages_sent']} state messages "
             f"({t['event_to_periodic_ratio']:.1%} of periodic), {t['sync_messages']} sync messages{kernel}; "

@@ -54,6 +54,10 @@ def test_bench_all_smoke(tmp_path, capsys):
         assert rows and all(r["median"] and r["median"] > 0 for r in rows), (part, rows)
         assert "2" in out[part]["best"]
     assert {r["mode"] for r in out["barrier"]["rows"]} == {"peer", "client"}
+    # zenform in both modes, one process per follower and scale mode (2 per process)
+    assert {(r["mode"], r["agents_per_process"]) for r in out["zenform"]["rows"]} == \
+        {("peer", 1), ("client", 1), ("peer", 2), ("client", 2)}
+    assert set(out["ratios"]["zenform_over_barrier_same_mode"]) == {"2/peer", "2/client"}
     if _helics_available():
         assert {r["core"] for r in out["helics"]["rows"]} == {"zmq", "ipc", "tcp"}
         assert out["ratios"]["zenform_over_helics"]["2"] > 0
@@ -84,3 +88,15 @@ def test_helics_one_core():
     helics = _load("helics_lockstep", PEERS / "helics_lockstep.py")
     r = helics.run_once(2, 50, "ipc", timeout=40.0)
     assert r["ticks_per_s"] > 0
+
+
+@pytest.mark.zenoh
+def test_profile_tick_reports_the_cpu_split(capsys):
+    """bench/profile_tick.py: one small run, the CPU of every agent's threads accounted."""
+    prof = _load("profile_tick", ROOT / "bench" / "profile_tick.py")
+    r = prof.main(["--agent", "dummy", "--n", "2", "--ticks", "200", "--per-process", "2"])
+    assert r["ticks_per_s"] > 0 and r["per_process"] == 2
+    if sys.platform.startswith("linux"):
+        assert r["cpu_main_per_agent_us"] > 0 and r["cpu_other_per_agent_us"] >= 0
+        assert r["cpu_per_tick_us"] > 0 and r["cpu_budget_per_tick_us"] > 0
+    assert "agent CPU per tick" in capsys.readouterr().out
