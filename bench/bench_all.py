@@ -11,7 +11,8 @@ Rows (ticks per second are medians of ``--repeats`` runs, with min-max):
   scenario for N = 4, for other N the paper scenario with a ring graph
   (bench/bench_runtime.py's ``real_scenario`` and ``one``), in peer and client mode, with
   one process per follower and in scale mode with K followers per process (``--per-process``,
-  default 1 4 8; each follower is still its own Zenoh session on its own keys);
+  default 1 4 8; each follower is still its own Zenoh session on its own keys), each under the
+  coordinator's grant per tick and under neighbour synchronisation (``--sync``);
 - HELICS (bench/peers/helics_lockstep.py): one value federate per process, zmq, ipc and tcp
   cores, the fastest reported; skipped when ``helics`` is not installed (``.[bench]``);
 - a bare Zenoh barrier (bench/peers/zenoh_barrier.py): the ceiling for a Python
@@ -34,7 +35,6 @@ import json
 import os
 import platform
 import signal
-import statistics
 import sys
 import tempfile
 import threading
@@ -76,24 +76,40 @@ def engine_part(short: float) -> dict:
 
 # ---------------------------------------------------------------- zenform runtime
 
-def config_name(mode: str, k: int) -> str:
-    """``peer`` / ``client`` for one process per follower, ``peer, 4/proc`` in scale mode."""
-    return mode if k == 1 else f"{mode}, {k}/proc"
+def config_name(mode: str, k: int, sync: str = "coordinator") -> str:
+    """``peer`` / ``client`` for one process per follower, ``peer, 4/proc`` in scale mode,
+    ``+ nbr sync`` under neighbour synchronisation."""
+    name = mode if k == 1 else f"{mode}, {k}/proc"
+    return name if sync == "coordinator" else f"{name}, nbr sync"
 
 
-def zenform_part(sizes, modes, ticks, repeats, agent: str, log, per_process=(1,)) -> dict:
-    """Every (mode, agents per process K) configuration with K <= N; K = 1 is one process
-    per follower, K > 1 scale mode (``--agents-per-process K``)."""
+def configs(n: int, modes, per_process, syncs) -> list[tuple[str, int, str]]:
+    """(mode, K, sync) for N followers: K above N becomes N (all in one process), once."""
+    out = []
+    for sync in syncs:
+        for k in per_process:
+            for m in modes:
+                c = (m, min(k, n), sync)
+                if c not in out:
+                    out.append(c)
+    return out
+
+
+def zenform_part(sizes, modes, ticks, repeats, agent: str, log, per_process=(1,),
+                 syncs=("coordinator",)) -> dict:
+    """Every (mode, agents per process K, sync) configuration; K = 1 is one process per
+    follower, K > 1 scale mode (``--agents-per-process K``); sync ``coordinator`` (a grant
+    per tick) or ``neighbours`` (``--sync neighbours``)."""
     rows = []
     for n in sizes:
         t = ticks_for(n, ticks)
         make = bench_runtime.real_scenario if agent == "real" else bench_runtime.dummy_scenario
         scenario, factory = make(n, t)
-        for mode, k in [(m, k) for k in per_process for m in modes if k <= n]:
+        for mode, k, sync in configs(n, modes, per_process, syncs):
             vals, runs, errors = [], [], []
             for _ in range(repeats):
                 try:
-                    r = bench_runtime.one(scenario, factory, mode, k if k > 1 else None)
+                    r = bench_runtime.one(scenario, factory, mode, k if k > 1 else None, sync)
                     runs.append(r)
                     vals.append(r["ticks_per_s"])
                 except RunAborted:
@@ -101,7 +117,8 @@ def zenform_part(sizes, modes, ticks, repeats, agent: str, log, per_process=(1,)
                 except (TransportError, TimeoutError) as exc:  # reported; the others still count
                     vals.append(None)
                     errors.append(f"{type(exc).__name__}: {exc}")
-            row = {"n": n, "mode": mode, "agents_per_process": k, "config": config_name(mode, k),
+            row = {"n": n, "mode": mode, "agents_per_process": k, "sync": sync,
+                   "config": config_name(mode, k, sync),
                    "agent": agent, "ticks": t, "repeats": repeats, **summarize(vals), "errors": errors}
             if runs:
                 med = sorted(runs, key=lambda r: r["ticks_per_s"])[len(runs) // 2]
@@ -202,7 +219,7 @@ def ratios(out: dict, sizes) -> dict:
                                        if str(n) in z and str(n) in b else None for n in sizes}
     # like with like: one process per follower in the same transport mode, zenform and barrier
     zr = {(r["n"], r["mode"]): r["median"] for r in out.get("zenform", {}).get("rows", [])
-          if r.get("agents_per_process", 1) == 1}
+          if r.get("agents_per_process", 1) == 1 and r.get("sync", "coordinator") == "coordinator"}
     br = {(r["n"], r["mode"]): r["median"] for r in out.get("barrier", {}).get("rows", [])}
     res["zenform_over_barrier_same_mode"] = {
         f"{n}/{m}": zr[(n, m)] / br[(n, m)] for (n, m) in zr
@@ -212,11 +229,11 @@ def ratios(out: dict, sizes) -> dict:
 
 def table(out: dict, sizes) -> str:
     cols = [f"N={n}" for n in sizes]
-    w = 20
+    w = 34
     lines = [f"{'ticks/s, median (min-max)':<44}" + "".join(f"{c:>{w}}" for c in cols)]
 
     def line(label, cells):
-        lines.append(f"{label:<44}" + "".join(f"{c:>{w}}" for c in cells))
+        lines.append(f"{label:<44}" + "".join(f" {c:>{w - 1}}" for c in cells))
 
     def rows_of(part, key):
         p = out.get(part)
@@ -298,7 +315,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--skip", nargs="+", choices=PARTS, default=[])
     ap.add_argument("--per-process", type=int, nargs="+", default=[1, 4, 8], metavar="K",
                     help="zenform configurations: agents per process (1: one process per follower; "
-                         "K > 1: scale mode); those above N are skipped")
+                         "K > 1: scale mode; above N: all N in one process)")
+    ap.add_argument("--sync", nargs="+", choices=("coordinator", "neighbours"),
+                    default=["coordinator", "neighbours"], help="zenform configurations: what starts a tick")
     ap.add_argument("--helics-cores", nargs="+", choices=helics_lockstep.CORES,
                     default=list(helics_lockstep.CORES))
     ap.add_argument("--modes", nargs="+", choices=("peer", "client"), default=["peer", "client"],
@@ -314,6 +333,7 @@ def main(argv=None) -> dict:
     if a.smoke:
         a.sizes, a.ticks, a.repeats, a.traffic_ticks, a.engine_duration = [2], 150, 1, 150, 0.005
         a.agent, a.timeout, traffic_n, a.per_process = "dummy", 40.0, 2, [1, 2]
+        a.sync = ["coordinator", "neighbours"]
     json_path = a.json or str(ROOT / "bench" / "results" / ("all-smoke.json" if a.smoke else "all.json"))
 
     def log(msg):
@@ -352,7 +372,8 @@ def _main(a, json_path, traffic_n, argv, log) -> dict:
         out["engine"]["part_wall_s"] = time.monotonic() - t_part
     if "zenform" not in a.skip:
         t_part = time.monotonic()
-        out["zenform"] = zenform_part(a.sizes, a.modes, a.ticks, a.repeats, a.agent, log, a.per_process)
+        out["zenform"] = zenform_part(a.sizes, a.modes, a.ticks, a.repeats, a.agent, log,
+                                      a.per_process, a.sync)
         out["zenform"]["part_wall_s"] = time.monotonic() - t_part
     if "helics" not in a.skip:
         if helics_lockstep.available():

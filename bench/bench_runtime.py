@@ -78,9 +78,10 @@ def reference_ticks_per_s(scenario, factory) -> float:
     return scenario.n_ticks / (time.perf_counter() - t0)
 
 
-def one(scenario, factory, mode: str = "peer", agents_per_process: int | None = None) -> dict:
+def one(scenario, factory, mode: str = "peer", agents_per_process: int | None = None,
+        sync: str = "coordinator") -> dict:
     run = run_distributed(scenario, agent_factory=factory, wait_timeout=30.0, mode=mode,
-                          agents_per_process=agents_per_process)
+                          agents_per_process=agents_per_process, sync=sync)
     t = run.timing
     n_ticks = scenario.n_ticks
     per = {k: statistics.fmean(a.get(k, float("nan")) for a in t["agents"].values()) / n_ticks * 1e6

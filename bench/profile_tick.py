@@ -4,6 +4,7 @@
     python bench/profile_tick.py --n 16 --per-process 4 --mode client
     python bench/profile_tick.py --py-spy                  # also sample every process (pip install py-spy)
     python bench/profile_tick.py --agent dummy             # the runtime alone (toy agent)
+    python bench/profile_tick.py --sync neighbours         # ticks started by the neighbours' messages
 
 One run of the paper's law (bench/bench_runtime.py's ``real_scenario``). Prints, per
 agent-tick: wall time blocked, computing and sending (the agents' own clocks), and the CPU
@@ -34,11 +35,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
 
-def measure(n: int, ticks: int, mode: str, per_process: int, agent: str) -> dict:
+def measure(n: int, ticks: int, mode: str, per_process: int, agent: str,
+            sync: str = "coordinator") -> dict:
     import bench_runtime
     make = bench_runtime.real_scenario if agent == "real" else bench_runtime.dummy_scenario
     scenario, factory = make(n, ticks)
-    r = bench_runtime.one(scenario, factory, mode, per_process if per_process > 1 else None)
+    r = bench_runtime.one(scenario, factory, mode, per_process if per_process > 1 else None, sync)
     k = max(per_process, 1)
     # a scale-mode process's main thread serves K agents: per agent, divide by K
     r["cpu_main_per_agent_us"] = r["cpu_main_us"] / k
@@ -46,12 +48,12 @@ def measure(n: int, ticks: int, mode: str, per_process: int, agent: str) -> dict
     r["cpu_per_tick_us"] = n * (r["cpu_main_per_agent_us"] + r["cpu_other_per_agent_us"]) \
         + r["coord_cpu_main_us"] + r["coord_cpu_other_us"]
     r["cpu_budget_per_tick_us"] = (os.cpu_count() or 1) / r["ticks_per_s"] * 1e6
-    r.update(n=n, ticks=ticks, mode=mode, per_process=k, agent=agent)
+    r.update(n=n, ticks=ticks, mode=mode, per_process=k, agent=agent, sync=sync)
     return r
 
 
 def report(r: dict) -> str:
-    lines = [f"N = {r['n']}, {r['per_process']} per process, {r['mode']} mode, {r['agent']} agent, "
+    lines = [f"N = {r['n']}, {r['per_process']} per process, {r['mode']} mode, {r['sync']} sync, {r['agent']} agent, "
              f"{r['ticks']} ticks: {r['ticks_per_s']:.0f} ticks/s",
              f"  agent wall per tick: blocked {r['wait_us']:.0f} us, computing {r['compute_us']:.0f} us, "
              f"sending {r['send_us']:.0f} us",
@@ -84,11 +86,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--mode", choices=["peer", "client"], default="peer")
     ap.add_argument("--per-process", type=int, default=1, help="agents per process (scale mode if > 1)")
     ap.add_argument("--agent", choices=["real", "dummy"], default="real")
+    ap.add_argument("--sync", choices=["coordinator", "neighbours"], default="coordinator")
     ap.add_argument("--py-spy", action="store_true", help="sample the run with py-spy (must be installed)")
     ap.add_argument("--json", default="-", help="write the figures here ('-': nowhere)")
     a = ap.parse_args(argv)
     if not a.py_spy:
-        r = measure(a.n, a.ticks, a.mode, a.per_process, a.agent)
+        r = measure(a.n, a.ticks, a.mode, a.per_process, a.agent, a.sync)
     else:
         spy = shutil.which("py-spy")
         if spy is None:
@@ -96,7 +99,8 @@ def main(argv=None) -> dict:
         with tempfile.TemporaryDirectory() as tmp:
             raw, out = Path(tmp) / "raw.txt", Path(tmp) / "r.json"
             child = [sys.executable, __file__, "--n", str(a.n), "--ticks", str(a.ticks), "--mode", a.mode,
-                     "--per-process", str(a.per_process), "--agent", a.agent, "--json", str(out)]
+                     "--per-process", str(a.per_process), "--agent", a.agent, "--sync", a.sync,
+                     "--json", str(out)]
             subprocess.run([spy, "record", "--subprocesses", "--rate", "500", "--format", "raw",
                             "-o", str(raw), "--", *child], check=True, capture_output=True)
             r = json.loads(out.read_text())

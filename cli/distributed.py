@@ -53,6 +53,11 @@ class Mode(str, Enum):
     client = "client"
 
 
+class Sync(str, Enum):
+    coordinator = "coordinator"
+    neighbours = "neighbours"
+
+
 def _check_run_id(run_id: str | None) -> str | None:
     from zenform.runtime.keys import check_run_id
 
@@ -121,7 +126,13 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
             "--agents-per-process", help="Scale mode: host K followers per OS process (one thread and "
                                                "one Zenoh session each; every follower is still its own "
                                                "participant on its own keys). 1 (default): one process each.",
-            min=1)] = 1) -> None:
+            min=1)] = 1,
+        sync: Annotated[Sync, typer.Option(
+            "--sync", help="coordinator (default): every tick starts on the coordinator's grant. "
+                           "neighbours: after the first grant each follower starts tick k once its "
+                           "neighbours' messages of tick k-1 are in (a state, or a quiet note from one that "
+                           "did not broadcast): one hop per tick instead of two, the same results; plain "
+                           "scenarios only.")] = Sync.coordinator) -> None:
     """Run a scenario with one OS process per follower over Zenoh, in lock-step, into a run directory."""
     from zenform.runtime.launcher import run_distributed
     from zenform.runtime.rundir import default_run_dir
@@ -148,6 +159,11 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
             check_agents_per_process(sc, agents_per_process)
         except ValueError as exc:
             fail(f"--agents-per-process: {exc}", EXIT_INPUT)
+    from zenform.runtime.agent_process import check_sync
+    try:
+        check_sync(sc, sync.value)
+    except ValueError as exc:
+        fail(f"--sync: {exc}", EXIT_INPUT)
     with errors_to_exit():
         path = Path(out) if out else default_run_dir(sc, "run")
         if rrd is not None and path.resolve() in rrd.resolve().parents:
@@ -155,7 +171,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
                                  progress=_progress_line(sc.time.tick, "run "), figures=figures,
                                  overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording,
-                                 agents_per_process=agents_per_process)
+                                 agents_per_process=agents_per_process, sync=sync.value)
     typer.echo(_summary(path, result))
     if result.recording:
         where = result.recording.get("rrd") or result.recording.get("connect")

@@ -120,6 +120,24 @@ def _wait_for_listeners(session, keys: Keys, me: str, listeners, timeout: float,
 #: where ``agent_phases`` pauses: alive token declared; ready; a tick done; Result published
 DECLARED, READY, TICK, PUBLISHED = "declared", "ready", "tick", "published"
 
+#: what starts a tick: the coordinator's Grant every tick, or (after tick 0) the neighbours'
+#: messages of the tick before (``agent_phases``)
+COORDINATOR, NEIGHBOURS = "coordinator", "neighbours"
+SYNCS = (COORDINATOR, NEIGHBOURS)
+#: neighbour sync: an acknowledgement to the coordinator every this many ticks (progress)
+PROGRESS_EVERY = 64
+
+
+def check_sync(scenario, sync: str) -> str:
+    """``sync`` if the scenario can run under it (ValueError otherwise): neighbour sync has
+    no per-tick grant to carry the fault schedule's crashes and is for plain scenarios."""
+    if sync not in SYNCS:
+        raise ValueError(f"sync {sync!r} is neither {COORDINATOR!r} nor {NEIGHBOURS!r}")
+    if sync == NEIGHBOURS and not getattr(scenario, "plain", True):
+        raise ValueError("sync 'neighbours' runs plain scenarios only (no [faults], no Section 6 "
+                         "extensions); use the coordinator's clock (--sync coordinator)")
+    return sync
+
 
 def run_agent(scenario, index: int, **options) -> dict:
     """Run follower ``index`` of a distributed run until the coordinator stops it
@@ -135,7 +153,7 @@ def run_agent(scenario, index: int, **options) -> dict:
 def agent_phases(scenario, index: int, *, run_id: str, connect, secret: bytes | None = None,
                  agent_factory: Callable | str = DEFAULT_FACTORY,
                  wait_timeout: float = 10.0, startup_timeout: float = 60.0, mode: str = "client",
-                 listen=None, recording: dict | None = None):
+                 listen=None, recording: dict | None = None, sync: str = COORDINATOR):
     """Follower ``index`` of a distributed run as a generator: it runs until the coordinator
     stops it, pausing (``yield``) at the points where another agent of the same thread may
     have to act before this one can go on: ``DECLARED`` (its alive token is out; next it
@@ -155,7 +173,15 @@ def agent_phases(scenario, index: int, *, run_id: str, connect, secret: bytes | 
     Raises ``TransportError`` subclasses: ``LockstepTimeout`` naming sender, receiver and
     tick; ``CoordinatorLost``. ``recording``: log this agent's part of the run into the shared
     rerun recording (``open_recorder``); None (the default) imports no rerun at all.
+
+    ``sync``: ``COORDINATOR`` (the default) waits for the coordinator's ``Grant`` every
+    tick; ``NEIGHBOURS`` waits for it only at tick 0: from then on tick k starts once every
+    neighbour's message of tick k-1 is in, its ``State`` if it broadcast, else its quiet note
+    (an ``Ack`` with ``broadcast`` false on its state key), so no tick waits for the
+    coordinator; acknowledgements go to the coordinator every ``PROGRESS_EVERY`` ticks and
+    at the last tick, for progress. Plain scenarios only (``check_sync``).
     """
+    by_neighbours = check_sync(scenario, sync) == NEIGHBOURS
     factory = resolve_factory(agent_factory)
     agent = factory(scenario, int(index))
     i = int(index)
@@ -211,6 +237,34 @@ def agent_phases(scenario, index: int, *, run_id: str, connect, secret: bytes | 
                 reject(exc.kind)
 
     cpu_start = [None]             # cpu.thread_split() at the first grant
+
+    quiet_at = {j: -1 for j in nbrs}      # the tick of j's last quiet note
+
+    def neighbour_round(k: int, deadline: float) -> list[int]:
+        """Neighbour sync: read every neighbour's message of tick k-1, its State (kept in
+        ``pending``) or its quiet note; returns the neighbours that broadcast."""
+        owed = []
+        if k == 0:
+            return owed
+        for j in nbrs:
+            sub = state_subs[j]
+            while pending[j] is None and quiet_at[j] != k - 1:
+                msg = wd.recv(sub, keys.state(j), deadline, codec.MAX_STATE)
+                if msg is None:
+                    raise LockstepTimeout(sender=f"agent {j}", receiver=me, tick=k - 1,
+                                          waited=wait_timeout, what="state broadcast or quiet note")
+                if type(msg) is codec.Ack:
+                    if msg.sender != j:
+                        reject("sender")
+                    elif msg.tick != k - 1 or msg.broadcast or msg.seq != last_seq[j]:
+                        reject("replay" if msg.tick < k - 1 else "tick")
+                    else:
+                        quiet_at[j] = k - 1
+                else:
+                    offer_state(j, msg)
+            if pending[j] is not None:
+                owed.append(j)
+        return owed
 
     def record(crashed_at: int | None = None) -> codec.Result:
         c.update(cpu.since(cpu_start[0]))
@@ -283,30 +337,39 @@ def agent_phases(scenario, index: int, *, run_id: str, connect, secret: bytes | 
                 cpu_start[0] = cpu.thread_split()
                 while True:
                     t0 = perf()
-                    msg = wd.recv(grant_sub, keys.grant, deadline)
-                    if msg is None:
-                        raise LockstepTimeout(sender="coordinator", receiver=me, tick=k + 1,
-                                              waited=startup_timeout if k < 0 else wait_timeout,
-                                              what="grant")
-                    t = type(msg)
-                    if t is codec.Stop:
-                        raise CoordinatorLost(f"{me}: the coordinator stopped the run at tick "
-                                              f"{msg.tick}: {msg.reason}")
-                    if t is not codec.Grant:
-                        reject("unexpected")
-                        continue
-                    if msg.tick != k + 1:
-                        reject("replay" if msg.tick <= k else "tick")
-                        continue
-                    k = msg.tick
-                    c["grants_received"] += 1
-                    if crash_at is not None and k >= crash_at:
-                        published[0] = True
-                        if rec is not None:
-                            rec.finish(agent, k)     # before the launcher's SIGKILL
-                        return _crash(record(k), c, result_pub, grant_sub, wd)
-                    deadline = time.monotonic() + wait_timeout
-                    owed = msg.broadcasters
+                    if by_neighbours and k >= 0:
+                        # tick k starts once every neighbour's message of tick k-1 is in
+                        k += 1
+                        if (k & 15) == 0 and (stop := _find_stop(grant_sub, cod)) is not None:
+                            raise CoordinatorLost(f"{me}: the coordinator stopped the run at tick "
+                                                  f"{stop.tick}: {stop.reason}")
+                        deadline = time.monotonic() + wait_timeout
+                        owed = neighbour_round(k, deadline)
+                    else:
+                        msg = wd.recv(grant_sub, keys.grant, deadline)
+                        if msg is None:
+                            raise LockstepTimeout(sender="coordinator", receiver=me, tick=k + 1,
+                                                  waited=startup_timeout if k < 0 else wait_timeout,
+                                                  what="grant")
+                        t = type(msg)
+                        if t is codec.Stop:
+                            raise CoordinatorLost(f"{me}: the coordinator stopped the run at tick "
+                                                  f"{msg.tick}: {msg.reason}")
+                        if t is not codec.Grant:
+                            reject("unexpected")
+                            continue
+                        if msg.tick != k + 1:
+                            reject("replay" if msg.tick <= k else "tick")
+                            continue
+                        k = msg.tick
+                        c["grants_received"] += 1
+                        if crash_at is not None and k >= crash_at:
+                            published[0] = True
+                            if rec is not None:
+                                rec.finish(agent, k)     # before the launcher's SIGKILL
+                            return _crash(record(k), c, result_pub, grant_sub, wd)
+                        deadline = time.monotonic() + wait_timeout
+                        owed = msg.broadcasters
                     for j in owed:
                         r = row.get(j)
                         if r is None:
@@ -336,9 +399,10 @@ def agent_phases(scenario, index: int, *, run_id: str, connect, secret: bytes | 
                             held[r, 3:6] = st.velocity
                         c["delivered_from"][j] += 1
                         c["delivered_bytes_from"][j] += codec.state_size(run_id, j, st.tick, st.seq)
-                    for j, sub in state_subs.items():
-                        if j not in owed:
-                            drain(j, sub)
+                    if not by_neighbours:
+                        for j, sub in state_subs.items():
+                            if j not in owed:
+                                drain(j, sub)
                     t1 = perf()
                     c["wait_s"] += t1 - t0
                     if k >= n_ticks:
@@ -356,9 +420,19 @@ def agent_phases(scenario, index: int, *, run_id: str, connect, secret: bytes | 
                         c["state_sent"] += 1
                         c["state_bytes"] += len(payload)
                     payload = cod.encode(codec.Ack(run_id, i, k, triggered, seq))
-                    ack_pub.put(payload)
-                    c["ack_sent"] += 1
-                    c["ack_bytes"] += len(payload)
+                    if not by_neighbours:
+                        ack_pub.put(payload)
+                        c["ack_sent"] += 1
+                        c["ack_bytes"] += len(payload)
+                    else:
+                        if not triggered:           # the quiet note, to the listeners
+                            state_pub.put(payload)
+                            c["ack_sent"] += 1
+                            c["ack_bytes"] += len(payload)
+                        if (k + 1) % PROGRESS_EVERY == 0 or k == n_ticks - 1:
+                            ack_pub.put(payload)    # progress, to the coordinator
+                            c["ack_sent"] += 1
+                            c["ack_bytes"] += len(payload)
                     c["compute_s"] += t2 - t1
                     c["send_s"] += perf() - t2
                     yield TICK

@@ -70,7 +70,10 @@ class Coordinator:
                  progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
                  after_ticks: Callable[[], None] | None = None,
                  before_stop: Callable[[], dict | None] | None = None,
-                 on_crash: Callable[[int, int], dict | None] | None = None):
+                 on_crash: Callable[[int, int], dict | None] | None = None,
+                 sync: str = "coordinator"):
+        from zenform.runtime.agent_process import NEIGHBOURS, check_sync
+        self.by_neighbours = check_sync(scenario, sync) == NEIGHBOURS
         self.session = session
         self.keys = Keys(run_id)
         self.run_id = run_id
@@ -187,7 +190,9 @@ class Coordinator:
                 cpu_start = cpu.thread_split()
                 broadcasters: list[int] = []
                 seen = bytearray(n)
-                for k in range(self.n_ticks + 1):
+                if self.by_neighbours:
+                    self._neighbour_ticks(c, ack_sub, grant_pub, wd, t_ticks)
+                for k in range(0 if not self.by_neighbours else self.n_ticks + 1, self.n_ticks + 1):
                     self.tick = k
                     payload = cod.encode(codec.Grant(run_id, k, tuple(broadcasters)))
                     grant_pub.put(payload)
@@ -349,6 +354,57 @@ class Coordinator:
             except codec.Rejected as exc:
                 self.codec.reject(exc.kind)
         self.partial = dict(self._results)
+
+    def _neighbour_ticks(self, c: dict, ack_sub, grant_pub, wd, t_ticks: float) -> None:
+        """Neighbour sync: ``Grant(0)`` starts the run; from then on the agents start each
+        tick on their neighbours' messages, and this follows their progress acknowledgements
+        (every ``PROGRESS_EVERY`` ticks and at the last tick) until every agent is done."""
+        from zenform.runtime.agent_process import PROGRESS_EVERY
+        n, run_id, cod, reject = self.n, self.run_id, self.codec, self.codec.reject
+        self.tick = 0
+        payload = cod.encode(codec.Grant(run_id, 0, ()))
+        grant_pub.put(payload)
+        c["grants_sent"] += 1
+        c["grant_bytes"] += len(payload)
+        last = [-1] * n
+        sent = [0] * n
+        done = 0
+        window = max(self.wait_timeout, 30.0)
+        deadline = time.monotonic() + max(window, self.startup_timeout)
+        next_progress = t_ticks + self.progress_interval
+        t0 = time.perf_counter()
+        while done < n:
+            msg = wd.recv(ack_sub, self.keys.ack(0), deadline)
+            if msg is None:
+                missing = ", ".join(f"agent {a}" for a in range(n) if last[a] < self.n_ticks - 1)
+                raise LockstepTimeout(sender=missing, receiver="coordinator", tick=min(last) + 1,
+                                      waited=window, what="progress acknowledgement")
+            t = type(msg)
+            if t is codec.Ack and msg.sender < n:
+                a, k = msg.sender, msg.tick
+                due = k == self.n_ticks - 1 or (k + 1) % PROGRESS_EVERY == 0
+                if k <= last[a] or k >= self.n_ticks or not due:
+                    reject("replay" if k <= last[a] else "tick")
+                    continue
+                if k == self.n_ticks - 1:
+                    done += 1
+                for s_ in range(sent[a] + 1, msg.seq + 1):   # the broadcasts since its last ack
+                    c["state_bytes"] += codec.state_size(run_id, a, k, s_)
+                c["state_messages"] += msg.seq - sent[a]
+                sent[a], last[a] = msg.seq, k
+                c["acks_received"] += 1
+                deadline = time.monotonic() + window
+                self.tick = min(last) + 1
+            elif t is codec.Fault and msg.sender < n:
+                raise AgentFailed(msg.sender, msg.tick, msg.reason)
+            else:
+                reject("sender" if t is codec.Ack else "unexpected")
+            if self.progress is not None and time.monotonic() >= next_progress:
+                now = time.monotonic()
+                next_progress = now + self.progress_interval
+                self.progress(self._progress(self.tick, now - t_ticks, c))
+        c["wait_s"] += time.perf_counter() - t0
+        self.tick = self.n_ticks
 
     def _progress(self, ticks_done: int, elapsed: float, c: dict) -> dict:
         return {"tick": ticks_done, "n_ticks": self.n_ticks, "sim_time": ticks_done * self.tick_s,

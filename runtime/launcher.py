@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 from zenform.runtime import codec, transport
 from zenform.runtime.agent_process import (DEFAULT_FACTORY, agent_group_main, agent_main,
-                                           initial_broadcasts, resolve_factory, warm_up)
+                                           check_sync, initial_broadcasts, resolve_factory, warm_up)
 from zenform.runtime.coordinator import Coordinator
 from zenform.runtime.errors import AgentLost, RunAborted
 from zenform.runtime.keys import Keys, check_run_id
@@ -143,7 +143,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     overwrite: bool = False, mode: str = "client", tol: float | None = None,
                     secret: bytes | None = None, warm: bool = True,
                     recording: dict | None = None,
-                    agents_per_process: int | None = None) -> DistributedRun:
+                    agents_per_process: int | None = None, sync: str = "coordinator") -> DistributedRun:
     """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
 
     ``agents_per_process`` K (scale mode, K > 1): each process hosts K followers (the last
@@ -152,6 +152,12 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     messages, traffic counts and results are those of one process per follower; the
     manifest lists each such process as ``{"role": "agents", "indices": [...], "pid": ...}``.
     Crash faults (a SIGKILL of the agent's process) are refused in scale mode (ValueError).
+
+    ``sync``: ``"coordinator"`` (the default: every tick starts on the coordinator's grant)
+    or ``"neighbours"`` (after the coordinator's first grant every agent starts tick k once
+    its neighbours' messages of tick k-1 are in: a state, or a quiet note from a neighbour
+    that did not broadcast; one hop per tick instead of two; plain scenarios only,
+    ``agent_process.check_sync``). Results are bit-identical either way.
 
     ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
     ``"module:attr"``). ``connect``: an existing router's endpoint; otherwise this process
@@ -201,6 +207,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     if mode not in ("peer", "client"):
         raise ValueError(f"mode {mode!r} is neither 'peer' nor 'client'")
     per = check_agents_per_process(scenario, agents_per_process)
+    check_sync(scenario, sync)
     if mode == "peer" and not hosted:
         raise ValueError("peer mode starts its own mesh on loopback; an existing router (--connect) "
                          "needs --mode client")
@@ -267,7 +274,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                                 wait_timeout=wait_timeout, progress=progress,
                                 progress_interval=progress_interval,
                                 after_ticks=sample_after_ticks, before_stop=sample_kernel,
-                                on_crash=kill_crashed, secret=secret)
+                                on_crash=kill_crashed, secret=secret, sync=sync)
             coord_box.append(coord)
             ctx = mp.get_context("spawn")
             try:
@@ -282,7 +289,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                     spec = {"scenario": scenario, "agents": agents, "run_id": run_id, "secret": secret,
                             "mode": mode, "agent_factory": agent_factory,
                             "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
-                            "die_with_parent": True}
+                            "sync": sync, "die_with_parent": True}
                     p = ctx.Process(target=agent_group_main, args=(spec,),
                                     name=f"zenform-agents-{group[0]}-{group[-1]}")
                     p.start()
@@ -296,7 +303,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                             "connect": agent_connect[i], "listen": agent_listen[i], "mode": mode,
                             "agent_factory": agent_factory,
                             "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
-                            "die_with_parent": True}
+                            "sync": sync, "die_with_parent": True}
                     if live is not None and live.agent_spec(i) is not None:
                         spec["recording"] = live.agent_spec(i)
                     p = ctx.Process(target=agent_main, args=(spec,), name=f"zenform-agent-{i}")
@@ -307,7 +314,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
                 monitor = _ChildMonitor(procs, coord, hosted_by if per > 1 else None)
                 monitor.start()
                 if rundir is not None:
-                    rundir.write_manifest(router_endpoint=endpoint, transport_mode=mode,
+                    rundir.write_manifest(router_endpoint=endpoint, transport_mode=mode, sync=sync,
                                           processes=processes)
                 if on_start is not None:
                     on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint,

@@ -55,8 +55,8 @@ def test_bench_all_smoke(tmp_path, capsys):
         assert "2" in out[part]["best"]
     assert {r["mode"] for r in out["barrier"]["rows"]} == {"peer", "client"}
     # zenform in both modes, one process per follower and scale mode (2 per process)
-    assert {(r["mode"], r["agents_per_process"]) for r in out["zenform"]["rows"]} == \
-        {("peer", 1), ("client", 1), ("peer", 2), ("client", 2)}
+    assert {(r["mode"], r["agents_per_process"], r["sync"]) for r in out["zenform"]["rows"]} == \
+        {(m, k, s) for m in ("peer", "client") for k in (1, 2) for s in ("coordinator", "neighbours")}
     assert set(out["ratios"]["zenform_over_barrier_same_mode"]) == {"2/peer", "2/client"}
     if _helics_available():
         assert {r["core"] for r in out["helics"]["rows"]} == {"zmq", "ipc", "tcp"}

@@ -1,0 +1,81 @@
+"""Neighbour synchronisation (``sync="neighbours"``): after the coordinator's first grant,
+each follower starts tick k on its neighbours' messages of tick k-1 (a state or a quiet
+note). The run equals the reference engine and the coordinator-clocked run bit for bit,
+with the same state traffic, in both transport modes and in scale mode."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("zenform.agents.agent")
+reference = pytest.importorskip("zenform.runtime.reference")
+
+from zenform.agents.scenario import load_scenario  # noqa: E402
+from zenform.runtime.agent_process import PROGRESS_EVERY, check_sync  # noqa: E402
+from zenform.runtime.launcher import run_distributed  # noqa: E402
+
+SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+PAPER = SCENARIOS_DIR / "paper.toml"
+RING6 = SCENARIOS_DIR / "ring6.toml"
+SERIES = ("x", "v", "u", "w_hat", "w", "error")
+
+
+def _same(a, b) -> None:
+    for s in SERIES:
+        assert np.array_equal(getattr(a, s), getattr(b, s), equal_nan=True), s
+    for ta, tb in zip(a.trigger_ticks, b.trigger_ticks, strict=True):
+        assert np.array_equal(ta, tb)
+
+
+@pytest.mark.zenoh
+@pytest.mark.parametrize("path, sets, mode, per", [
+    # the paper's asymmetric graph (agent 2 hears only 0, agent 3 only 1), through the router
+    (PAPER, ["time.duration=0.3"], "client", None),
+    # six followers, peer mesh, 2 and 3 per process (one thread drives each group)
+    (RING6, ["time.duration=0.2"], "peer", None),
+    (RING6, ["time.duration=0.2"], "peer", 3),
+    (RING6, ["time.duration=0.2"], "client", 2),
+])
+def test_neighbour_sync_equals_reference_and_the_coordinator_clock(path, sets, mode, per, tmp_path):
+    scenario = load_scenario(path, sets)
+    ref = reference.run_reference(scenario)
+    clocked = run_distributed(scenario, figures=False, mode=mode)
+    run = run_distributed(scenario, figures=False, mode=mode, agents_per_process=per,
+                          sync="neighbours", out_dir=tmp_path / "run")
+    res = run.sim_result(scenario)
+    _same(res, ref)
+    for key in ("state_messages_sent", "state_messages_delivered", "state_payload_bytes"):
+        assert run.traffic[key] == clocked.traffic[key], key
+    n, k = scenario.n_followers, scenario.n_ticks
+    # one grant; per follower a quiet note each tick it did not broadcast, and its progress
+    # acknowledgements (every PROGRESS_EVERY ticks and the last tick)
+    quiet = n * k - run.traffic["state_messages_sent"]
+    progress = n * (k // PROGRESS_EVERY + (1 if k % PROGRESS_EVERY else 0))
+    assert run.traffic["sync"]["grants_sent"] == 1
+    assert run.traffic["sync"]["acks_sent"] == quiet + progress
+    assert run.traffic["sync_messages"] < clocked.traffic["sync_messages"]
+    manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert manifest["complete"] is True and manifest["sync"] == "neighbours"
+
+
+def test_neighbour_sync_refuses_faulted_scenarios():
+    faulted = load_scenario(RING6, ["time.duration=0.2", "faults.loss=0.1"])
+    with pytest.raises(ValueError, match="plain scenarios"):
+        check_sync(faulted, "neighbours")
+    assert check_sync(faulted, "coordinator") == "coordinator"
+    with pytest.raises(ValueError, match="neither"):
+        check_sync(load_scenario(RING6), "gossip")
+
+
+def test_cli_refuses_neighbour_sync_with_faults():
+    import subprocess
+    r = subprocess.run([sys.executable, "-c", "from zenform.cli.main import main; main()", "run", str(RING6),
+                        "--set", "faults.loss=0.1", "--sync", "neighbours"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert "--sync" in r.stderr and "plain" in r.stderr
