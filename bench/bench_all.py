@@ -224,6 +224,11 @@ def ratios(out: dict, sizes) -> dict:
     res["zenform_over_barrier_same_mode"] = {
         f"{n}/{m}": zr[(n, m)] / br[(n, m)] for (n, m) in zr
         if (n, m) in br and zr[(n, m)] and br[(n, m)]}
+    zn = {(r["n"], r["mode"]): r["median"] for r in out.get("zenform", {}).get("rows", [])
+          if r.get("agents_per_process", 1) == 1 and r.get("sync") == "neighbours"}
+    res["zenform_nbr_sync_over_barrier_same_mode"] = {
+        f"{n}/{m}": zn[(n, m)] / br[(n, m)] for (n, m) in zn
+        if (n, m) in br and zn[(n, m)] and br[(n, m)]}
     return res
 
 
@@ -273,11 +278,13 @@ def table(out: dict, sizes) -> str:
                         ("zenform_over_barrier", "zenform / bare barrier (best vs best)")):
         if name in r:
             line(label, [f"{v:.2f}" if v else "-" for v in (r[name].get(str(n)) for n in sizes)])
-    same = r.get("zenform_over_barrier_same_mode", {})
-    for m in ("peer", "client"):
-        if any(k.endswith("/" + m) for k in same):
-            line(f"  process per agent, {m}", [f"{same[f'{n}/{m}']:.2f}" if f"{n}/{m}" in same else "-"
-                                       for n in sizes])
+    for key, what in (("zenform_over_barrier_same_mode", ""),
+                      ("zenform_nbr_sync_over_barrier_same_mode", ", nbr sync")):
+        same = r.get(key, {})
+        for m in ("peer", "client"):
+            if any(k.endswith("/" + m) for k in same):
+                line(f"  process per agent{what}, {m}",
+                     [f"{same[f'{n}/{m}']:.2f}" if f"{n}/{m}" in same else "-" for n in sizes])
     if "engine" in out:
         e = out["engine"]
         lines.append("")

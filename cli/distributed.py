@@ -58,6 +58,22 @@ class Sync(str, Enum):
     neighbours = "neighbours"
 
 
+SyncOpt = Annotated[Sync, typer.Option(
+    "--sync", help="coordinator (default): every tick starts on the coordinator's grant. "
+                   "neighbours: after the first grant each follower starts tick k once its "
+                   "neighbours' messages of tick k-1 are in (a state, or a quiet note from one that "
+                   "did not broadcast): one hop per tick instead of two, the same results; plain "
+                   "scenarios only. A multi-host run's coordinator and agents must all use the same.")]
+
+
+def _check_sync(sc, sync: Sync) -> None:
+    from zenform.runtime.agent_process import check_sync
+    try:
+        check_sync(sc, sync.value)
+    except ValueError as exc:
+        fail(f"--sync: {exc}", EXIT_INPUT)
+
+
 def _check_run_id(run_id: str | None) -> str | None:
     from zenform.runtime.keys import check_run_id
 
@@ -127,12 +143,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
                                                "one Zenoh session each; every follower is still its own "
                                                "participant on its own keys). 1 (default): one process each.",
             min=1)] = 1,
-        sync: Annotated[Sync, typer.Option(
-            "--sync", help="coordinator (default): every tick starts on the coordinator's grant. "
-                           "neighbours: after the first grant each follower starts tick k once its "
-                           "neighbours' messages of tick k-1 are in (a state, or a quiet note from one that "
-                           "did not broadcast): one hop per tick instead of two, the same results; plain "
-                           "scenarios only.")] = Sync.coordinator) -> None:
+        sync: SyncOpt = Sync.coordinator) -> None:
     """Run a scenario with one OS process per follower over Zenoh, in lock-step, into a run directory."""
     from zenform.runtime.launcher import run_distributed
     from zenform.runtime.rundir import default_run_dir
@@ -159,11 +170,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
             check_agents_per_process(sc, agents_per_process)
         except ValueError as exc:
             fail(f"--agents-per-process: {exc}", EXIT_INPUT)
-    from zenform.runtime.agent_process import check_sync
-    try:
-        check_sync(sc, sync.value)
-    except ValueError as exc:
-        fail(f"--sync: {exc}", EXIT_INPUT)
+    _check_sync(sc, sync)
     with errors_to_exit():
         path = Path(out) if out else default_run_dir(sc, "run")
         if rrd is not None and path.resolve() in rrd.resolve().parents:
@@ -206,7 +213,7 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
                 overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = 10.0,
                 startup_timeout: Annotated[float, typer.Option(
                     "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = 600.0,
-                secret_file: SecretOpt = None) -> None:
+                secret_file: SecretOpt = None, sync: SyncOpt = Sync.coordinator) -> None:
     """The clock of a multi-host run: waits for the agents, drives the ticks, writes the run directory."""
     from zenform.runtime.launcher import coordinate, new_run_id
     from zenform.runtime.rundir import default_run_dir
@@ -218,6 +225,7 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
     run_id = _check_run_id(run_id) or new_run_id()
     with errors_to_exit():
         sc = load(scenario, set_)
+    _check_sync(sc, sync)
     secret = _secret(secret_file, create=True)
     with errors_to_exit():
         path = Path(out) if out else default_run_dir(sc, "run")
@@ -230,7 +238,8 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
         result = coordinate(sc, run_id=run_id, connect=connect or None, listen=listen or None, out_dir=path,
                             progress=_progress_line(sc.time.tick, "coordinator "), figures=figures,
                             overwrite=overwrite, tol=tol, wait_timeout=wait_timeout,
-                            startup_timeout=startup_timeout, on_start=started, secret=secret)
+                            startup_timeout=startup_timeout, on_start=started, secret=secret,
+                            sync=sync.value)
     typer.echo(_summary(path, result))
 
 
@@ -244,7 +253,7 @@ def agent(scenario: ScenarioArg,
           wait_timeout: WaitOpt = 10.0,
           startup_timeout: Annotated[float, typer.Option(
               "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)] = 600.0,
-          secret_file: SecretOpt = None) -> None:
+          secret_file: SecretOpt = None, sync: SyncOpt = Sync.coordinator) -> None:
     """One follower of a multi-host run: joins the router, steps when granted, exits at the end."""
     from zenform.runtime.agent_process import run_agent
 
@@ -256,10 +265,11 @@ def agent(scenario: ScenarioArg,
         sc = load(scenario, set_)
     if index >= sc.n_followers:
         fail(f"--id {index}: the scenario has followers 0..{sc.n_followers - 1}", EXIT_INPUT)
+    _check_sync(sc, sync)
     secret = _secret(secret_file, create=False)
     with errors_to_exit():
         counters = run_agent(sc, index, run_id=run_id, connect=connect, mode=mode.value, listen=listen or None,
-                             secret=secret,
+                             secret=secret, sync=sync.value,
                              wait_timeout=wait_timeout, startup_timeout=startup_timeout)
     typer.echo(f"agent {index}: {counters['state_sent']} state messages sent, "
                f"{sum(counters['delivered_from'].values())} delivered to it, {counters['ack_sent']} acks")

@@ -527,7 +527,7 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
                progress: Callable[[dict], None] | None = None, startup_timeout: float = 600.0,
                wait_timeout: float = 10.0, figures: bool = True, overwrite: bool = False,
                tol: float | None = None, on_start: Callable[[dict], None] | None = None,
-               secret: bytes | None = None) -> DistributedRun:
+               secret: bytes | None = None, sync: str = "coordinator") -> DistributedRun:
     """The coordinator of a multi-host run (``zenform coordinator``), into a run directory.
 
     The agents are started elsewhere (``zenform agent --id I --run-id RUN_ID``); this waits
@@ -536,10 +536,12 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
     are ``null`` (the router's sockets are not this process's). ``secret``: the run's key,
     shared with the agents out of band (``--secret-file`` / ``$ZENFORM_SECRET``); None uses
     the insecure key derived from the run id (tags then reject garbage, not spoofing).
+    ``sync``: as in ``run_distributed``; every agent must be started with the same.
     """
     from zenform.runtime.coordinator import run_coordinator
 
     run_id = check_run_id(run_id)
+    check_sync(scenario, sync)
     keys = Keys(run_id)
     endpoint = (connect if isinstance(connect, str) else (connect or [None])[0]) or \
         (listen if isinstance(listen, str) else (listen or [None])[0])
@@ -551,14 +553,14 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
         from zenform.runtime.rundir import RunDir
         rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
                         extra={"run_id": run_id, "key_prefix": keys.prefix, "router_endpoint": endpoint,
-                               "transport_mode": "client", "processes": processes})
+                               "transport_mode": "client", "sync": sync, "processes": processes})
     if on_start is not None:
         on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint, "processes": processes})
     t_start = time.monotonic()
     try:
         report = run_coordinator(scenario, run_id=run_id, connect=connect, listen=listen,
                                  startup_timeout=startup_timeout, wait_timeout=wait_timeout,
-                                 progress=progress, secret=secret)
+                                 progress=progress, secret=secret, sync=sync)
     except BaseException as exc:
         if rundir is not None:
             rundir.fail(exc)

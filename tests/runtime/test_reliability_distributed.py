@@ -39,7 +39,8 @@ def reap(*procs) -> None:
             p.join(timeout=5)
 
 
-def test_rogue_session_changes_nothing_and_is_counted(tmp_path):
+@pytest.mark.parametrize("sync", ["coordinator", "neighbours"])
+def test_rogue_session_changes_nothing_and_is_counted(tmp_path, sync):
     scenario = ring(4, 2500)
     secret = codec.new_secret()
     stop, sent = CTX.Event(), CTX.Value("q", 0)
@@ -52,11 +53,12 @@ def test_rogue_session_changes_nothing_and_is_counted(tmp_path):
         box["p"].start()
 
     try:
-        run = run_distributed(scenario, agent_factory=DummyAgent, on_start=on_start, secret=secret)
+        run = run_distributed(scenario, agent_factory=DummyAgent, on_start=on_start, secret=secret,
+                              sync=sync)
     finally:
         stop.set()
         reap(box.get("p"))
-    check_equal_to_reference(scenario, run)          # bit-identical, trigger ticks and traffic
+    check_equal_to_reference(scenario, run, sync)    # bit-identical, trigger ticks and traffic
     traffic = run.traffic
     rejected = traffic["rejected"]
     for kind in ("mac", "garbage", "truncated", "oversized", "version", "replay", "sender", "tick",

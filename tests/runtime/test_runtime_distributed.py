@@ -68,7 +68,7 @@ def wait_until(cond, timeout: float, what: str):
         time.sleep(0.02)
 
 
-def check_equal_to_reference(scenario, run):
+def check_equal_to_reference(scenario, run, sync: str = "coordinator"):
     agents, sent = in_process(scenario)
     for i, a in enumerate(agents):
         for name, ref in a.history().items():
@@ -84,7 +84,13 @@ def check_equal_to_reference(scenario, run):
     assert t["state_messages_delivered"] == sum(l["sent"] for l in t["per_link"].values())
     n, n_ticks = scenario.n_followers, scenario.n_ticks
     assert t["periodic_baseline_messages"] == n * n_ticks
-    assert t["sync"]["acks_sent"] == n * n_ticks and t["sync"]["grants_sent"] == n_ticks + 1
+    if sync == "coordinator":
+        assert t["sync"]["acks_sent"] == n * n_ticks and t["sync"]["grants_sent"] == n_ticks + 1
+    else:   # neighbour sync: one grant; quiet notes where no state went out, progress acks
+        from zenform.runtime.agent_process import PROGRESS_EVERY
+        progress = n * (n_ticks // PROGRESS_EVERY + (1 if n_ticks % PROGRESS_EVERY else 0))
+        assert t["sync"]["grants_sent"] == 1
+        assert t["sync"]["acks_sent"] == n * n_ticks - t["state_messages_sent"] + progress
     assert 0 < t["state_messages_sent"] < t["periodic_baseline_messages"]
 
 
