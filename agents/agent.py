@@ -160,7 +160,7 @@ class FollowerAgent:
     def _noise_for(self, k: int) -> np.ndarray:
         i = k - self._noise_start
         if i >= len(self._noise) or i < 0:
-            if k != self._noise_start + len(self._noise) or k != self.disturbance.drawn:
+            if k != self.disturbance.drawn:
                 raise ValueError(f"ticks must be stepped in order (asked {k})")
             self._noise_start = k
             self._noise = np.empty((NOISE_CHUNK, self.disturbance.substeps, 3))

@@ -328,6 +328,12 @@ def _finite(x, v, delta, af):
     return abs(x) < EXPLODED and abs(v) < EXPLODED and abs(delta) < EXPLODED and abs(af) < EXPLODED
 
 
+@register_jitable(inline='always')
+def _euler(x, v, delta, af, r, h):
+    """One explicit Euler step of an axis's (x, v, delta, alpha_f) with its rates ``r``."""
+    return x + h * r[0], v + h * r[1], delta + h * r[2], af + h * r[3]
+
+
 @register_jitable
 def _euler_3axes(P, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
     """A tick's fixed substeps by explicit Euler, on scalars: the axes are independent
@@ -351,18 +357,9 @@ def _euler_3axes(P, state, held, noise, table, aux_first, aux_last, s_j, sd_j):
                 aux_first[i, 0] = r0[4 + i]
                 aux_first[i, 1] = r1[4 + i]
                 aux_first[i, 2] = r2[4 + i]
-        x0 += h * r0[0]
-        v0 += h * r0[1]
-        d0 += h * r0[2]
-        f0 += h * r0[3]
-        x1 += h * r1[0]
-        v1 += h * r1[1]
-        d1 += h * r1[2]
-        f1 += h * r1[3]
-        x2 += h * r2[0]
-        v2 += h * r2[1]
-        d2 += h * r2[2]
-        f2 += h * r2[3]
+        x0, v0, d0, f0 = _euler(x0, v0, d0, f0, r0, h)
+        x1, v1, d1, f1 = _euler(x1, v1, d1, f1, r1, h)
+        x2, v2, d2, f2 = _euler(x2, v2, d2, f2, r2, h)
         if not (_finite(x0, v0, d0, f0) and _finite(x1, v1, d1, f1) and _finite(x2, v2, d2, f2)):
             return False
     for i in range(4):

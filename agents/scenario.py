@@ -533,12 +533,8 @@ class _Reader:
         default = LinkSpec(loss or 0.0, burst, delay or 0, tau or 0.0)
         duration = time.duration if time is not None else None
         links: dict = {}
-        for idx, item in enumerate(self._list("faults.links", self.get("faults", "links"))):
-            key = f"faults.links[{idx}]"
-            if not isinstance(item, dict):
-                self.bad(key, item, "must be a table {from, to, loss, burst, delay_ticks, tau_max}")
-                continue
-            self._unknown(item, list(LINK_KEYS), key + ".")
+        for key, item in self._tables("faults.links", list(LINK_KEYS),
+                                      "{from, to, loss, burst, delay_ticks, tau_max}"):
             j, i = self._agent_id(key + ".from", item.get("from"), n), self._agent_id(key + ".to", item.get("to"), n)
             if j is None or i is None:
                 continue
@@ -558,12 +554,8 @@ class _Reader:
                 l_tau = 0.0
             links[(j, i)] = LinkSpec(default.loss if l_loss is None else l_loss, l_burst, l_delay, float(l_tau))
         outages = []
-        for idx, item in enumerate(self._list("faults.outages", self.get("faults", "outages"))):
-            key = f"faults.outages[{idx}]"
-            if not isinstance(item, dict):
-                self.bad(key, item, "must be a table {from, to, start, end}")
-                continue
-            self._unknown(item, ["from", "to", "start", "end"], key + ".")
+        for key, item in self._tables("faults.outages", ["from", "to", "start", "end"],
+                                      "{from, to, start, end}"):
             j, i = self._agent_id(key + ".from", item.get("from"), n), self._agent_id(key + ".to", item.get("to"), n)
             win = self._window(key, item, duration)
             if j is not None and i is not None and win is not None:
@@ -588,12 +580,7 @@ class _Reader:
                         if i != j and group_of.get(j, -1 - j) != group_of.get(i, -1 - i):
                             outages.append(OutageSpec(j, i, *win))
         crash = []
-        for idx, item in enumerate(self._list("faults.crash", self.get("faults", "crash"))):
-            key = f"faults.crash[{idx}]"
-            if not isinstance(item, dict):
-                self.bad(key, item, "must be a table {agent, time}")
-                continue
-            self._unknown(item, ["agent", "time"], key + ".")
+        for key, item in self._tables("faults.crash", ["agent", "time"], "{agent, time}"):
             a = self._agent_id(key + ".agent", item.get("agent"), n)
             t = item.get("time")
             if not isinstance(t, (int, float)) or isinstance(t, bool) or t < 0:
@@ -603,6 +590,18 @@ class _Reader:
         if len({a for a, _ in crash}) != len(crash):
             self.bad("faults.crash", [list(c) for c in crash], "an agent can crash only once")
         return FaultsSpec(default, links, tuple(outages), tuple(sorted(crash)))
+
+    def _tables(self, name: str, allowed: list[str], shape: str):
+        """``(key, table)`` for each entry of the list of tables at ``name`` ("faults.links"):
+        a non-table is reported (``must be a table SHAPE``) and skipped, unknown keys reported."""
+        section, _, field = name.partition(".")
+        for idx, item in enumerate(self._list(name, self.get(section, field))):
+            key = f"{name}[{idx}]"
+            if not isinstance(item, dict):
+                self.bad(key, item, f"must be a table {shape}")
+                continue
+            self._unknown(item, allowed, key + ".")
+            yield key, item
 
     def _list(self, key: str, value) -> list:
         if value is None:

@@ -128,6 +128,11 @@ SYNCS = (COORDINATOR, NEIGHBOURS)
 PROGRESS_EVERY = 64
 
 
+def progress_due(k: int, n_ticks: int) -> bool:
+    """Neighbour sync: whether an agent acknowledges tick k to the coordinator."""
+    return (k + 1) % PROGRESS_EVERY == 0 or k == n_ticks - 1
+
+
 def check_sync(scenario, sync: str) -> str:
     """``sync`` if the scenario can run under it (ValueError otherwise): neighbour sync has
     no per-tick grant to carry the fault schedule's crashes and is for plain scenarios."""
@@ -419,20 +424,17 @@ def agent_phases(scenario, index: int, *, run_id: str, connect, secret: bytes | 
                         state_pub.put(payload)
                         c["state_sent"] += 1
                         c["state_bytes"] += len(payload)
-                    payload = cod.encode(codec.Ack(run_id, i, k, triggered, seq))
                     if not by_neighbours:
-                        ack_pub.put(payload)
-                        c["ack_sent"] += 1
-                        c["ack_bytes"] += len(payload)
-                    else:
-                        if not triggered:           # the quiet note, to the listeners
-                            state_pub.put(payload)
-                            c["ack_sent"] += 1
-                            c["ack_bytes"] += len(payload)
-                        if (k + 1) % PROGRESS_EVERY == 0 or k == n_ticks - 1:
-                            ack_pub.put(payload)    # progress, to the coordinator
-                            c["ack_sent"] += 1
-                            c["ack_bytes"] += len(payload)
+                        ack_to = (ack_pub,)
+                    else:       # the quiet note to the listeners; progress to the coordinator
+                        ack_to = ((() if triggered else (state_pub,))
+                                  + ((ack_pub,) if progress_due(k, n_ticks) else ()))
+                    if ack_to:
+                        payload = cod.encode(codec.Ack(run_id, i, k, triggered, seq))
+                        for pub in ack_to:
+                            pub.put(payload)
+                        c["ack_sent"] += len(ack_to)
+                        c["ack_bytes"] += len(payload) * len(ack_to)
                     c["compute_s"] += t2 - t1
                     c["send_s"] += perf() - t2
                     yield TICK

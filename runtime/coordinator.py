@@ -117,32 +117,29 @@ class Coordinator:
             return None
         return i if 0 <= i < self.n else None
 
-    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+    def _on_token(self, sample: zenoh.Sample, members: set[int], lost: bool) -> None:
+        """An agent's token appeared or went: update ``members``; a vanished ``alive``
+        token (``lost``) mid-run fails the run."""
         i = self._token_agent(sample)
         if i is None:
             return
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
-                self._present.add(i)
+                members.add(i)
             else:
-                self._present.discard(i)
-                if self.running and i not in self._dead:
+                members.discard(i)
+                if lost and self.running and i not in self._dead:
                     detail = "its liveliness token disappeared"
                     if not transport.router_connected(self.session):
                         detail += " (this process lost the router too)"
                     self._wd.fail(AgentLost(i, self.tick, detail))
             self._cond.notify_all()
 
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        self._on_token(sample, self._present, lost=True)
+
     def _on_ready(self, sample: zenoh.Sample) -> None:
-        i = self._token_agent(sample)
-        if i is None:
-            return
-        with self._cond:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self._ready.add(i)
-            else:
-                self._ready.discard(i)
-            self._cond.notify_all()
+        self._on_token(sample, self._ready, lost=False)
 
     def _wait_for_agents(self) -> None:
         deadline = time.monotonic() + self.startup_timeout
@@ -190,9 +187,9 @@ class Coordinator:
                 cpu_start = cpu.thread_split()
                 broadcasters: list[int] = []
                 seen = bytearray(n)
-                if self.by_neighbours:
+                if self.by_neighbours:     # the agents clock each other after Grant(0)
                     self._neighbour_ticks(c, ack_sub, grant_pub, wd, t_ticks)
-                for k in range(0 if not self.by_neighbours else self.n_ticks + 1, self.n_ticks + 1):
+                for k in (() if self.by_neighbours else range(self.n_ticks + 1)):
                     self.tick = k
                     payload = cod.encode(codec.Grant(run_id, k, tuple(broadcasters)))
                     grant_pub.put(payload)
@@ -359,7 +356,7 @@ class Coordinator:
         """Neighbour sync: ``Grant(0)`` starts the run; from then on the agents start each
         tick on their neighbours' messages, and this follows their progress acknowledgements
         (every ``PROGRESS_EVERY`` ticks and at the last tick) until every agent is done."""
-        from zenform.runtime.agent_process import PROGRESS_EVERY
+        from zenform.runtime.agent_process import progress_due
         n, run_id, cod, reject = self.n, self.run_id, self.codec, self.codec.reject
         self.tick = 0
         payload = cod.encode(codec.Grant(run_id, 0, ()))
@@ -382,8 +379,7 @@ class Coordinator:
             t = type(msg)
             if t is codec.Ack and msg.sender < n:
                 a, k = msg.sender, msg.tick
-                due = k == self.n_ticks - 1 or (k + 1) % PROGRESS_EVERY == 0
-                if k <= last[a] or k >= self.n_ticks or not due:
+                if k <= last[a] or k >= self.n_ticks or not progress_due(k, self.n_ticks):
                     reject("replay" if k <= last[a] else "tick")
                     continue
                 if k == self.n_ticks - 1:

@@ -129,10 +129,10 @@ def open_client(connect: str | Sequence[str]) -> zenoh.Session:
 
 def open_session(mode: str, *, listen=None, connect=None) -> zenoh.Session:
     """Open a ``client`` (connect to a router) or ``peer`` (listen and connect) session."""
-    configure_runtime()
     if mode == "client":
         return open_client(connect)
     if mode == "peer":
+        configure_runtime()
         return zenoh.open(make_config("peer", listen=listen, connect=connect))
     if mode == "router":
         return open_router(listen)

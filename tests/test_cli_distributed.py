@@ -69,7 +69,7 @@ def test_run_refuses_an_existing_run_directory(tmp_path):
 
 
 @pytest.mark.zenoh
-def test_ctrl_c_on_zenform_run_leaves_no_process(tmp_path):
+def test_ctrl_c_on_zenform_run_leaves_no_process(tmp_path, reaped):
     import os
     import signal
     import subprocess
@@ -77,24 +77,17 @@ def test_ctrl_c_on_zenform_run_leaves_no_process(tmp_path):
     import time
 
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "zenform", "run", PAPER, "--out", str(out), "--no-figures"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stderr.readline()          # the first progress line: ticks are running
-        assert line.startswith("run t ="), line + proc.stderr.read()
-        manifest = json.loads((out / "manifest.json").read_text())
-        pids = [p["pid"] for p in manifest["processes"] if p["role"] == "agent"]
-        assert len(pids) == 4 and all(Path(f"/proc/{pid}").exists() for pid in pids)
-        proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=10)
-        assert proc.returncode == 130
-        assert "interrupted" in proc.stderr.read()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        proc.stdout.close()
-        proc.stderr.close()
+    proc = reaped(subprocess.Popen([sys.executable, "-m", "zenform", "run", PAPER, "--out", str(out), "--no-figures"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    line = proc.stderr.readline()          # the first progress line: ticks are running
+    assert line.startswith("run t ="), line + proc.stderr.read()
+    manifest = json.loads((out / "manifest.json").read_text())
+    pids = [p["pid"] for p in manifest["processes"] if p["role"] == "agent"]
+    assert len(pids) == 4 and all(Path(f"/proc/{pid}").exists() for pid in pids)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=10)
+    assert proc.returncode == 130
+    assert "interrupted" in proc.stderr.read()
     deadline = time.monotonic() + 5.0       # reaped within 5 s (SIGTERM, then SIGKILL)
 
     def gone(pid):

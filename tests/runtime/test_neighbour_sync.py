@@ -82,7 +82,7 @@ def test_cli_refuses_neighbour_sync_with_faults():
 
 
 @pytest.mark.zenoh
-def test_multihost_commands_under_neighbour_sync(tmp_path):
+def test_multihost_commands_under_neighbour_sync(tmp_path, reaped):
     """``zenform router`` / ``coordinator --sync neighbours`` / ``agent --sync neighbours`` as
     separate processes on loopback: the run directory equals the reference engine."""
     import subprocess
@@ -96,36 +96,22 @@ def test_multihost_commands_under_neighbour_sync(tmp_path):
     zen = [sys.executable, "-c", "from zenform.cli.main import main; main()"]
     secret = tmp_path / "secret"
     common = ["--set", sets[0], "--connect", endpoint, "--secret-file", str(secret), "--sync", "neighbours"]
-    procs = []
-    try:
-        procs.append(subprocess.Popen(zen + ["router", "--listen", endpoint],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
-        coord = subprocess.Popen(zen + ["coordinator", str(PAPER), "--run-id", "nbr1", "--out",
-                                        str(tmp_path / "run"), "--no-figures", *common],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        procs.append(coord)
-        deadline = time.monotonic() + 30
-        while not secret.exists() and time.monotonic() < deadline:   # the coordinator writes it
-            time.sleep(0.05)
-        agents = [subprocess.Popen(zen + ["agent", str(PAPER), "--id", str(i), "--run-id", "nbr1", *common],
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-                  for i in range(4)]
-        procs += agents
-        out, err = coord.communicate(timeout=180)
-        assert coord.returncode == 0, err
-        for a in agents:
-            a_out, a_err = a.communicate(timeout=30)
-            assert a.returncode == 0, a_err
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5)
+    reaped(subprocess.Popen(zen + ["router", "--listen", endpoint],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+    coord = reaped(subprocess.Popen(zen + ["coordinator", str(PAPER), "--run-id", "nbr1", "--out",
+                                           str(tmp_path / "run"), "--no-figures", *common],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    deadline = time.monotonic() + 30
+    while not secret.exists() and time.monotonic() < deadline:   # the coordinator writes it
+        time.sleep(0.05)
+    agents = [reaped(subprocess.Popen(zen + ["agent", str(PAPER), "--id", str(i), "--run-id", "nbr1", *common],
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+              for i in range(4)]
+    out, err = coord.communicate(timeout=180)
+    assert coord.returncode == 0, err
+    for a in agents:
+        a_out, a_err = a.communicate(timeout=30)
+        assert a.returncode == 0, a_err
     ref = reference.run_reference(load_scenario(PAPER, sets))
     manifest, dist = load_run(tmp_path / "run")
     assert manifest["complete"] is True and manifest["sync"] == "neighbours"

@@ -56,43 +56,38 @@ def listening(port: int) -> str:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_signal_to_zenform_run_leaves_nothing_behind(tmp_path, sig):
+def test_signal_to_zenform_run_leaves_nothing_behind(tmp_path, sig, reaped):
     marker = f"ZENFORM_TEST_MARK={uuid.uuid4().hex}"
     key, _, value = marker.partition("=")
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "zenform", "run", str(PAPER), "--set", "time.duration=300",
-                             "--out", str(out), "--no-figures"], env={**os.environ, key: value},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        def manifest():
-            try:
-                m = json.loads((out / "manifest.json").read_text())
-            except (OSError, ValueError):
-                return None
-            return m if any(p["role"] == "agent" for p in m.get("processes", [])) else None
+    proc = reaped(subprocess.Popen([sys.executable, "-m", "zenform", "run", str(PAPER), "--set", "time.duration=300",
+                                    "--out", str(out), "--no-figures"], env={**os.environ, key: value},
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
 
-        wait_until(lambda: manifest() is not None or proc.poll() is not None, 90.0, "the agents to start")
-        m = manifest()
-        assert m is not None, proc.stderr.read()
-        endpoint, keys = m["router_endpoint"], Keys(m["run_id"])
-        with transport.open_client(endpoint) as s:       # ticks are running: grants flow
-            sub = transport.subscriber(s, keys.grant)
-            wait_until(lambda: sub.try_recv() is not None, 90.0, "the first grant")
-        pids = [p["pid"] for p in m["processes"]]
-        children = marked(value)
-        shm = shm_files(children)
-        assert set(pids) <= set(children) | {proc.pid}
-        proc.send_signal(sig)
-        t0 = time.monotonic()
-        proc.wait(timeout=10)
-        assert time.monotonic() - t0 < 5.0
-        assert proc.returncode != 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        stderr = proc.stderr.read()
-        proc.stderr.close()
+    def manifest():
+        try:
+            m = json.loads((out / "manifest.json").read_text())
+        except (OSError, ValueError):
+            return None
+        return m if any(p["role"] == "agent" for p in m.get("processes", [])) else None
+
+    wait_until(lambda: manifest() is not None or proc.poll() is not None, 90.0, "the agents to start")
+    m = manifest()
+    assert m is not None, proc.stderr.read()
+    endpoint, keys = m["router_endpoint"], Keys(m["run_id"])
+    with transport.open_client(endpoint) as s:       # ticks are running: grants flow
+        sub = transport.subscriber(s, keys.grant)
+        wait_until(lambda: sub.try_recv() is not None, 90.0, "the first grant")
+    pids = [p["pid"] for p in m["processes"]]
+    children = marked(value)
+    shm = shm_files(children)
+    assert set(pids) <= set(children) | {proc.pid}
+    proc.send_signal(sig)
+    t0 = time.monotonic()
+    proc.wait(timeout=10)
+    assert time.monotonic() - t0 < 5.0
+    assert proc.returncode != 0
+    stderr = proc.stderr.read()
     wait_until(lambda: not any(alive(p) for p in pids) and not marked(value), 5.0,
                "every process of the run to exit")
     # Zenoh's shared-memory transport is off (runtime/transport.py): nothing is mapped from

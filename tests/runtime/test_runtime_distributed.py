@@ -229,26 +229,19 @@ if __name__ == "__main__":
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_no_orphans_after_interrupting_the_launcher(tmp_path, sig):
+def test_no_orphans_after_interrupting_the_launcher(tmp_path, sig, reaped):
     script = tmp_path / "launch.py"
     script.write_text(LAUNCHER.format(here=str(HERE)))
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        processes = json.loads(proc.stdout.readline())
-        line = proc.stdout.readline()   # the first progress line: ticks are running
-        assert line.startswith("tick"), line + proc.stderr.read()
-        proc.send_signal(sig)
-        t0 = time.monotonic()
-        proc.wait(timeout=10)
-        assert time.monotonic() - t0 < 5.0
-        assert proc.returncode != 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        proc.stdout.close()
-        proc.stderr.close()
+    proc = reaped(subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True))
+    processes = json.loads(proc.stdout.readline())
+    line = proc.stdout.readline()   # the first progress line: ticks are running
+    assert line.startswith("tick"), line + proc.stderr.read()
+    proc.send_signal(sig)
+    t0 = time.monotonic()
+    proc.wait(timeout=10)
+    assert time.monotonic() - t0 < 5.0
+    assert proc.returncode != 0
     pids = [p["pid"] for p in processes if p["role"] == "agent"]
     assert len(pids) == 4
     wait_until(lambda: not any(alive(pid) for pid in pids), 5.0, "agent processes to exit")
