@@ -1,7 +1,9 @@
 """One follower as an object: its parameters, state, disturbance stream, trigger and record.
 
-The in-process reference engine and every distributed agent process drive the same
-``FollowerAgent`` through ``step(k, held)``, so the two engines run the same code.
+The paper's law as one implementation of the agent contract (``agents/contract.py``), the
+one a scenario without an ``[agent]`` table runs. The in-process reference engine and every
+distributed agent process drive the same ``FollowerAgent`` through ``step(k, held)``, so the
+two engines run the same code.
 """
 
 from __future__ import annotations
@@ -148,6 +150,12 @@ class FollowerAgent:
         self._started = False
         self.trigger_ticks: list[int] = []
         self.max_refine_seen = 1
+
+    @property
+    def thresholds(self) -> tuple:
+        """(eps_x, eps_v): the trigger thresholds of (11) this follower uses (tightened by the
+        loss-aware trigger, infinite for the periodic baseline)."""
+        return self._eps
 
     def initial_broadcast(self) -> np.ndarray:
         """(6,): x(0), x'(0); known to the neighbours at t = 0 without a message."""

@@ -42,3 +42,17 @@ def formation_trajectory(spec, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pos.append(np.stack(out[:3], axis=-1))
         vel.append(np.stack(out[3:], axis=-1))
     return np.stack(pos, axis=-2), np.stack(vel, axis=-2)
+
+
+def polygon_order(spec) -> np.ndarray:
+    """Followers in the order of their formation angle, so the formation polygon is unbroken.
+
+    ``spec`` is a formation spec or anything with one as ``.formation`` (a scenario). The
+    angle is the phase ``th_k`` of the rotating polygon (Section 5; the rotation ``omega t``
+    is common to all, so the order holds at every t), or ``atan2(y, x)`` of a fixed offset.
+    """
+    formation = getattr(spec, "formation", spec)
+    if formation.code == ROTATING_POLYGON:
+        return np.argsort(np.asarray(formation.phases, dtype=float) % (2 * np.pi))
+    offsets = np.asarray(formation.offsets, dtype=float)
+    return np.argsort(np.arctan2(offsets[:, 1], offsets[:, 0]))

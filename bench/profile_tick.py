@@ -72,7 +72,7 @@ def hot_lines(raw: Path, top: int = 15) -> list[tuple[float, str]]:
     counts, total = collections.Counter(), 0
     for line in raw.read_text().splitlines():
         stack, _, n = line.rpartition(" ")
-        if "agent_phases (" not in stack:
+        if "phases (" not in stack:     # the agent node's generator (runtime/node.py)
             continue
         total += int(n)
         counts[stack.split(";")[-1]] += int(n)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import errno
+import re
 import sys
+import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -12,10 +15,13 @@ import typer
 
 from zenform.agents.errors import DivergenceError, ScenarioError
 
-ScenarioArg = Annotated[Path, typer.Argument(help="Scenario TOML file (e.g. scenarios/paper.toml).")]
+ScenarioArg = Annotated[Path, typer.Argument(help="Scenario TOML file (e.g. scenarios/paper.toml).",
+                                             metavar="SCENARIO")]
 SetOpt = Annotated[Optional[list[str]], typer.Option(
-    "--set", "-s", help="Override a key: --set controller.law=finite_time (TOML value, else a string). Repeatable.")]
-OutOpt = Annotated[Optional[Path], typer.Option("--out", "-o", help="Run directory (default runs/<name>-<engine>-<time>).")]
+    "--set", "-s", metavar="KEY=VALUE",
+    help="Override a key, e.g. --set controller.law=finite_time (a TOML value, else a string). Repeatable.")]
+OutOpt = Annotated[Optional[Path], typer.Option(
+    "--out", "-o", metavar="DIR", help="Run directory (default runs/<name>-<engine>-<time>).")]
 TolOpt = Annotated[float, typer.Option("--tol", help="Convergence tolerance on the largest |error| component (m).")]
 OverwriteOpt = Annotated[bool, typer.Option("--overwrite", help="Reuse an --out directory that holds a run.")]
 FiguresOpt = Annotated[bool, typer.Option("--figures/--no-figures", help="Draw the paper's figures as PNG.")]
@@ -25,10 +31,42 @@ EXIT_DIVERGED = 3
 EXIT_RUNTIME = 4
 EXIT_INTERRUPTED = 130
 
+# an output path the user chose that cannot be written: bad input, not a runtime failure
+_PATH_ERRNOS = {errno.ENOTDIR, errno.EACCES, errno.EPERM, errno.EROFS, errno.EEXIST, errno.EISDIR,
+                errno.ENOENT, errno.ENAMETOOLONG}
+
 
 def fail(message: str, code: int) -> None:
     typer.echo(f"zenform: {message}", err=True)
     raise typer.Exit(code)
+
+
+def scenario_message(exc: ScenarioError) -> str:
+    """One line for one problem; the list (one per line) for several."""
+    if len(exc.problems) == 1:
+        problem = exc.problems[0]
+        if str(problem.value) == exc.source:           # the file itself: say it once
+            return f"{exc.source}: {problem.reason}"
+        return f"{exc.source}: {problem}"
+    return str(exc).rstrip()
+
+
+def os_message(exc: OSError) -> str:
+    """``PATH: reason`` (read or write alike) without Python's ``[Errno N]`` wrapping."""
+    reason = exc.strerror or str(exc)
+    return f"{exc.filename}: {reason}" if exc.filename is not None else reason
+
+
+def zenoh_message(exc: BaseException) -> str:
+    """A Zenoh library error without its Rust source locations: the innermost OS reason
+    (``Address already in use``) when there is one, else the message, paths removed."""
+    text = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc))
+    inner = re.findall(r"([A-Za-z][^:\[\]]*?) \(os error \d+\)", text)
+    return inner[-1] if inner else text.strip(" .[]")
+
+
+def is_zenoh_error(exc: BaseException) -> bool:
+    return type(exc).__module__.split(".")[0] == "zenoh"
 
 
 @contextmanager
@@ -39,15 +77,49 @@ def errors_to_exit():
     try:
         yield
     except ScenarioError as exc:
-        fail(str(exc), EXIT_INPUT)
+        fail(scenario_message(exc), EXIT_INPUT)
     except RunDirError as exc:
         fail(str(exc), EXIT_INPUT)
     except DivergenceError as exc:
         fail(str(exc), EXIT_DIVERGED)
     except KeyboardInterrupt:
         fail("interrupted", EXIT_INTERRUPTED)
+    except OSError as exc:        # a folder that cannot be written (input), a full disk (runtime)
+        fail(os_message(exc), EXIT_INPUT if exc.errno in _PATH_ERRNOS else EXIT_RUNTIME)
     except RuntimeError as exc:   # TransportError and friends subclass RuntimeError
-        fail(f"{type(exc).__name__}: {exc}", EXIT_RUNTIME)
+        named = type(exc) is not RuntimeError          # our own TransportError family: keep its name
+        fail(f"{type(exc).__name__}: {exc}" if named else str(exc), EXIT_RUNTIME)
+    except Exception as exc:      # zenoh.ZError: a busy port, a malformed endpoint
+        if not is_zenoh_error(exc):
+            raise
+        fail(f"Zenoh: {zenoh_message(exc)}", EXIT_RUNTIME)
+
+
+def writable_target(path: Path, option: str, *, is_file: bool) -> None:
+    """Refuse (exit 2) an output path that cannot be created: a parent that is a file, or a
+    folder that cannot be written. Checked before any work, so nothing runs in vain."""
+    path = Path(path)
+    if is_file and path.is_dir():
+        fail(f"{option} {path}: is a folder; give a file name", EXIT_INPUT)
+    if not is_file and path.exists() and not path.is_dir():
+        fail(f"{option} {path}: exists and is not a folder", EXIT_INPUT)
+    parent = path.parent if is_file else path
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        fail(f"{option} {path}: {parent} is a file, not a folder", EXIT_INPUT)
+    try:                          # a probe, not os.access: root passes that where it cannot write
+        with tempfile.TemporaryFile(dir=parent, prefix=".zenform-probe-"):
+            pass
+    except OSError as exc:
+        fail(f"{option} {path}: cannot write in {parent}: {exc.strerror or exc}", EXIT_INPUT)
+
+
+def faults_line(totals: dict) -> str:
+    """The faults of a run in one line (``zenform sim`` and ``zenform run``)."""
+    return (f"faults: {totals.get('state_messages_dropped', 0)} state messages dropped, "
+            f"{totals.get('state_messages_delayed', 0)} delayed, "
+            f"{len(totals.get('crashed', []))} follower(s) crashed (faults.npz)")
 
 
 class Progress:
@@ -67,11 +139,28 @@ class Progress:
         line = (f"{self.label}t = {done * self.tick:7.3f} / {total * self.tick:.3f} s  "
                 f"{rate:8.0f} ticks/s  {sent} broadcasts{extra}")
         if self.tty:
-            sys.stderr.write("\r" + line + ("\n" if done >= total else ""))
+            sys.stderr.write("\r\x1b[K" + line + ("\n" if done >= total else ""))
             sys.stderr.flush()
         elif pct - self._last_pct >= 10 or done >= total:
             self._last_pct = pct
             sys.stderr.write(line + "\n")
+
+
+class StatusLine:
+    """Start-up phases on stderr ("compiling the kernel (once)", "waiting for agents 3/4"):
+    on a terminal each replaces the last, and the progress line replaces them; else one
+    line each."""
+
+    def __init__(self, label: str = ""):
+        self.label = label
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, text: str) -> None:
+        if self.tty:
+            sys.stderr.write(f"\r\x1b[K{self.label}{text}")
+        else:
+            sys.stderr.write(f"{self.label}{text}\n")
+        sys.stderr.flush()
 
 
 def load(scenario: Path, sets: list[str] | None):

@@ -9,8 +9,10 @@ from typing import Annotated, Optional
 
 import typer
 
-from zenform.cli.common import (EXIT_INPUT, FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg, SetOpt,
-                                TolOpt, errors_to_exit, fail, load)
+from zenform.cli.common import (EXIT_INPUT, EXIT_RUNTIME, FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg,
+                                SetOpt, StatusLine, TolOpt, errors_to_exit, fail, faults_line, is_zenoh_error,
+                                load, zenoh_message)
+from zenform.runtime import protocol
 
 ConnectOpt = Annotated[Optional[list[str]], typer.Option(
     "--connect", "-c", help="Zenoh endpoint of a router to join, e.g. tcp/10.0.0.1:7447 (repeatable).")]
@@ -67,7 +69,7 @@ SyncOpt = Annotated[Sync, typer.Option(
 
 
 def _check_sync(sc, sync: Sync) -> None:
-    from zenform.runtime.agent_process import check_sync
+    from zenform.runtime.protocol import check_sync
     try:
         check_sync(sc, sync.value)
     except ValueError as exc:
@@ -106,7 +108,9 @@ def _progress_line(tick: float, label: str):
     return _RunProgress(tick, label).update
 
 
-def _summary(path: Path, run) -> str:
+def _summary(path: Path, run, wall_s: float | None = None) -> str:
+    """One line: convergence, messages, processes, tick rate and the wall time (``wall_s``:
+    the command's own, figures included; else the run's)."""
     m, t = run.metrics, run.traffic
     conv = m["convergence_time"]
     conv_s = "not reached" if conv is None else f"{conv:.3f} s"
@@ -118,7 +122,7 @@ def _summary(path: Path, run) -> str:
     kernel = "" if t["kernel_bytes"] is None else f", {t['kernel_bytes']:,} B on the wire"
     return (f"{path}: convergence {conv_s}, {t['state_messages_sent']} state messages "
             f"({t['event_to_periodic_ratio']:.1%} of periodic), {t['sync_messages']} sync messages{kernel}; "
-            f"{procs}, {tps or 0:.0f} ticks/s, {run.wall_s:.1f} s wall")
+            f"{procs}, {tps or 0:.0f} ticks/s, {run.wall_s if wall_s is None else wall_s:.1f} s wall")
 
 
 def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect: ConnectOpt = None,
@@ -127,7 +131,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
                            "unless --connect). peer: every process listens on its own loopback port and "
                            "connects to those it talks to (states take one hop, more sockets).")] = None,
         run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
-        overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = 10.0,
+        overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
         rerun: Annotated[bool, typer.Option(
             "--rerun", help="Stream the run live to a rerun viewer started here (every agent logs its part).")] = False,
         rerun_connect: Annotated[Optional[str], typer.Option(
@@ -144,7 +148,11 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
                                                "participant on its own keys). 1 (default): one process each.",
             min=1)] = 1,
         sync: SyncOpt = Sync.coordinator) -> None:
-    """Run a scenario with one OS process per follower over Zenoh, in lock-step, into a run directory."""
+    """Run with one OS process per follower over Zenoh.
+
+    The followers step in lock-step; the run directory has the layout of zenform sim and,
+    for the same scenario, the same numbers to the bit.
+    """
     from zenform.runtime.launcher import run_distributed
     from zenform.runtime.rundir import default_run_dir
 
@@ -175,11 +183,15 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         path = Path(out) if out else default_run_dir(sc, "run")
         if rrd is not None and path.resolve() in rrd.resolve().parents:
             fail("--rrd: put the recording outside the run directory", EXIT_INPUT)
+        t0 = time.perf_counter()
         result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
                                  progress=_progress_line(sc.time.tick, "run "), figures=figures,
                                  overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording,
-                                 agents_per_process=agents_per_process, sync=sync.value)
-    typer.echo(_summary(path, result))
+                                 agents_per_process=agents_per_process, sync=sync.value,
+                                 status=StatusLine("run: "))
+    typer.echo(_summary(path, result, time.perf_counter() - t0))
+    if not sc.plain:
+        typer.echo(faults_line(result.traffic))
     if result.recording:
         where = result.recording.get("rrd") or result.recording.get("connect")
         if result.recording.get("error"):
@@ -196,25 +208,31 @@ def router(listen: Annotated[list[str], typer.Option(
     from zenform.runtime.coordinator import run_router
 
     listen = _check_endpoints("--listen", listen)
-    with errors_to_exit():
-        typer.echo(f"zenform router listening on {', '.join(listen)} (Ctrl-C stops it)", err=True)
-        try:
-            run_router(listen)
-        except Exception as exc:  # zenoh raises its own type for a busy or bad endpoint
-            if isinstance(exc, RuntimeError):
-                raise
-            raise RuntimeError(f"cannot run a router on {', '.join(listen)}: {exc}") from None
+    where = ", ".join(listen)
+
+    def ready():
+        typer.echo(f"zenform router listening on {where} (Ctrl-C stops it)", err=True)
+
+    try:
+        run_router(listen, on_ready=ready)
+    except Exception as exc:  # zenoh raises its own type for a busy or bad endpoint
+        if not is_zenoh_error(exc):
+            raise
+        fail(f"cannot run a router on {where}: {zenoh_message(exc)}", EXIT_RUNTIME)
 
 
 def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt = None,
                 listen: Annotated[Optional[list[str]], typer.Option(
                     "--listen", "-l", help="Be the router yourself, listening here (instead of --connect).")] = None,
                 out: OutOpt = None, run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
-                overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = 10.0,
+                overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
                 startup_timeout: Annotated[float, typer.Option(
-                    "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = 600.0,
+                    "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = protocol.MULTIHOST_STARTUP_TIMEOUT,
                 secret_file: SecretOpt = None, sync: SyncOpt = Sync.coordinator) -> None:
-    """The clock of a multi-host run: waits for the agents, drives the ticks, writes the run directory."""
+    """The clock of a multi-host run; writes the run directory.
+
+    Waits for every agent to join, drives the ticks and writes the run directory.
+    """
     from zenform.runtime.launcher import coordinate, new_run_id
     from zenform.runtime.rundir import default_run_dir
 
@@ -241,6 +259,8 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
                             startup_timeout=startup_timeout, on_start=started, secret=secret,
                             sync=sync.value)
     typer.echo(_summary(path, result))
+    if not sc.plain:
+        typer.echo(faults_line(result.traffic))
 
 
 def agent(scenario: ScenarioArg,
@@ -250,11 +270,14 @@ def agent(scenario: ScenarioArg,
           mode: Annotated[Mode, typer.Option("--mode", help="client (through a router) or peer.")] = Mode.client,
           listen: Annotated[Optional[list[str]], typer.Option(
               "--listen", "-l", help="Peer mode: the endpoint this agent listens on.")] = None,
-          wait_timeout: WaitOpt = 10.0,
+          wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
           startup_timeout: Annotated[float, typer.Option(
-              "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)] = 600.0,
+              "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)] = protocol.MULTIHOST_STARTUP_TIMEOUT,
           secret_file: SecretOpt = None, sync: SyncOpt = Sync.coordinator) -> None:
-    """One follower of a multi-host run: joins the router, steps when granted, exits at the end."""
+    """One follower of a multi-host run.
+
+    Joins the router, steps when granted and exits at the end of the run.
+    """
     from zenform.runtime.agent_process import run_agent
 
     connect = _check_endpoints("--connect", connect)

@@ -3,30 +3,15 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
 from zenform.cli.common import (FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg, SetOpt, TolOpt,
-                                errors_to_exit, load)
-
-PAPER_TABLE4 = {  # Table 4 of the paper: fixed-time (proposed), finite-time (comparator)
-    "convergence_time": (0.639, 1.262),
-    "mean_abs_error_post": (0.000603, 0.000569),
-    "max_abs_error_post": (0.002663, 0.002427),
-    "control_variance_post": (4.959149, 4.852426),
-    "mean_trigger_interval": (0.0238, 0.0123),
-    "triggers_total": (1265, 1667),
-}
-ROW_NAMES = {
-    "convergence_time": "Convergence time (s)",
-    "mean_abs_error_post": "Mean abs error after convergence (m)",
-    "max_abs_error_post": "Max abs error after convergence (m)",
-    "control_variance_post": "Control input variance after convergence",
-    "mean_trigger_interval": "Mean triggering interval (s)",
-    "triggers_total": "Total triggering events",
-}
+                                errors_to_exit, faults_line, load, writable_target)
+from zenform.runtime.paper_table import PAPER_TABLE4, ROW_NAMES  # Table 4 lives in runtime/
 
 
 def _summary(path: Path, metrics: dict) -> str:
@@ -39,7 +24,10 @@ def _summary(path: Path, metrics: dict) -> str:
 
 def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: TolOpt = 0.01,
         figures: FiguresOpt = True, overwrite: OverwriteOpt = False) -> None:
-    """Run the in-process reference engine on a scenario into a run directory."""
+    """Run the in-process reference engine into a run directory.
+
+    Writes manifest.json, metrics.json, timeseries.npz, traffic.json and figures/.
+    """
     from zenform.runtime.jobs import simulate
 
     with errors_to_exit():
@@ -51,16 +39,18 @@ def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: Tol
             totals = write_record(path, sc)
     typer.echo(_summary(path, metrics))
     if not sc.plain:
-        typer.echo(f"faults: {totals['state_messages_dropped']} state messages dropped, "
-                   f"{totals['state_messages_delayed']} delayed, "
-                   f"{len(totals['crashed'])} follower(s) crashed (faults.npz)")
+        typer.echo(faults_line(totals))
 
 
 def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: TolOpt = 0.01,
             observer: Annotated[str, typer.Option(help="Observer of the comparator: fixed_time (the paper's "
                                                    "'same meaning') or finite_time (Remark 3).")] = "fixed_time",
             overwrite: OverwriteOpt = False) -> None:
-    """Run the fixed-time law and the Section 5.2 finite-time comparator; print Table 4."""
+    """Run both laws of Section 5.2 and print Table 4.
+
+    The fixed-time law and the finite-time comparator, each into its own run directory,
+    with table4.md, comparison.json and fig7_comparison.png beside them.
+    """
     from zenform.runtime.figures import fig_comparison
     from zenform.runtime.jobs import simulate
     from zenform.runtime.rundir import default_run_dir, load_run
@@ -103,7 +93,11 @@ def table4(fixed: dict, finite: dict) -> str:
 
 def check(scenario: ScenarioArg, set_: SetOpt = None,
           as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False) -> None:
-    """Print the paper's bounds for the scenario's gains and which gain conditions hold."""
+    """Print the paper's bounds and which gain conditions hold.
+
+    For the scenario's gains: the settling bounds, the minimum inter-event time, the
+    ultimate error bound and each gain condition (what it needs, the value here).
+    """
     from zenform.agents.bounds import check as check_bounds
 
     with errors_to_exit():
@@ -129,30 +123,64 @@ def check(scenario: ScenarioArg, set_: SetOpt = None,
     typer.echo("Gain conditions:")
     for c in r["conditions"]:
         mark = {True: "holds  ", False: "FAILS  ", None: "unknown"}[c.holds]
-        typer.echo(f"  {mark} {c.name}: {c.detail}")
+        typer.echo(f"  {mark} {c.name}: {condition_text(c.detail)}")
+
+
+_CONDITION = re.compile(r"^(?P<lhs>.+?) = (?P<value>\S+) (?P<op>>=|<=|>|<) (?P<rhs>\S+)$")
+
+
+def condition_text(detail: str) -> str:
+    """``EXPR = VALUE OP BOUND`` (how bounds.py states a condition) as what it requires and
+    what the value is: ``needs EXPR OP BOUND; here it is VALUE``, which reads right whether
+    it holds or fails. Any other wording is kept."""
+    m = _CONDITION.match(detail)
+    if m is None:
+        return detail
+    return f"needs {m['lhs']} {m['op']} {m['rhs']}; here it is {m['value']}"
 
 
 def sweep(scenario: ScenarioArg,
-          vary: Annotated[list[str], typer.Option("--vary", help="KEY=V1,V2,... (repeatable: the grid is their product).")],
+          vary: Annotated[list[str], typer.Option(
+              "--vary", metavar="KEY=V1,V2",
+              help="A key and its values, e.g. trigger.eps_x=0.01,0.05 (repeatable: the grid is their product).")],
           set_: SetOpt = None,
           seeds: Annotated[int, typer.Option(help="Seeds per grid point (spread over seeds).", min=1)] = 1,
-          out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder.")] = None,
+          out: Annotated[Optional[Path], typer.Option(
+              "--out", "-o", metavar="DIR", help="Sweep folder (default runs/sweep-<keys>).")] = None,
           tol: TolOpt = 0.01,
-          workers: Annotated[Optional[int], typer.Option(help="Parallel processes (default: cores; 1 with --distributed).", min=1)] = None,
+          workers: Annotated[Optional[int], typer.Option(
+              help="Parallel processes (default: cores; 1 with --distributed).", min=1)] = None,
           distributed: Annotated[bool, typer.Option("--distributed", help="Run every point through the real runtime "
-                                                    "(router, coordinator, one process per follower).")] = False) -> None:
-    """Run a grid of scenarios in parallel processes; write sweep.csv, sweep.md and sweep.png."""
+                                                    "(router, coordinator, one process per follower).")] = False,
+          keep_runs: Annotated[bool, typer.Option(
+              "--keep-runs", help="Keep each point's run directory in DIR/runs/ (for zenform replay, report).")] = False,
+          overwrite: Annotated[bool, typer.Option(
+              "--overwrite", help="Replace an earlier sweep in --out (its tables, plot, report and runs).")] = False,
+          ) -> None:
+    """Run a grid of scenarios; write a table and a plot.
+
+    The points run in parallel processes; the folder gets sweep.csv, sweep.md, sweep.json
+    and sweep.png (and with --keep-runs a run directory per point under runs/).
+    """
     import sys
 
-    from zenform.runtime.sweep import run_sweep
+    from zenform.runtime.sweep import RUNS, run_sweep
+
+    tty = sys.stderr.isatty()
 
     def progress(done, total):
-        sys.stderr.write(f"\rsweep: {done}/{total} runs done" + ("\n" if done == total else ""))
+        if tty:
+            sys.stderr.write(f"\rsweep: {done}/{total} runs done" + ("\n" if done == total else ""))
+        else:
+            sys.stderr.write(f"sweep: {done}/{total} runs done\n")
         sys.stderr.flush()
 
+    folder = out or Path("runs") / ("sweep-" + "-".join(v.split("=")[0].split(".")[-1] for v in vary))
+    writable_target(folder, "--out", is_file=False)
     with errors_to_exit():
-        folder = out or Path("runs") / ("sweep-" + "-".join(v.split("=")[0].split(".")[-1] for v in vary))
         run_sweep(scenario_path=str(scenario), overrides=list(set_ or []), vary=list(vary), seeds=seeds,
-                  out=folder, tol=tol, workers=workers, progress=progress, distributed=distributed)
+                  out=folder, tol=tol, workers=workers, progress=progress, distributed=distributed,
+                  keep_runs=keep_runs, overwrite=overwrite)
     typer.echo((folder / "sweep.md").read_text())
-    typer.echo(f"sweep.csv, sweep.md, sweep.png in {folder}")
+    kept = f", a run directory per point in {folder / RUNS}" if keep_runs else ""
+    typer.echo(f"sweep.csv, sweep.md, sweep.png in {folder}{kept}")

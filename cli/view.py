@@ -8,10 +8,12 @@ from typing import Annotated, Optional
 
 import typer
 
-from zenform.cli.common import EXIT_INPUT, errors_to_exit, fail
+from zenform.cli.common import EXIT_INPUT, errors_to_exit, fail, writable_target
 
-RunDirArg = Annotated[Path, typer.Argument(help="A run directory (zenform sim / run), or for report also a "
-                                                "compare or sweep folder.")]
+RunDirArg = Annotated[Path, typer.Argument(
+    metavar="RUN_DIR", help="A finished run directory (zenform sim or run, or a sweep point kept by --keep-runs).")]
+FolderArg = Annotated[Path, typer.Argument(
+    metavar="FOLDER", help="A run directory, or a compare or sweep folder.")]
 
 
 def _check_run_dir(run_dir: Path) -> None:
@@ -37,12 +39,18 @@ def replay(run_dir: RunDirArg,
            stride: Annotated[int, typer.Option(help="3-D geometry every STRIDE-th tick (every broadcast is kept).",
                                                min=1)] = 10,
            trail: Annotated[float, typer.Option(help="Seconds of trail behind each follower.", min=0.0)] = 2.0) -> None:
-    """Turn a finished run directory into a rerun recording on the sim_time timeline."""
+    """Turn a run directory into a rerun recording.
+
+    A finished run directory (zenform sim or run, or a point kept by zenform sweep
+    --keep-runs) on the sim_time timeline: an .rrd file, a spawned viewer or an open one.
+    """
     _check_run_dir(run_dir)
     if sum([rrd is not None, spawn, connect is not None]) > 1:
         fail("choose one of --rrd, --spawn, --connect", EXIT_INPUT)
     if rrd is None and not spawn and connect is None:
         rrd = run_dir / "recording.rrd"
+    if rrd is not None:
+        writable_target(rrd, "--rrd", is_file=True)
     t0 = time.perf_counter()
     with errors_to_exit():
         from zenform.runtime.recording import replay_run
@@ -58,9 +66,17 @@ def replay(run_dir: RunDirArg,
         typer.echo(f"view it with: rerun {out['rrd']}")
 
 
-def report(run_dir: RunDirArg,
-           out: Annotated[Optional[Path], typer.Option("--out", "-o", help="HTML file (default RUN_DIR/report.html).")] = None) -> None:
-    """Write a self-contained HTML page: scenario, metrics beside Table 4, traffic, figures."""
+def report(run_dir: FolderArg,
+           out: Annotated[Optional[Path], typer.Option(
+               "--out", "-o", metavar="FILE", help="HTML file (default FOLDER/report.html).")] = None) -> None:
+    """Write a self-contained HTML page for a run.
+
+    Metrics, traffic, figures and the resolved scenario of a run directory (or of a
+    compare or sweep folder) in one file.
+    """
+    if not run_dir.is_dir():
+        fail(f"{run_dir}: not a folder", EXIT_INPUT)
+    writable_target(out if out is not None else run_dir / "report.html", "--out", is_file=True)
     with errors_to_exit():
         from zenform.runtime.report import write_report
 

@@ -10,10 +10,11 @@ with the secret strips the last 16 bytes and unpacks the rest with any msgpack l
 ===========  ====  ==========================================================================
 message      type  msgpack array (the body)
 ===========  ====  ==========================================================================
-``State``     1    ``[2, 1, run_id, sender, tick, seq, x, y, z, vx, vy, vz]``: agent
-                   ``sender`` broadcast at the end of tick ``tick``; ``seq`` counts its
-                   broadcasts from 1. 100 bytes with the tag and a 19-character run id
-                   (<= 105 with the longest, 24-character, run id).
+``State``     1    ``[2, 1, run_id, sender, tick, seq, v_1, ..., v_B]``: agent
+                   ``sender`` broadcast the float64 vector ``v`` (its law's length B >= 1;
+                   the paper's law: ``x, y, z, vx, vy, vz``, B = 6) at the end of tick
+                   ``tick``; ``seq`` counts its broadcasts from 1. 100 bytes with the tag
+                   and a 19-character run id at B = 6 (<= 105 with the longest run id).
 ``Grant``     2    ``[2, 2, run_id, tick, [j, ...]]``: compute tick ``tick``; the list is the
                    agents that broadcast at the end of tick ``tick - 1`` (empty for tick 0)
 ``Ack``       3    ``[2, 3, run_id, sender, tick, broadcast, seq]``: ``sender`` finished tick
@@ -49,11 +50,14 @@ import msgpack
 import numpy as np
 
 from zenform.runtime.errors import CodecError
+from zenform.runtime.secret import (SECRET_ENV, SECRET_SIZE, insecure_secret, new_secret,  # noqa: F401
+                                    read_secret_file, secret_from_env, write_secret_file)  # codec.* callers
 
 SCHEMA_VERSION = 2
 MAC_SIZE = 16
-SECRET_SIZE = 32
-MAX_STATE = 128            # a State is <= 105 bytes; anything longer on a state key is foreign
+#: the longest State header: array head (3) + version, type (2) + run id (1 + 24) + sender,
+#: tick, seq (9 each)
+_STATE_HEAD_MAX = 3 + 2 + 25 + 27
 MAX_CONTROL = 1 << 16      # Grant, Ack, Stop, Fault: a Grant of 10,000 broadcasters fits
 MAX_RESULT = 1 << 31       # a Result carries the whole history (300,000 ticks: ~100 MB)
 REJECT_KINDS = ("oversized", "truncated", "garbage", "version", "mac", "malformed", "nonfinite",
@@ -62,18 +66,25 @@ REJECT_KINDS = ("oversized", "truncated", "garbage", "version", "mac", "malforme
 T_STATE, T_GRANT, T_ACK, T_STOP, T_FAULT, T_RESULT, T_WAKE = 1, 2, 3, 4, 5, 6, 7
 
 
+def max_state(b: int) -> int:
+    """The longest sealed ``State`` of a B-vector: anything longer on a state key is foreign."""
+    return MAC_SIZE + _STATE_HEAD_MAX + 9 * int(b)
+
+
+MAX_STATE = max_state(6)   # the paper's law (B = 6): 127 bytes; a State is <= 105
+
+
 @dataclass(frozen=True, slots=True)
 class State:
     run_id: str
     sender: int
     tick: int
     seq: int
-    position: tuple[float, float, float]
-    velocity: tuple[float, float, float]
+    values: tuple[float, ...]
 
     def vector(self) -> np.ndarray:
-        """The (6,) broadcast: position then velocity."""
-        return np.array(self.position + self.velocity, dtype=np.float64)
+        """The (B,) broadcast (the paper's law: position then velocity)."""
+        return np.array(self.values, dtype=np.float64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,11 +138,11 @@ _pack = msgpack.Packer(use_bin_type=True, use_single_float=False).pack
 
 
 def state_from_vector(run_id: str, sender: int, tick: int, seq: int, xv) -> State:
-    """A ``State`` from a (6,) array: position (3) then velocity (3)."""
-    f = [float(a) for a in xv]
-    if len(f) != 6:
-        raise CodecError(f"a state vector has 6 entries, got {len(f)}")
-    return State(run_id, int(sender), int(tick), int(seq), (f[0], f[1], f[2]), (f[3], f[4], f[5]))
+    """A ``State`` from a (B,) array, B >= 1."""
+    f = tuple(float(a) for a in np.ravel(xv))
+    if not f:
+        raise CodecError("a state vector has at least one entry")
+    return State(run_id, int(sender), int(tick), int(seq), f)
 
 
 def encode_body(msg) -> bytes:
@@ -139,7 +150,7 @@ def encode_body(msg) -> bytes:
     t = type(msg)
     if t is State:
         return _pack([SCHEMA_VERSION, T_STATE, msg.run_id, msg.sender, msg.tick, msg.seq,
-                      *msg.position, *msg.velocity])
+                      *msg.values])
     if t is Ack:
         return _pack([SCHEMA_VERSION, T_ACK, msg.run_id, msg.sender, msg.tick, bool(msg.broadcast),
                       msg.seq])
@@ -221,15 +232,16 @@ def decode_body(m):
         raise Rejected("malformed", "a message is a msgpack array [version, type, ...]")
     t = m[1]
     if t == T_STATE and type(t) is int:
-        _len(m, 12, "State")
-        fl = m[6:12]
+        if len(m) < 7:
+            raise CodecError(f"a State message has at least 7 items, got {len(m)}")
+        fl = tuple(m[6:])
         for v in fl:
             if type(v) is not float:
-                raise CodecError(f"State position/velocity entries must be float64, got {v!r}")
+                raise CodecError(f"State vector entries must be float64, got {v!r}")
             if not math.isfinite(v):
                 raise Rejected("nonfinite", f"State value {v!r} is not finite")
         return State(_str(m[2], "run_id"), _int(m[3], "sender"), _int(m[4], "tick"),
-                     _int(m[5], "seq"), (fl[0], fl[1], fl[2]), (fl[3], fl[4], fl[5]))
+                     _int(m[5], "seq"), fl)
     if t == T_ACK and type(t) is int:
         _len(m, 7, "Ack")
         return Ack(_str(m[2], "run_id"), _int(m[3], "sender"), _int(m[4], "tick"),
@@ -333,62 +345,9 @@ def _str_size(s: str) -> int:
     return n + (1 if n < 32 else 2 if n < 256 else 3)
 
 
-def state_size(run_id: str, sender: int, tick: int, seq: int) -> int:
-    """The exact length of a sealed ``State(run_id, sender, tick, seq, ...)``, without packing."""
-    return MAC_SIZE + 3 + _str_size(run_id) + _int_size(sender) + _int_size(tick) + _int_size(seq) + 6 * 9
-
-
-# --- the run secret -------------------------------------------------------------------------
-
-SECRET_ENV = "ZENFORM_SECRET"
-
-
-def new_secret() -> bytes:
-    """A fresh per-run secret: 32 bytes from the OS's CSPRNG."""
-    import secrets
-    return secrets.token_bytes(SECRET_SIZE)
-
-
-def write_secret_file(path, secret: bytes) -> None:
-    """Write ``secret`` as hex to a new file readable only by its owner (mode 0600, O_EXCL)."""
-    import os
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(secret.hex() + "\n")
-
-
-def _parse_secret(text: str, where: str) -> bytes:
-    try:
-        secret = bytes.fromhex(text.strip())
-    except ValueError:
-        raise ValueError(f"{where}: a run secret is written in hex (64 hex digits)") from None
-    if not 16 <= len(secret) <= 64:
-        raise ValueError(f"{where}: a run secret is 16 to 64 bytes, got {len(secret)}")
-    return secret
-
-
-def read_secret_file(path) -> bytes:
-    """A secret from a file that only its owner may read (like ssh, refuses a group- or
-    world-readable file)."""
-    import os
-    import stat
-    st = os.stat(path)
-    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise ValueError(f"secret file {path}: mode {stat.S_IMODE(st.st_mode):o} lets others read it; "
-                         f"chmod 600 {path}")
-    with open(path) as fh:
-        return _parse_secret(fh.read(), f"secret file {path}")
-
-
-def secret_from_env(environ=None) -> bytes | None:
-    """The secret in ``$ZENFORM_SECRET`` (hex), or None."""
-    import os
-    value = (os.environ if environ is None else environ).get(SECRET_ENV)
-    return None if not value else _parse_secret(value, f"${SECRET_ENV}")
-
-
-def insecure_secret(run_id: str) -> bytes:
-    """The key used when no secret was given (multi-host commands without ``--secret-file``):
-    derived from the public run id, so the tag still rejects garbage and other runs' traffic
-    but proves nothing about the sender."""
-    return hashlib.blake2b(f"zenform-insecure/{run_id}".encode(), digest_size=SECRET_SIZE).digest()
+def state_size(run_id: str, sender: int, tick: int, seq: int, b: int = 6) -> int:
+    """The exact length of a sealed ``State(run_id, sender, tick, seq, (B floats))``, without
+    packing (msgpack: a fixarray head up to 15 items, then array16)."""
+    head = 1 if 6 + b < 16 else 3 if 6 + b < 65536 else 5
+    return (MAC_SIZE + head + 2 + _str_size(run_id) + _int_size(sender) + _int_size(tick)
+            + _int_size(seq) + 9 * b)

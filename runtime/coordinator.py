@@ -39,9 +39,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import zenoh
-
-from zenform.runtime import codec, cpu, transport
+from zenform.runtime import codec, cpu, protocol
+from zenform.runtime.bus import Transport, Watchdog, drain
+from zenform.runtime.clocks import GrantClock, NeighbourClock
 from zenform.runtime.errors import AgentFailed, AgentLost, LockstepTimeout, StartupTimeout
 from zenform.runtime.keys import Keys
 
@@ -58,23 +58,34 @@ class CoordinatorReport:
     kernel: dict | None = None
 
 
+def _bus(session) -> Transport:
+    """``session`` as a ``bus.Transport`` (an open Zenoh session is wrapped)."""
+    if hasattr(session, "presence"):
+        return session
+    from zenform.runtime.transport import ZenohTransport
+    return ZenohTransport(session)
+
+
 class Coordinator:
-    """The clock of one run on an open session (``run()`` drives it to the end).
+    """The clock of one run on an open transport or Zenoh session (``run()`` drives it to
+    the end). ``broadcast_length``: the law's B, for the state byte counts it reports;
+    ``status(text)`` hears the start-up ("waiting for agents k/N", "tick 0").
 
     ``fail(exc)`` may be called from any thread (the launcher reports dead child processes
     through it); the coordinator then stops the run and raises ``exc``.
     """
 
-    def __init__(self, session: zenoh.Session, scenario, *, run_id: str, secret: bytes | None = None,
-                 startup_timeout: float = 60.0, wait_timeout: float = 10.0,
+    def __init__(self, session, scenario, *, run_id: str, secret: bytes | None = None,
+                 startup_timeout: float = protocol.STARTUP_TIMEOUT,
+                 wait_timeout: float = protocol.WAIT_TIMEOUT,
                  progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
                  after_ticks: Callable[[], None] | None = None,
                  before_stop: Callable[[], dict | None] | None = None,
                  on_crash: Callable[[int, int], dict | None] | None = None,
-                 sync: str = "coordinator"):
-        from zenform.runtime.agent_process import NEIGHBOURS, check_sync
-        self.by_neighbours = check_sync(scenario, sync) == NEIGHBOURS
-        self.session = session
+                 sync: str = protocol.COORDINATOR, broadcast_length: int = 6,
+                 status: Callable[[str], None] | None = None):
+        self.by_neighbours = protocol.check_sync(scenario, sync) == protocol.NEIGHBOURS
+        self.bus = _bus(session)
         self.keys = Keys(run_id)
         self.run_id = run_id
         self.codec = codec.Codec(run_id, codec.insecure_secret(run_id) if secret is None else secret)
@@ -82,6 +93,7 @@ class Coordinator:
         self.n = int(scenario.n_followers)
         self.n_ticks = int(scenario.n_ticks)
         self.tick_s = float(scenario.time.tick)
+        self.b = int(broadcast_length)
         self.startup_timeout = startup_timeout
         self.wait_timeout = wait_timeout
         self.progress = progress
@@ -89,63 +101,72 @@ class Coordinator:
         self.after_ticks = after_ticks
         self.before_stop = before_stop
         self.on_crash = on_crash
+        self.status = status
         from zenform.runtime.faults import crash_ticks
         self.crash_at = crash_ticks(scenario) if hasattr(scenario, "faults") else {}
         self.crashed: dict[int, dict] = {}    # agent -> what on_crash reported
-        self._dead: set[int] = set()
+        self.dead: set[int] = set()
         self.tick: int | None = None  # None before tick 0
         self.running = False
         self._present: set[int] = set()
         self._ready: set[int] = set()
         self._cond = threading.Condition()
         self._pending: list[BaseException] = []
-        self._wd: transport.Watchdog | None = None
+        self.wd: Watchdog | None = None
+        self.results: dict[int, codec.Result] = {}
 
     def fail(self, exc: BaseException) -> None:
-        if self._wd is not None:
-            self._wd.fail(exc)
+        if self.wd is not None:
+            self.wd.fail(exc)
         else:
             self._pending.append(exc)
         with self._cond:
             self._cond.notify_all()
 
-    def _token_agent(self, sample: zenoh.Sample) -> int | None:
-        """The follower a liveliness sample is about; None for a key of no agent of this run."""
+    # --- membership ---------------------------------------------------------------------
+
+    def _token_agent(self, key: str) -> int | None:
+        """The follower a liveliness key is about; None for a key of no agent of this run."""
         try:
-            i = self.keys.agent_of(str(sample.key_expr))
+            i = self.keys.agent_of(key)
         except ValueError:
             return None
         return i if 0 <= i < self.n else None
 
-    def _on_token(self, sample: zenoh.Sample, members: set[int], lost: bool) -> None:
+    def _on_token(self, key: str, alive: bool, members: set[int], lost: bool) -> None:
         """An agent's token appeared or went: update ``members``; a vanished ``alive``
         token (``lost``) mid-run fails the run."""
-        i = self._token_agent(sample)
+        i = self._token_agent(key)
         if i is None:
             return
         with self._cond:
-            if sample.kind == zenoh.SampleKind.PUT:
+            if alive:
                 members.add(i)
             else:
                 members.discard(i)
-                if lost and self.running and i not in self._dead:
+                if lost and self.running and i not in self.dead:
                     detail = "its liveliness token disappeared"
-                    if not transport.router_connected(self.session):
+                    if not self.bus.connected():
                         detail += " (this process lost the router too)"
-                    self._wd.fail(AgentLost(i, self.tick, detail))
+                    self.wd.fail(AgentLost(i, self.tick, detail))
             self._cond.notify_all()
 
-    def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        self._on_token(sample, self._present, lost=True)
+    def _on_liveliness(self, key: str, alive: bool) -> None:
+        self._on_token(key, alive, self._present, lost=True)
 
-    def _on_ready(self, sample: zenoh.Sample) -> None:
-        self._on_token(sample, self._ready, lost=False)
+    def _on_ready(self, key: str, alive: bool) -> None:
+        self._on_token(key, alive, self._ready, lost=False)
 
     def _wait_for_agents(self) -> None:
+        """Until every agent is present and ready (bounded); ``status`` hears the count."""
         deadline = time.monotonic() + self.startup_timeout
+        told = -1
         with self._cond:
-            while len(self._ready & self._present) < self.n:
-                self._wd.check()
+            while (joined := len(self._ready & self._present)) < self.n:
+                if self.status is not None and joined != told:
+                    told = joined
+                    self.status(f"waiting for agents {joined}/{self.n}")
+                self.wd.check()
                 left = deadline - time.monotonic()
                 if left <= 0:
                     missing = [f"agent {i}" for i in range(self.n)
@@ -153,256 +174,167 @@ class Coordinator:
                     raise StartupTimeout(missing, self.startup_timeout)
                 self._cond.wait(min(left, 0.05))
             self.running = True
+        if self.status is not None:
+            self.status("tick 0")
+
+    # --- the run --------------------------------------------------------------------------
 
     def run(self) -> CoordinatorReport:
-        keys, run_id, n = self.keys, self.run_id, self.n
+        keys, bus = self.keys, self.bus
         t_start = time.monotonic()
-        c = {"grants_sent": 0, "grant_bytes": 0, "grant_deliveries": 0, "acks_received": 0,
-             "ack_bytes": 0, "state_messages": 0, "state_bytes": 0,
-             "wait_s": 0.0, "startup_s": 0.0, "ticks_s": 0.0}
-        ack_sub = transport.subscriber(self.session, keys.all_acks)
-        result_sub = transport.subscriber(self.session, keys.all_results)
-        grant_pub = transport.publisher(self.session, keys.grant)
-        wake_ack, wake_result = keys.ack(0), keys.result(0)
-        cod, reject = self.codec, self.codec.reject
-        results: dict[int, codec.Result] = {}
-        self._results = results
-        with transport.Watchdog(self.session, cod) as wd:
-            self._wd = wd
+        self.c = {"grants_sent": 0, "grant_bytes": 0, "grant_deliveries": 0, "acks_received": 0,
+                  "ack_bytes": 0, "state_messages": 0, "state_bytes": 0,
+                  "wait_s": 0.0, "startup_s": 0.0, "ticks_s": 0.0}
+        self.ack_sub = bus.subscriber(keys.all_acks)
+        self.result_sub = bus.subscriber(keys.all_results)
+        self.grant_pub = bus.publisher(keys.grant)
+        self.wake_ack, self.wake_result = keys.ack(0), keys.result(0)   # the keys a wait is woken on
+        with Watchdog(bus, self.codec) as wd:
+            self.wd = wd
             for exc in self._pending:
                 wd.fail(exc)
-            live = self.session.liveliness().declare_subscriber(
-                keys.all_alive_agents, zenoh.handlers.FifoChannel(1024), history=True)
+            live = bus.presence(keys.all_alive_agents)
             wd.watch(live, self._on_liveliness)
-            ready = self.session.liveliness().declare_subscriber(
-                keys.all_ready_agents, zenoh.handlers.FifoChannel(1024), history=True)
+            ready = bus.presence(keys.all_ready_agents)
             wd.watch(ready, self._on_ready)
-            token = self.session.liveliness().declare_token(keys.alive_coordinator)
+            token = bus.token(keys.alive_coordinator)
             try:
                 self._wait_for_agents()
-                c["startup_s"] = time.monotonic() - t_start
-                t_ticks = time.monotonic()
-                next_progress = t_ticks + self.progress_interval
-                perf = time.perf_counter
-                cpu_start = cpu.thread_split()
-                broadcasters: list[int] = []
-                seen = bytearray(n)
-                if self.by_neighbours:     # the agents clock each other after Grant(0)
-                    self._neighbour_ticks(c, ack_sub, grant_pub, wd, t_ticks)
-                for k in (() if self.by_neighbours else range(self.n_ticks + 1)):
-                    self.tick = k
-                    payload = cod.encode(codec.Grant(run_id, k, tuple(broadcasters)))
-                    grant_pub.put(payload)
-                    c["grants_sent"] += 1
-                    c["grant_bytes"] += len(payload)
-                    if k == self.n_ticks:
-                        break
-                    broadcasters = []
-                    crashing = [a for a, kc in self.crash_at.items() if kc == k]
-                    for a in range(n):
-                        seen[a] = 1 if (a in self._dead or a in crashing) else 0
-                    got = sum(seen)
-                    wait = self.wait_timeout if k else max(self.wait_timeout, self.startup_timeout)
-                    deadline = time.monotonic() + wait
-                    t0 = perf()
-                    while got < n:
-                        msg = wd.recv(ack_sub, wake_ack, deadline)
-                        if msg is None:
-                            missing = ", ".join(f"agent {a}" for a in range(n) if not seen[a])
-                            raise LockstepTimeout(sender=missing, receiver="coordinator", tick=k,
-                                                  waited=wait, what="acknowledgement")
-                        t = type(msg)
-                        if t is codec.Ack:
-                            a = msg.sender
-                            if a >= n:
-                                reject("sender")
-                                continue
-                            if msg.tick != k:
-                                reject("replay" if msg.tick < k else "tick")
-                                continue
-                            if seen[a]:
-                                reject("replay")
-                                continue
-                            seen[a] = 1
-                            got += 1
-                            if msg.broadcast:
-                                broadcasters.append(msg.sender)
-                                c["state_messages"] += 1
-                                c["state_bytes"] += codec.state_size(run_id, msg.sender, k, msg.seq)
-                        elif t is codec.Fault and msg.sender < n and msg.tick <= k:
-                            raise AgentFailed(msg.sender, msg.tick, msg.reason)
-                        else:
-                            reject("unexpected" if t is not codec.Fault else "tick")
-                    c["wait_s"] += perf() - t0
-                    c["acks_received"] += n - len(self._dead) - len(crashing)
-                    if crashing:
-                        self._crash(crashing, k, result_sub, wake_result, wd, results)
-                    broadcasters.sort()
-                    if (k & 15) == 0:
-                        self._drain_results(result_sub)
-                    if self.progress is not None and (k & 63) == 0 and time.monotonic() >= next_progress:
-                        now = time.monotonic()
-                        next_progress = now + self.progress_interval
-                        self.progress(self._progress(k + 1, now - t_ticks, c))
-                c["ticks_s"] = time.monotonic() - t_ticks
-                c.update(cpu.since(cpu_start))
-                if self.after_ticks is not None:
-                    self.after_ticks()
-                c["grant_deliveries"] = n * c["grants_sent"]
-                deadline = time.monotonic() + max(self.wait_timeout, 30.0)
-                while len(results) < n:
-                    msg = wd.recv(result_sub, wake_result, deadline, codec.MAX_RESULT)
-                    if msg is None:
-                        missing = ", ".join(f"agent {a}" for a in range(n) if a not in results)
-                        raise LockstepTimeout(sender=missing, receiver="coordinator",
-                                              tick=self.n_ticks, waited=max(self.wait_timeout, 30.0),
-                                              what="result")
-                    self._offer_result(msg)
-                while (msg := ack_sub.try_recv()) is not None:  # a late Fault after the last ack
-                    try:
-                        m = cod.decode(msg.payload.to_bytes())
-                    except codec.Rejected as exc:
-                        reject(exc.kind)
-                        continue
-                    if type(m) is codec.Fault and m.sender < n:
-                        raise AgentFailed(m.sender, m.tick, m.reason)
-                    reject("replay" if type(m) is codec.Ack else "unexpected")
-                self.running = False
-                kernel = self.before_stop() if self.before_stop is not None else None
-                grant_pub.put(cod.encode(codec.Stop(run_id, True, self.n_ticks, "complete")))
-                # Keep our token until the agents have read the Stop and left: Zenoh may
-                # deliver the token's removal (control priority) before the Stop (data).
-                linger = time.monotonic() + 5.0
-                with self._cond:
-                    while self._present and time.monotonic() < linger:
-                        self._cond.wait(0.05)
-                if self.progress is not None:
-                    self.progress(self._progress(self.n_ticks, c["ticks_s"], c))
-                c["crashed"] = [self.crashed[a] for a in sorted(self.crashed)]
-                c["rejected"] = cod.counts()
-                return CoordinatorReport(run_id, self.n_ticks, results, c,
-                                         time.monotonic() - t_start, kernel)
+                self.c["startup_s"] = time.monotonic() - t_start
+                self._ticks()
+                self._collect_results()
+                return self._stop(t_start)
             except BaseException as exc:
-                self.running = False
-                try:
-                    grant_pub.put(cod.encode(codec.Stop(run_id, False, self.tick or 0,
-                                                        f"{type(exc).__name__}: {exc}")))
-                    if self.tick is not None:
-                        gone = getattr(exc, "agent", None)
-                        self._collect_partial(result_sub, exclude={gone} if isinstance(gone, int) else set())
-                except BaseException:
-                    pass
+                self._abort(exc)
                 raise
             finally:
                 self.running = False
                 token.undeclare()
                 live.undeclare()
                 ready.undeclare()
-                self._wd = None
+                self.wd = None
 
-    def _crash(self, agents, k, result_sub, wake_result, wd, results) -> None:
+    def _ticks(self) -> None:
+        """Every tick, by the clock of the sync mode; timing and CPU counters."""
+        c = self.c
+        t_ticks = time.monotonic()
+        cpu_start = cpu.thread_split()
+        (NeighbourClock if self.by_neighbours else GrantClock)(self).run(t_ticks)
+        c["ticks_s"] = time.monotonic() - t_ticks
+        c.update(cpu.since(cpu_start))
+        if self.after_ticks is not None:
+            self.after_ticks()
+        c["grant_deliveries"] = self.n * c["grants_sent"]
+
+    def _collect_results(self) -> None:
+        """Every agent's ``Result`` (bounded), then any late ``Fault`` after the last ack."""
+        n, wait = self.n, protocol.end_timeout(self.wait_timeout)
+        deadline = time.monotonic() + wait
+        while len(self.results) < n:
+            msg = self.wd.recv(self.result_sub, self.wake_result, deadline, codec.MAX_RESULT)
+            if msg is None:
+                missing = ", ".join(f"agent {a}" for a in range(n) if a not in self.results)
+                raise LockstepTimeout(sender=missing, receiver="coordinator", tick=self.n_ticks,
+                                      waited=wait, what="result")
+            self._offer_result(msg)
+        for m in drain(self.ack_sub, self.codec):
+            match m:
+                case codec.Fault() if m.sender < n:
+                    raise AgentFailed(m.sender, m.tick, m.reason)
+                case codec.Ack():
+                    self.codec.reject("replay")
+                case _:
+                    self.codec.reject("unexpected")
+
+    def _stop(self, t_start: float) -> CoordinatorReport:
+        """``Stop(ok)`` to everyone; keep the token until they have left (bounded)."""
+        c = self.c
+        self.running = False
+        kernel = self.before_stop() if self.before_stop is not None else None
+        self.grant_pub.put(self.codec.encode(codec.Stop(self.run_id, True, self.n_ticks, "complete")))
+        # Keep our token until the agents have read the Stop and left: Zenoh may
+        # deliver the token's removal (control priority) before the Stop (data).
+        linger = time.monotonic() + protocol.STOP_LINGER
+        with self._cond:
+            while self._present and time.monotonic() < linger:
+                self._cond.wait(0.05)
+        if self.progress is not None:
+            self.progress(self.progress_report(self.n_ticks, c["ticks_s"]))
+        c["crashed"] = [self.crashed[a] for a in sorted(self.crashed)]
+        c["rejected"] = self.codec.counts()
+        return CoordinatorReport(self.run_id, self.n_ticks, self.results, c,
+                                 time.monotonic() - t_start, kernel)
+
+    def _abort(self, exc: BaseException) -> None:
+        """``Stop(ok=False)`` to everyone, then the survivors' records (``partial``)."""
+        self.running = False
+        try:
+            self.grant_pub.put(self.codec.encode(codec.Stop(self.run_id, False, self.tick or 0,
+                                                            f"{type(exc).__name__}: {exc}")))
+            if self.tick is not None:
+                gone = getattr(exc, "agent", None)
+                self._collect_partial(exclude={gone} if isinstance(gone, int) else set())
+        except BaseException:
+            pass
+
+    # --- what the clocks call -------------------------------------------------------------
+
+    def count_states(self, a: int, k: int, after_seq: int, seq: int) -> None:
+        """Agent a's broadcasts ``after_seq + 1 .. seq``, acknowledged at tick k."""
+        c = self.c
+        for s in range(after_seq + 1, seq + 1):
+            c["state_bytes"] += codec.state_size(self.run_id, a, k, s, self.b)
+        c["state_messages"] += seq - after_seq
+
+    def crash(self, agents, k: int) -> None:
         """Collect the crashing agents' records, then have them killed (``on_crash``)."""
-        deadline = time.monotonic() + max(self.wait_timeout, 30.0)
-        want = set(agents) - set(results)
+        wait = protocol.end_timeout(self.wait_timeout)
+        deadline = time.monotonic() + wait
+        want = set(agents) - set(self.results)
         while want:
-            msg = wd.recv(result_sub, wake_result, deadline, codec.MAX_RESULT)
+            msg = self.wd.recv(self.result_sub, self.wake_result, deadline, codec.MAX_RESULT)
             if msg is None:
                 raise LockstepTimeout(sender=", ".join(f"agent {a}" for a in sorted(want)),
-                                      receiver="coordinator", tick=k, waited=max(self.wait_timeout, 30.0),
+                                      receiver="coordinator", tick=k, waited=wait,
                                       what="record of a crashing agent")
             self._offer_result(msg)
-            want -= set(results)
+            want -= set(self.results)
         for a in agents:
             with self._cond:
-                self._dead.add(a)
+                self.dead.add(a)
             info = self.on_crash(a, k) if self.on_crash is not None else None
             self.crashed[a] = {"agent": a, "tick": k, "time": k * self.tick_s, **(info or {})}
 
     def _offer_result(self, msg) -> None:
-        if type(msg) is not codec.Result:
-            self.codec.reject("unexpected")
-        elif msg.sender >= self.n:
-            self.codec.reject("sender")
-        elif msg.sender in self._results:
-            self.codec.reject("replay")
+        kind = protocol.admit_result(msg, self.n, self.results)
+        if kind is None:
+            self.results[msg.sender] = msg
         else:
-            self._results[msg.sender] = msg
+            self.codec.reject(kind)
 
-    def _drain_results(self, sub) -> None:
+    def drain_results(self) -> None:
         """Read what waits on ``agent/*/result`` during the ticks (a crashing agent's record
         is kept; foreign traffic is counted), so that nothing piles up there."""
-        while (sample := sub.try_recv()) is not None:
-            try:
-                self._offer_result(self.codec.decode(sample.payload.to_bytes(), codec.MAX_RESULT))
-            except codec.Rejected as exc:
-                self.codec.reject(exc.kind)
+        for msg in drain(self.result_sub, self.codec, codec.MAX_RESULT):
+            self._offer_result(msg)
 
-    def _collect_partial(self, sub, wait: float = 2.0, exclude=frozenset()) -> None:
+    def _collect_partial(self, wait: float = protocol.PARTIAL_WAIT, exclude=frozenset()) -> None:
         """After an abort: the records the surviving agents hand over (bounded wait)."""
         deadline = time.monotonic() + wait
-        want = set(range(self.n)) - self._dead - set(exclude)
-        while not want <= set(self._results) and time.monotonic() < deadline:
-            sample = sub.try_recv()
-            if sample is None:
+        want = set(range(self.n)) - self.dead - set(exclude)
+        while not want <= set(self.results) and time.monotonic() < deadline:
+            payload = self.result_sub.try_recv()
+            if payload is None:
                 time.sleep(0.01)
                 continue
             try:
-                self._offer_result(self.codec.decode(sample.payload.to_bytes(), codec.MAX_RESULT))
+                self._offer_result(self.codec.decode(payload, codec.MAX_RESULT))
             except codec.Rejected as exc:
                 self.codec.reject(exc.kind)
-        self.partial = dict(self._results)
+        self.partial = dict(self.results)
 
-    def _neighbour_ticks(self, c: dict, ack_sub, grant_pub, wd, t_ticks: float) -> None:
-        """Neighbour sync: ``Grant(0)`` starts the run; from then on the agents start each
-        tick on their neighbours' messages, and this follows their progress acknowledgements
-        (every ``PROGRESS_EVERY`` ticks and at the last tick) until every agent is done."""
-        from zenform.runtime.agent_process import progress_due
-        n, run_id, cod, reject = self.n, self.run_id, self.codec, self.codec.reject
-        self.tick = 0
-        payload = cod.encode(codec.Grant(run_id, 0, ()))
-        grant_pub.put(payload)
-        c["grants_sent"] += 1
-        c["grant_bytes"] += len(payload)
-        last = [-1] * n
-        sent = [0] * n
-        done = 0
-        window = max(self.wait_timeout, 30.0)
-        deadline = time.monotonic() + max(window, self.startup_timeout)
-        next_progress = t_ticks + self.progress_interval
-        t0 = time.perf_counter()
-        while done < n:
-            msg = wd.recv(ack_sub, self.keys.ack(0), deadline)
-            if msg is None:
-                missing = ", ".join(f"agent {a}" for a in range(n) if last[a] < self.n_ticks - 1)
-                raise LockstepTimeout(sender=missing, receiver="coordinator", tick=min(last) + 1,
-                                      waited=window, what="progress acknowledgement")
-            t = type(msg)
-            if t is codec.Ack and msg.sender < n:
-                a, k = msg.sender, msg.tick
-                if k <= last[a] or k >= self.n_ticks or not progress_due(k, self.n_ticks):
-                    reject("replay" if k <= last[a] else "tick")
-                    continue
-                if k == self.n_ticks - 1:
-                    done += 1
-                for s_ in range(sent[a] + 1, msg.seq + 1):   # the broadcasts since its last ack
-                    c["state_bytes"] += codec.state_size(run_id, a, k, s_)
-                c["state_messages"] += msg.seq - sent[a]
-                sent[a], last[a] = msg.seq, k
-                c["acks_received"] += 1
-                deadline = time.monotonic() + window
-                self.tick = min(last) + 1
-            elif t is codec.Fault and msg.sender < n:
-                raise AgentFailed(msg.sender, msg.tick, msg.reason)
-            else:
-                reject("sender" if t is codec.Ack else "unexpected")
-            if self.progress is not None and time.monotonic() >= next_progress:
-                now = time.monotonic()
-                next_progress = now + self.progress_interval
-                self.progress(self._progress(self.tick, now - t_ticks, c))
-        c["wait_s"] += time.perf_counter() - t0
-        self.tick = self.n_ticks
-
-    def _progress(self, ticks_done: int, elapsed: float, c: dict) -> dict:
+    def progress_report(self, ticks_done: int, elapsed: float) -> dict:
+        c = self.c
         return {"tick": ticks_done, "n_ticks": self.n_ticks, "sim_time": ticks_done * self.tick_s,
                 "ticks_per_s": ticks_done / elapsed if elapsed > 0 else 0.0,
                 "state_messages": c["state_messages"], "state_bytes": c["state_bytes"],
@@ -416,6 +348,8 @@ def run_coordinator(scenario, *, run_id: str, connect=None, listen=None, **optio
     With ``connect``: a client of that router. With ``listen`` (and no ``connect``): it is
     the router itself, and agents connect to it. ``options`` go to ``Coordinator``.
     """
+    from zenform.runtime import transport
+
     if connect:
         opener = lambda: transport.open_client(connect)  # noqa: E731
     elif listen:
@@ -426,10 +360,16 @@ def run_coordinator(scenario, *, run_id: str, connect=None, listen=None, **optio
         return Coordinator(session, scenario, run_id=run_id, **options).run()
 
 
-def run_router(listen, *, stop: threading.Event | None = None) -> None:
-    """A bare Zenoh router (``zenform router``) until ``stop`` is set or Ctrl-C."""
+def run_router(listen, *, stop: threading.Event | None = None,
+               on_ready: Callable[[], None] | None = None) -> None:
+    """A bare Zenoh router (``zenform router``) until ``stop`` is set or Ctrl-C;
+    ``on_ready()`` once it listens."""
+    from zenform.runtime import transport
+
     stop = stop or threading.Event()
     with transport.open_router(listen):
+        if on_ready is not None:
+            on_ready()
         try:
             while not stop.wait(0.2):
                 pass

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from zenform.agents.predictor import predict
+from zenform.runtime.delivery import INITIAL_SENT_TICK, held_from
 
 #: the SeedSequence tag of the fault streams (the disturbance streams use the bare seed)
 FAULT_TAG = 0xFA17
@@ -65,7 +66,8 @@ def receives(crash: dict[int, int], i: int, k: int) -> bool:
     """Whether follower i is offered the broadcasts made at the end of tick k (it would hold
     them from tick k + 1; the last tick's broadcasts are offered too, as the distributed
     runtime's final grant drains them)."""
-    return k + 1 < crash.get(i, k + 2)
+    due = held_from(k)
+    return due < crash.get(i, due + 1)
 
 
 def link_rng(scenario, sender: int, receiver: int) -> np.random.Generator:
@@ -125,8 +127,10 @@ class Inbox:
     """What follower ``i`` holds of its neighbours, under the fault schedule and the predictor.
 
     ``offer(j, seq, sent_tick, vec)`` hands over j's broadcast of tick ``sent_tick`` (in
-    the tick after it was sent, in seq order); ``held(k)`` returns the (K, 6) rows the agent
-    integrates tick k with (``x_hat`` of the predictor, ``x'^c``), in neighbour order.
+    the tick after it was sent, in seq order); ``held(k)`` returns the (K, B) rows the agent
+    integrates tick k with, in neighbour order. The predictor (``x_hat``, ``x'^c``) applies
+    to the paper's law only (B = 6 and a ``[controller]``); any other law holds the raw
+    broadcasts.
     """
 
     def __init__(self, scenario, i: int, neighbours, initial: dict[int, np.ndarray]):
@@ -134,26 +138,28 @@ class Inbox:
         self.nbrs = tuple(int(j) for j in neighbours)
         self.row = {j: r for r, j in enumerate(self.nbrs)}
         k = len(self.nbrs)
-        self.raw = np.zeros((k, 6))
+        b = len(next(iter(initial.values()))) if initial else 6
+        self.raw = np.zeros((k, b))
         for j, r in self.row.items():
             self.raw[r] = initial[j]
         self.seq = np.zeros(k, dtype=np.int64)
-        self.sent = np.full(k, -1, dtype=np.int64)      # t = 0 state: "sent" at the end of tick -1
+        self.sent = np.full(k, INITIAL_SENT_TICK, dtype=np.int64)   # t = 0 state: held from tick 0
         self.delivered = np.zeros(k, dtype=np.int64)    # tick it became held
         self.channels = {j: LinkChannel(scenario, j, self.i) for j in self.nbrs}
         self.pending: list[tuple[int, int, int, int, np.ndarray]] = []  # (due, row, seq, sent, vec)
         self.tick = float(scenario.time.tick)
-        self.mode = scenario.predictor
-        self.horizon = float(scenario.predictor_horizon)
+        paper = b == 6 and getattr(scenario, "controller", None) is not None
+        self.mode = getattr(scenario, "predictor", "off") if paper else "off"
+        self.horizon = float(getattr(scenario, "predictor_horizon", 0.0))
         self.events: list[tuple[int, int, int, int, int, int]] = []
         self.dropped = 0
         self.delayed = 0
-        self._out = np.zeros((k, 6))
+        self._out = np.zeros((k, b))
 
     def offer(self, j: int, seq: int, sent_tick: int, vec) -> None:
         r = self.row[j]
         kind, d = self.channels[j].decide(seq, sent_tick)
-        arrival = sent_tick + 1
+        arrival = held_from(sent_tick)
         if kind:
             self.events.append((kind, j, self.i, seq, sent_tick, arrival))
             self.dropped += 1
@@ -186,7 +192,7 @@ class Inbox:
         out = self._out
         for r in range(len(self.nbrs)):
             ref = k if self.mode == "age" else self.delivered[r]
-            age = (int(ref) - int(self.sent[r]) - 1) * self.tick      # t - t_sent, t_sent = (k_s + 1) h
+            age = (int(ref) - held_from(int(self.sent[r]))) * self.tick   # t - t_sent, t_sent = (k_s + 1) h
             out[r, :3] = predict(self.raw[r, :3], self.raw[r, 3:], age, self.horizon)
             out[r, 3:] = self.raw[r, 3:]
         return out
@@ -218,7 +224,7 @@ def replay(scenario, trigger_ticks) -> np.ndarray:
     engines made live): for the in-process engine's record and as a cross-check."""
     n, n_ticks = int(scenario.n_followers), int(scenario.n_ticks)
     crash = crash_ticks(scenario)
-    zero = np.zeros(6)
+    zero = np.zeros(1)                    # the decisions do not depend on the vector
     inboxes = [Inbox(scenario, i, scenario.neighbours(i), {j: zero for j in scenario.neighbours(i)})
                for i in range(n)]
     for box in inboxes:

@@ -1,129 +1,185 @@
-"""Figures 2-7 of the paper, redrawn from a run (matplotlib, PNG)."""
+"""Figures 2-7 of the paper, redrawn from a run (matplotlib Agg, PNG); any law's series too.
+
+``write_figures`` draws the paper's figures when the result holds the paper law's series
+(x, v, u, error, w_hat, w) and otherwise a generic set: each series against time, per
+follower, and the broadcast figure. Units: positions and errors in m, the lumped
+disturbance W (v' = W + M u, eq. (3)) in m/s^2, the input u in N (M = 1/mass).
+
+Speed (the 30 s paper run is 30,001 samples x 4 followers: 4.1 s of CPU before, 1.9 s
+now; ``bench/bench_figures.py`` measures it):
+- no line is drawn from more samples than it has pixels for: the transient panel (two
+  convergence times) from every sample, the settled panel from per-pixel-column min/max
+  bands (``figure_layout.envelope``: every sample lies inside its column's band, so the
+  band paints what the full line would) and means; Figure 2's paths from every sample of
+  the transient and about 3,000 after it; Figure 6 from rasters of two 200-tick windows,
+  rates and a histogram instead of 58,000 stems;
+- fixed margins instead of a layout engine (its text-measuring pass was a third of the
+  time), and no minor ticks on log axes;
+- in parallel, when asked and a core is idle: ``prewarm()`` starts two fresh worker processes (``figure_pool``;
+  not forks, which could inherit a Zenoh session) that import matplotlib while the engine
+  runs, and each figure is then one job for them; this process then never imports
+  matplotlib. ``start_figures`` hands the jobs over and returns, so the caller can write
+  the npz while they draw; ``wait()`` collects the paths. Without ``prewarm`` (or for runs
+  under PREWARM_SAMPLES, where a worker's start costs more than it saves) everything draws
+  here, one figure after another.
+"""
 
 from __future__ import annotations
 
+import os
+import re
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from zenform.runtime import figure_pool
+from zenform.runtime.figure_layout import SeriesSpec, Timing, polygon_order, transient_end
+from zenform.runtime.metrics import DEFAULT_TOL, convergence_index
 
-from zenform.agents.leader import leader_trajectory  # noqa: E402
-from zenform.agents.scenario import Scenario  # noqa: E402
-from zenform.runtime.result import SimResult  # noqa: E402
+__all__ = ["write_figures", "start_figures", "prewarm", "fig_comparison", "series_of", "PAPER_SERIES"]
 
-AXES = ("x", "y", "z")
-DPI = 110
-
-
-def _colors(n):
-    cmap = plt.get_cmap("tab10" if n <= 10 else "viridis")
-    return [cmap(i if n <= 10 else i / max(1, n - 1)) for i in range(n)]
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+#: the paper law's series; with all of them present the paper's figures are drawn
+PAPER_SERIES = ("x", "v", "u", "error", "w_hat", "w")
+#: runs shorter than this many samples draw faster here than a worker can start
+PREWARM_SAMPLES = 5000
+#: the figure functions, by name (a job names its function: see figure_pool)
+FIG_PATHS = "zenform.runtime.figure_paths:fig_trajectories"
+FIG_SERIES = "zenform.runtime.figure_series:fig_series"
+FIG_TRIGGERS = "zenform.runtime.figure_triggers:fig_triggers"
 
 
-def fig_trajectories(scenario: Scenario, r: SimResult, path: Path) -> Path:
-    """Figure 2: paths of the leader and followers, formations at three instants."""
-    fig = plt.figure(figsize=(7.5, 6.5))
-    ax = fig.add_subplot(projection="3d")
-    x0, _ = leader_trajectory(scenario.leader, r.t)
-    ax.plot(*x0.T, "k--", lw=1.2, label="leader")
-    cols = _colors(r.n_followers)
-    for i in range(r.n_followers):
-        ax.plot(*r.x[:, i].T, color=cols[i], lw=1.0, label=f"follower {i}")
-    order = _polygon_order(scenario)
-    for idx, style, label in ((0, "r--", "initial"), (len(r.t) // 2, "g-", "middle"), (len(r.t) - 1, "b-", "final")):
-        pts = r.x[idx, order]
-        loop = np.vstack([pts, pts[:1]])
-        ax.plot(*loop.T, style, lw=1.6, label=f"formation, {label} (t = {r.t[idx]:.1f} s)")
-        ax.scatter(*x0[idx], color="k", s=12)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    ax.set_title(f"Trajectories ({scenario.name})")
-    ax.legend(fontsize=7, loc="upper left")
-    return _save(fig, path)
+def prewarm(n_samples: int | None = None) -> bool:
+    """Start the figure workers now (their imports overlap the engine), unless the run is
+    short (``n_samples`` below PREWARM_SAMPLES) or no core is idle (the workers' own
+    imports would then cost more than they save); True if they were started."""
+    if n_samples is not None and n_samples < PREWARM_SAMPLES:
+        return False
+    if not spare_core(_load_average(), os.cpu_count() or 1):
+        return False
+    figure_pool.prewarm()
+    return True
 
 
-def _polygon_order(scenario: Scenario) -> np.ndarray:
-    """Followers in the order of their formation angle, so the polygon is drawn unbroken."""
-    f = scenario.formation
-    if f.shape == "rotating_polygon":
-        return np.argsort(f.phases % (2 * np.pi))
-    return np.argsort(np.arctan2(f.offsets[:, 1], f.offsets[:, 0]))
+def spare_core(load: float | None, cpus: int) -> bool:
+    """Whether at least one core is idle: the 1-minute load average at most ``cpus - 1``
+    (unknown load: assume so). Measured on 2 shared cores at load 3-5, the workers made
+    ``zenform sim`` slower, not faster; on an idle machine they hide most of the drawing."""
+    return load is None or load <= cpus - 1
 
 
-def _per_axis(r: SimResult, series: np.ndarray, title: str, ylabel: str, path: Path,
-              t_max: float | None = None, zoom: float | None = None) -> Path:
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
-    cols = _colors(r.n_followers)
-    mask = slice(None) if t_max is None else r.t <= t_max
-    for c, ax in enumerate(axes):
-        for i in range(r.n_followers):
-            ax.plot(r.t[mask], series[mask, i, c], color=cols[i], lw=0.8, label=f"follower {i}")
-        ax.set_ylabel(f"{ylabel} {AXES[c]}")
-        ax.grid(alpha=0.3)
-        if zoom is not None:
-            inset = ax.inset_axes([0.55, 0.45, 0.42, 0.5])
-            late = r.t >= zoom
-            for i in range(r.n_followers):
-                inset.plot(r.t[late], series[late, i, c], color=cols[i], lw=0.5)
-            inset.set_title(f"t >= {zoom:g} s", fontsize=7)
-            inset.tick_params(labelsize=6)
-    axes[0].set_title(title)
-    axes[0].legend(fontsize=7, ncol=min(4, r.n_followers), loc="upper left")
-    axes[-1].set_xlabel("t (s)")
-    return _save(fig, path)
+def _load_average() -> float | None:
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return None
 
 
-def fig_triggers(scenario: Scenario, r: SimResult, path: Path, t_max: float = 20.0) -> Path:
-    """Figure 6: trigger instants and the interval since the previous one, first 20 s."""
-    n = r.n_followers
-    shown = min(n, 8)
-    fig, axes = plt.subplots(shown, 1, figsize=(8, 1.6 * shown + 1), sharex=True, squeeze=False)
-    tick = scenario.time.tick
-    for i in range(shown):
-        ax = axes[i, 0]
-        times = (r.trigger_ticks[i] + 1) * tick
-        intervals = np.diff(np.concatenate([[0.0], times]))
-        keep = times <= t_max
-        ax.vlines(times[keep], tick / 2, intervals[keep], color=_colors(n)[i], lw=0.6)
-        ax.plot(times[keep], intervals[keep], ".", ms=2, color=_colors(n)[i])
-        ax.set_ylabel(f"agent {i}\ninterval (s)", fontsize=8)
-        ax.set_yscale("log")
-        ax.grid(alpha=0.3)
-        ax.text(0.99, 0.85, f"{int(keep.sum())} events, mean {intervals[keep].mean() if keep.any() else float('nan'):.4f} s",
-                transform=ax.transAxes, ha="right", fontsize=7)
-    axes[0, 0].set_title(f"Event-triggering instants and intervals, first {t_max:g} s")
-    axes[-1, 0].set_xlabel("t (s)")
-    return _save(fig, path)
+def series_of(result) -> dict[str, np.ndarray]:
+    """The result's named series: ``result.series`` if it has one, else the paper's
+    attributes (a SimResult from before series were generic)."""
+    series = getattr(result, "series", None)
+    if isinstance(series, dict):
+        return dict(series)
+    return {name: getattr(result, name) for name in PAPER_SERIES if getattr(result, name, None) is not None}
 
 
-def write_figures(folder: str | Path, scenario: Scenario, r: SimResult) -> list[Path]:
-    """Figures 2-6 for one run."""
+def _timing(t: np.ndarray, series: dict, tick: float, tol: float, criterion: str) -> Timing:
+    error = series.get("error")
+    idx = convergence_index(error, tol) if error is not None and len(error) == len(t) else None
+    conv = None if idx is None else float(t[idx])
+    return Timing(split=transient_end(float(t[-1]), tick, conv), convergence=conv, tol=tol, criterion=criterion)
+
+
+class PendingFigures:
+    """Figures being drawn; ``wait()`` returns their paths (in ``write_figures`` order)."""
+
+    def __init__(self, jobs: list):
+        self._jobs = jobs
+        self._batch = figure_pool.submit(jobs)
+
+    def wait(self) -> list[Path]:
+        return figure_pool.collect(self._jobs, self._batch)
+
+
+def start_figures(folder: str | Path, scenario, r, *, tol: float = DEFAULT_TOL) -> PendingFigures:
+    """Hand the figures to the workers (``prewarm``) and return at once; without workers
+    they are drawn in ``wait()``."""
+    return PendingFigures(figure_jobs(folder, scenario, r, tol=tol))
+
+
+def write_figures(folder: str | Path, scenario, r, *, tol: float = DEFAULT_TOL) -> list[Path]:
+    """Figures 2-6 for one run of the paper's law; the generic set for any other law.
+    ``tol`` is the metrics' tolerance (the band of Figure 3 and the convergence marker)."""
+    return start_figures(folder, scenario, r, tol=tol).wait()
+
+
+def figure_jobs(folder: str | Path, scenario, r, *, tol: float = DEFAULT_TOL) -> list:
+    """One ``("module:function", args)`` per figure, each a function of plain arrays."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    zoom = min(5.0, float(r.t[-1]) / 2)
-    return [
-        fig_trajectories(scenario, r, folder / "fig2_trajectories.png"),
-        _per_axis(r, r.error, "Formation errors x_i - x_0 - sigma_i", "error", folder / "fig3_errors.png", zoom=zoom),
-        _per_axis(r, r.w - r.w_hat, "Lumped-disturbance estimation errors W_i - W_hat_i", "W - W_hat",
-                  folder / "fig4_disturbance_errors.png", zoom=zoom),
-        _per_axis(r, r.u, "Control inputs u_i", "u", folder / "fig5_control.png", zoom=zoom),
-        fig_triggers(scenario, r, folder / "fig6_triggers.png"),
-    ]
+    series = series_of(r)
+    t = np.asarray(r.t)
+    tick = scenario.time.tick
+    paper = all(name in series for name in PAPER_SERIES)
+    criterion = f"|e| < {tol:g} m" if paper else f"|error| < {tol:g}" if "error" in series else ""
+    timing = _timing(t, series, tick, tol, criterion)
+    if paper:
+        jobs = _paper_jobs(folder, scenario, t, series, timing)
+    else:
+        jobs = _generic_jobs(folder, t, series, timing, getattr(r, "info", None) or {})
+    ticks = [np.asarray(k) for k in r.trigger_ticks]
+    jobs.append((FIG_TRIGGERS, (ticks, tick, float(t[-1]), folder / "fig6_triggers.png",
+                                timing.split, timing.convergence)))
+    return jobs
 
 
-def fig_comparison(runs: dict[str, SimResult], path: str | Path, t_max: float | None = None) -> Path:
+def _paper_jobs(folder: Path, scenario, t, series: dict, timing: Timing) -> list:
+    from zenform.agents.leader import leader_trajectory
+
+    xyz = ("x", "y", "z")
+    x0, _ = leader_trajectory(scenario.leader, t)
+    specs = (
+        ("fig3_errors.png", series["error"],
+         SeriesSpec(r"Formation errors $e_i = x_i - x_0 - \sigma_i$", "e", "m", xyz, tol=timing.tol)),
+        ("fig4_disturbance_errors.png", series["w"] - series["w_hat"],
+         SeriesSpec(r"Lumped-disturbance estimation errors $\tilde{W}_i = W_i - \hat{W}_i$", r"\tilde{W}",
+                    "m/s²", xyz)),
+        ("fig5_control.png", series["u"], SeriesSpec("Control inputs $u_i$", "u", "N", xyz)),
+    )
+    jobs = [(FIG_PATHS, (t, np.asarray(series["x"]), x0, _polygon_order(scenario), scenario.name,
+                                folder / "fig2_trajectories.png", timing.split))]
+    jobs += [(FIG_SERIES, (t, np.asarray(y), spec, timing, folder / name)) for name, y, spec in specs]
+    return jobs
+
+
+def _generic_jobs(folder: Path, t, series: dict, timing: Timing, info: dict) -> list:
+    units = info.get("units") if isinstance(info.get("units"), dict) else {}
+    jobs = []
+    for name, arr in series.items():
+        arr = np.asarray(arr)
+        if arr.ndim < 2 or arr.shape[0] != len(t) or not np.issubdtype(arr.dtype, np.number):
+            continue
+        y = arr.reshape(arr.shape[0], arr.shape[1], -1).astype(float)
+        symbol = r"\mathrm{" + name.replace("_", r"\_") + "}"
+        if y.shape[2] > 3:
+            y = np.linalg.norm(y, axis=2, keepdims=True)
+            symbol = rf"\Vert {symbol} \Vert"
+        comps = ("",) if y.shape[2] == 1 else tuple(str(c) for c in range(y.shape[2]))
+        spec = SeriesSpec(f"Series {name!r} per follower", symbol, str(units.get(name, "law's units")), comps,
+                          tol=timing.tol if name == "error" else None)
+        jobs.append((FIG_SERIES, (t, y, spec, timing, folder / f"series_{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}.png")))
+    return jobs
+
+
+def _polygon_order(scenario) -> np.ndarray:
+    """Followers in the order of their formation angle (runtime.recording uses it too)."""
+    return polygon_order(scenario.formation)
+
+
+def fig_comparison(runs: dict, path: str | Path, t_max: float | None = None) -> Path:
     """Figure 7: formation-error norm per follower, one line per law."""
+    from zenform.runtime.figure_style import DPI, plt
+
     first = next(iter(runs.values()))
     n = first.n_followers
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.7 * n + 1), sharex=True, squeeze=False)
@@ -140,4 +196,7 @@ def fig_comparison(runs: dict[str, SimResult], path: str | Path, t_max: float | 
     axes[0, 0].legend(fontsize=8)
     axes[0, 0].set_title("Formation error: fixed-time law against the finite-time comparator")
     axes[-1, 0].set_xlabel("t (s)")
-    return _save(fig, Path(path))
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return Path(path)

@@ -1,12 +1,14 @@
-"""Communication graphs for large swarms, without writing a matrix by hand.
+"""Communication graphs for large swarms, with the leader links pinned.
 
-Every function returns ``(adjacency, leader)``: ``adjacency`` an (n, n) float64 array with
-``a_ij = 1`` when follower i hears follower j (zero diagonal), ``leader`` an (n,) float64
-array of leader weights ``b_i``. The leader links are chosen so that the graph contains a
-spanning tree rooted at the leader (what ``load_scenario`` requires): ``leader_every``
-followers get a link, plus the first follower of every part the leader would not reach.
-Put them into a scenario with ``with_graph(data, adjacency, leader)`` or
-``--set graph.adjacency=... graph.leader=...``.
+The adjacency generators live in the maths room (``zenform.agents.graphs``; a scenario file
+reaches them as ``[graph] type = "ring" | ...``); this module adds leader links for code
+that builds scenarios by hand (``bench/scale.py``). Every function returns
+``(adjacency, leader)``: ``adjacency`` an (n, n) float64 array with ``a_ij = 1`` when
+follower i hears follower j (zero diagonal), ``leader`` an (n,) float64 array of leader
+weights ``b_i``. The leader links are chosen so that the graph contains a spanning tree
+rooted at the leader (what ``load_scenario`` requires): ``leader_every`` followers get a
+link, plus the first follower of every part the leader would not reach. Put them into a
+scenario dict with ``swarm_data(base, n, adjacency, leader)``.
 
 - ``ring(n, k_nearest)``: follower i hears i +- 1 .. i +- k_nearest (mod n), symmetric.
 - ``random_geometric(n, radius, seed)``: n points uniform in the unit square; i and j hear
@@ -19,22 +21,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from zenform.agents import graphs as _g
+
 
 def _pin_leader(adj: np.ndarray, leader: np.ndarray) -> np.ndarray:
     """Add leader links (weight 1) until every follower is reached from the leader along
     ``j -> i`` (i hears j) edges; the lowest unreached index gets the next link."""
-    n = adj.shape[0]
-    hears = adj > 0
-    reached = np.zeros(n, dtype=bool)
     while True:
-        reached[:] = False
-        frontier = list(np.flatnonzero(leader > 0))
-        reached[frontier] = True
-        while frontier:
-            j = frontier.pop()
-            for i in np.flatnonzero(hears[:, j] & ~reached):
-                reached[i] = True
-                frontier.append(int(i))
+        reached = _g.reached_from(adj, np.flatnonzero(leader > 0))
         if reached.all():
             return leader
         leader[int(np.flatnonzero(~reached)[0])] = 1.0
@@ -47,59 +41,23 @@ def _leader(n: int, leader_every: int | None) -> np.ndarray:
     return b
 
 
-def _check_n(n: int) -> int:
-    n = int(n)
-    if n < 1:
-        raise ValueError(f"n = {n}: a graph needs at least one follower")
-    return n
-
-
 def ring(n: int, k_nearest: int = 1, *, leader_every: int | None = None):
     """A symmetric ring lattice: follower i hears the ``k_nearest`` followers on each side."""
-    n = _check_n(n)
-    k = int(k_nearest)
-    if k < 1:
-        raise ValueError(f"k_nearest = {k}: at least 1")
-    adj = np.zeros((n, n), dtype=np.float64)
-    for i in range(n):
-        for d in range(1, k + 1):
-            for j in ((i + d) % n, (i - d) % n):
-                if j != i:
-                    adj[i, j] = 1.0
-    return adj, _pin_leader(adj, _leader(n, leader_every))
-
-
-def _points(n: int, seed: int) -> np.ndarray:
-    return np.random.default_rng(seed).random((n, 2))
-
-
-def _distances(p: np.ndarray) -> np.ndarray:
-    d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1))
-    np.fill_diagonal(d, np.inf)
-    return d
+    adj = _g.ring(n, k_nearest)
+    return adj, _pin_leader(adj, _leader(adj.shape[0], leader_every))
 
 
 def random_geometric(n: int, radius: float, seed: int = 0, *, leader_every: int | None = None):
     """A random geometric graph on n points uniform in the unit square (seeded): i and j
     hear each other when their distance is below ``radius``."""
-    n = _check_n(n)
-    if not radius > 0:
-        raise ValueError(f"radius = {radius}: must be > 0")
-    adj = (_distances(_points(n, seed)) < float(radius)).astype(np.float64)
-    return adj, _pin_leader(adj, _leader(n, leader_every))
+    adj = _g.random_geometric(n, radius, seed)
+    return adj, _pin_leader(adj, _leader(adj.shape[0], leader_every))
 
 
 def k_nearest(n: int, k: int, seed: int = 0, *, leader_every: int | None = None):
     """Each of n points uniform in the unit square (seeded) hears its ``k`` nearest others."""
-    n = _check_n(n)
-    k = int(k)
-    if not 1 <= k <= n - 1:
-        raise ValueError(f"k = {k}: between 1 and n - 1 = {n - 1}")
-    d = _distances(_points(n, seed))
-    adj = np.zeros((n, n), dtype=np.float64)
-    nearest = np.argsort(d, axis=1, kind="stable")[:, :k]
-    adj[np.repeat(np.arange(n), k), nearest.ravel()] = 1.0
-    return adj, _pin_leader(adj, _leader(n, leader_every))
+    adj = _g.k_nearest(n, k, seed)
+    return adj, _pin_leader(adj, _leader(adj.shape[0], leader_every))
 
 
 GRAPHS = {"ring": ring, "random_geometric": random_geometric, "k_nearest": k_nearest}

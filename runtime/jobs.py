@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from zenform.agents.contract import checked_agent_class
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import Scenario
 from zenform.runtime.metrics import DEFAULT_TOL, compute_metrics
@@ -16,9 +17,14 @@ from zenform.runtime.traffic_model import periodic_baseline
 def simulate(*, scenario: Scenario, out: str | Path | None = None, tol: float = DEFAULT_TOL,
              figures: bool = True, overwrite: bool = False,
              progress: Callable[[int, int, int], None] | None = None) -> tuple[Path, dict]:
-    """Run the in-process reference engine into a run directory; return (path, metrics)."""
+    """Run the in-process reference engine into a run directory; return (path, metrics).
+    A faulted run also gets ``faults.npz`` and the fault totals in ``traffic.json``."""
+    checked_agent_class(scenario)         # a bad law (AgentContractError) writes no directory
     path = Path(out) if out is not None else default_run_dir(scenario, "sim")
     run = RunDir(path, scenario, "sim", overwrite=overwrite)
+    if figures:                       # figure workers import matplotlib while the engine runs
+        from zenform.runtime.figures import prewarm
+        prewarm(scenario.n_ticks + 1)
     try:
         result = run_reference(scenario, progress=progress)
     except (DivergenceError, KeyboardInterrupt) as exc:
@@ -26,6 +32,10 @@ def simulate(*, scenario: Scenario, out: str | Path | None = None, tol: float = 
         raise
     traffic = periodic_baseline(scenario, result.trigger_ticks)
     metrics = run.finish(result, traffic=traffic, tol=tol, figures=figures, info=result.info)
+    events = getattr(result, "fault_events", None)
+    if events is not None:               # faults.npz and the fault totals in traffic.json
+        from zenform.runtime.faults import write_record
+        write_record(path, scenario, events)
     return path, metrics
 
 

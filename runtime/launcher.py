@@ -26,52 +26,24 @@ themselves when the coordinator's liveliness token goes.
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import multiprocessing.connection
 import os
 import secrets
-import socket
 import signal
+import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
-from zenform.runtime import codec, transport
-from zenform.runtime.agent_process import (DEFAULT_FACTORY, agent_group_main, agent_main,
-                                           check_sync, initial_broadcasts, resolve_factory, warm_up)
+from zenform.runtime import codec, protocol, transport
+from zenform.runtime.children import AgentProcesses
 from zenform.runtime.coordinator import Coordinator
-from zenform.runtime.errors import AgentLost, RunAborted
+from zenform.runtime.errors import RunAborted
+from zenform.runtime.factory import agent_factory_for, broadcast_length, warm_kernel_cache
 from zenform.runtime.keys import Keys, check_run_id
-from zenform.runtime.traffic import build_traffic
-
-TERMINATE_GRACE = 2.0   # SIGTERM -> SIGKILL; with the final join this stays within 5 s
-
-
-@dataclass
-class DistributedRun:
-    """What a distributed run produced, for the run-directory writer."""
-
-    run_id: str
-    prefix: str
-    endpoint: str
-    processes: list[dict]
-    histories: dict[int, dict] = field(repr=False)
-    trigger_ticks: dict[int, list[int]] = field(repr=False)
-    traffic: dict = field(repr=False)
-    wall_s: float = 0.0
-    timing: dict = field(default_factory=dict)
-    metrics: dict | None = field(default=None, repr=False)
-    fault_events: object = field(default=None, repr=False)   # (M, 6) faults.EVENT_FIELDS or None
-    recording: dict | None = None        # where the rerun recording went (``recording=``)
-
-    def sim_result(self, scenario):
-        """The histories as a ``SimResult`` (the same type the reference engine returns)."""
-        from zenform.runtime.result import SimResult
-        n = len(self.histories)
-        return SimResult.from_histories(scenario, [self.histories[i] for i in range(n)],
-                                        [self.trigger_ticks[i] for i in range(n)],
-                                        info={"engine": "distributed", "run_id": self.run_id})
+from zenform.runtime.live import LiveRecording
+from zenform.runtime.outcome import (DistributedRun, assemble_run, finish_rundir,  # noqa: F401
+                                     write_partial)
+from zenform.runtime.protocol import check_sync
 
 
 def check_agents_per_process(scenario, k: int | None) -> int:
@@ -93,62 +65,91 @@ def new_run_id() -> str:
     return time.strftime("r%Y%m%dT%H%M%S") + "-" + secrets.token_hex(3)
 
 
-def _reap(procs: list, *, grace: float) -> None:
-    """Wait up to ``grace`` s for the processes to exit, then SIGTERM, then SIGKILL."""
-    deadline = time.monotonic() + grace
-    for p in procs:
-        p.join(timeout=max(0.0, deadline - time.monotonic()))
-    alive = [p for p in procs if p.is_alive()]
-    for p in alive:
-        p.terminate()
-    deadline = time.monotonic() + TERMINATE_GRACE
-    for p in alive:
-        p.join(timeout=max(0.0, deadline - time.monotonic()))
-    for p in alive:
-        if p.is_alive():
-            p.kill()
-    for p in alive:
-        p.join(timeout=1.0)
+class _Topology:
+    """The coordinator's session and where every agent listens and connects: a peer mesh
+    on loopback, a router hosted here, or (``connect``) an existing router."""
+
+    def __init__(self, scenario, mode: str, connect):
+        n = int(scenario.n_followers)
+        self.processes: list[dict] = []
+        self.agent_listen: list = [None] * n
+        if mode == "peer":
+            self.session, self.endpoint = transport.open_listening("peer")
+            self.agent_listen = [transport.loopback_endpoint() for _ in range(n)]
+            linked = _linked(scenario)
+            self.agent_connect = [[self.endpoint] + [self.agent_listen[j] for j in sorted(linked[i]) if j < i]
+                                  for i in range(n)]
+            self.kernel_ports = [transport.port_of(e) for e in [self.endpoint] + self.agent_listen]
+            self.processes.append({"role": "coordinator", "pid": os.getpid(), "endpoint": self.endpoint})
+            return
+        if connect is None:
+            self.session, self.endpoint = transport.open_listening("router")
+            self.processes.append({"role": "router", "pid": os.getpid(), "endpoint": self.endpoint})
+            endpoints, self.kernel_ports = [self.endpoint], [transport.port_of(self.endpoint)]
+        else:
+            endpoints = [connect] if isinstance(connect, str) else list(connect)
+            self.endpoint, self.kernel_ports = endpoints[0], []
+            self.session = transport.open_client(connect)
+        self.agent_connect = [endpoints] * n
+        self.processes.append({"role": "coordinator", "pid": os.getpid()})
 
 
-class _ChildMonitor(threading.Thread):
-    """Reports an agent process that exits before the run is over to the coordinator."""
+class _KernelBytes:
+    """The kernel's byte counts on the hosted ports: after the last tick, and at the end."""
 
-    def __init__(self, procs: list, coordinator: Coordinator, hosted: list[list[int]] | None = None):
-        super().__init__(name="zenform-child-monitor", daemon=True)
-        self.procs, self.coordinator = procs, coordinator
-        self.hosted = hosted or [[i] for i in range(len(procs))]   # agent indices per process
-        self.stop = threading.Event()
-        self.expected: set[int] = set()     # killed on purpose (fault injection: a crash)
+    def __init__(self, ports):
+        self.ports, self.after = ports, None
 
-    def run(self) -> None:
-        pending = {p.sentinel: (q, p) for q, p in enumerate(self.procs)}
-        while pending and not self.stop.is_set():
-            for s in mp.connection.wait(list(pending), timeout=0.1):
-                q, p = pending.pop(s)
-                p.join(timeout=1.0)
-                lost = [i for i in self.hosted[q] if i not in self.expected]
-                if not self.stop.is_set() and lost:
-                    also = f" (hosting agents {', '.join(map(str, self.hosted[q]))})" if len(self.hosted[q]) > 1 else ""
-                    self.coordinator.fail(AgentLost(
-                        lost[0], self.coordinator.tick,
-                        f"its process (pid {p.pid}){also} exited with code {p.exitcode}"))
+    def after_ticks(self) -> None:
+        if self.ports:
+            self.after = transport.tcp_bytes_on_ports(self.ports)
+
+    def before_stop(self) -> dict | None:
+        if not self.ports or self.after is None:
+            return None
+        end = transport.tcp_bytes_on_ports(self.ports)
+        return None if end is None else {**self.after, "total_with_results": end["total"]}
 
 
-def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY, out_dir=None,
+def _on_sigterm():
+    """Turn SIGTERM into ``RunAborted`` while a run is on (main thread only); the restorer."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def on_term(signum, frame):
+        raise RunAborted(f"terminated by signal {signum}")
+    previous = signal.signal(signal.SIGTERM, on_term)
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+def _check_options(scenario, mode: str, connect, agents_per_process, sync: str) -> int:
+    """The launch options' errors (ValueError) before anything starts; the agents per process."""
+    if mode not in ("peer", "client"):
+        raise ValueError(f"mode {mode!r} is neither 'peer' nor 'client'")
+    per = check_agents_per_process(scenario, agents_per_process)
+    check_sync(scenario, sync)
+    if mode == "peer" and connect is not None:
+        raise ValueError("peer mode starts its own mesh on loopback; an existing router (--connect) "
+                         "needs --mode client")
+    return per
+
+
+def run_distributed(scenario, *, agent_factory: Callable | str | None = None, out_dir=None,
                     connect: str | list[str] | None = None, run_id: str | None = None,
                     progress: Callable[[dict], None] | None = None, progress_interval: float = 0.5,
-                    startup_timeout: float = 120.0, wait_timeout: float = 10.0,
+                    startup_timeout: float = protocol.LOCAL_STARTUP_TIMEOUT,
+                    wait_timeout: float = protocol.WAIT_TIMEOUT,
                     on_start: Callable[[dict], None] | None = None, figures: bool = True,
                     overwrite: bool = False, mode: str = "client", tol: float | None = None,
                     secret: bytes | None = None, warm: bool = True,
-                    recording: dict | None = None,
-                    agents_per_process: int | None = None, sync: str = "coordinator") -> DistributedRun:
+                    recording: dict | None = None, agents_per_process: int | None = None,
+                    sync: str = protocol.COORDINATOR,
+                    status: Callable[[str], None] | None = None) -> DistributedRun:
     """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
 
     ``agents_per_process`` K (scale mode, K > 1): each process hosts K followers (the last
     one fewer), every one still its own Zenoh participant (own session, liveliness tokens,
-    subscriptions and publishers, one thread each: ``agent_process.run_agent_group``), so
+    subscriptions and publishers, one thread each: ``spawn.run_nodes``), so
     messages, traffic counts and results are those of one process per follower; the
     manifest lists each such process as ``{"role": "agents", "indices": [...], "pid": ...}``.
     Crash faults (a SIGKILL of the agent's process) are refused in scale mode (ValueError).
@@ -157,7 +158,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     or ``"neighbours"`` (after the coordinator's first grant every agent starts tick k once
     its neighbours' messages of tick k-1 are in: a state, or a quiet note from a neighbour
     that did not broadcast; one hop per tick instead of two; plain scenarios only,
-    ``agent_process.check_sync``). Results are bit-identical either way.
+    ``protocol.check_sync``). Results are bit-identical either way.
 
     ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
     ``"module:attr"``). ``connect``: an existing router's endpoint; otherwise this process
@@ -185,300 +186,76 @@ def run_distributed(scenario, *, agent_factory: Callable | str = DEFAULT_FACTORY
     a part, merged into FILE at the end), ``{"spawn": True}`` (a viewer started here) or
     ``{"connect": URL}``; optional ``"stride"``, ``"trail"``. Non-strict: it never changes or
     stops the run. None: rerun is not imported.
+    ``status(text)``: told each start-up phase ("compiling the kernel (once)", "starting P
+    processes", "waiting for agents k/N", "tick 0"), e.g. for the CLI to print.
     """
     run_id = check_run_id(run_id or new_run_id())
+    per = _check_options(scenario, mode, connect, agents_per_process, sync)
     keys = Keys(run_id)
-    n = int(scenario.n_followers)
     t_start = time.monotonic()
     rundir = None
     if out_dir is not None:
         from zenform.runtime.rundir import RunDir
         rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
                         extra={"run_id": run_id, "key_prefix": keys.prefix, "processes": []})
-    hosted = connect is None
-    processes: list[dict] = []
-    previous_term = None
-    in_main = threading.current_thread() is threading.main_thread()
-    if in_main:
-        def on_term(signum, frame):
-            raise RunAborted(f"terminated by signal {signum}")
-        previous_term = signal.signal(signal.SIGTERM, on_term)
-
-    if mode not in ("peer", "client"):
-        raise ValueError(f"mode {mode!r} is neither 'peer' nor 'client'")
-    per = check_agents_per_process(scenario, agents_per_process)
-    check_sync(scenario, sync)
-    if mode == "peer" and not hosted:
-        raise ValueError("peer mode starts its own mesh on loopback; an existing router (--connect) "
-                         "needs --mode client")
-    procs: list = []
-    monitor = None
-    ok = False
-    secret = codec.new_secret() if secret is None else secret
-    coord_box: list = []
-    live = _LiveRecording(recording, scenario, run_id) if recording else None
+    restore_sigterm = _on_sigterm()
+    say = status or (lambda text: None)
+    node = {"run_id": run_id, "mode": mode, "secret": codec.new_secret() if secret is None else secret,
+            "agent_factory": agent_factory, "wait_timeout": wait_timeout,
+            "startup_timeout": startup_timeout, "sync": sync}
+    live = LiveRecording(recording, scenario, run_id) if recording else None
+    coord = None
     try:
         if warm:
-            _warm_kernel_cache(agent_factory, scenario)
-        agent_listen: list = [None] * n
-        if mode == "peer":
-            session, endpoint = transport.open_listening("peer")
-            agent_listen = [transport.loopback_endpoint() for _ in range(n)]
-            linked = _linked(scenario)
-            agent_connect = [[endpoint] + [agent_listen[j] for j in sorted(linked[i]) if j < i]
-                             for i in range(n)]
-            kernel_ports = [transport.port_of(e) for e in [endpoint] + agent_listen]
-            processes.append({"role": "coordinator", "pid": os.getpid(), "endpoint": endpoint})
-        else:
-            if hosted:
-                session, endpoint = transport.open_listening("router")
-                processes.append({"role": "router", "pid": os.getpid(), "endpoint": endpoint})
-            else:
-                endpoint = connect if isinstance(connect, str) else connect[0]
-                session = transport.open_client(connect)
-            ep_list = [endpoint] if hosted else ([connect] if isinstance(connect, str) else list(connect))
-            agent_connect = [ep_list] * n
-            kernel_ports = [transport.port_of(endpoint)] if hosted else []
-            processes.append({"role": "coordinator", "pid": os.getpid()})
-        with session:
-            kernel_box: dict = {}
-
-            def sample_after_ticks():
-                if kernel_ports:
-                    kernel_box["after_last_tick"] = transport.tcp_bytes_on_ports(kernel_ports)
-
-            def sample_kernel():
-                if not kernel_ports or kernel_box.get("after_last_tick") is None:
-                    return None
-                end = transport.tcp_bytes_on_ports(kernel_ports)
-                if end is None:
-                    return None
-                return {**kernel_box["after_last_tick"], "total_with_results": end["total"]}
-
-            def kill_crashed(a: int, k: int) -> dict:
-                """Fault injection: the agent's crash is a real SIGKILL of its process
-                (one process per agent: scale mode refuses crash faults)."""
-                p = procs[a]
-                monitor.expected.add(a)
-                os.kill(p.pid, signal.SIGKILL)
-                p.join(timeout=5.0)
-                deadline = time.monotonic() + 5.0   # the child monitor may be reaping it too
-                while p.exitcode is None and time.monotonic() < deadline:
-                    time.sleep(0.01)
-                for entry in processes:
-                    if entry.get("role") == "agent" and entry.get("index") == a:
-                        entry.update(crashed=True, killed_at_tick=k, signal="SIGKILL")
-                return {"pid": p.pid, "signal": "SIGKILL", "exitcode": p.exitcode}
-
-            coord = Coordinator(session, scenario, run_id=run_id, startup_timeout=startup_timeout,
+            say("compiling the kernel (once)")
+            warm_kernel_cache(agent_factory, scenario)
+        top = _Topology(scenario, mode, connect)
+        with top.session:
+            kernel = _KernelBytes(top.kernel_ports)
+            agents = AgentProcesses(scenario, top, per, node, live)
+            coord = Coordinator(top.session, scenario, run_id=run_id, startup_timeout=startup_timeout,
                                 wait_timeout=wait_timeout, progress=progress,
-                                progress_interval=progress_interval,
-                                after_ticks=sample_after_ticks, before_stop=sample_kernel,
-                                on_crash=kill_crashed, secret=secret, sync=sync)
-            coord_box.append(coord)
-            ctx = mp.get_context("spawn")
+                                progress_interval=progress_interval, after_ticks=kernel.after_ticks,
+                                before_stop=kernel.before_stop, on_crash=agents.kill_crashed,
+                                secret=node["secret"], sync=sync, status=status,
+                                broadcast_length=broadcast_length(agent_factory_for(agent_factory, scenario),
+                                                                  scenario))
+            ok = False
             try:
-                hosted_by = [list(range(s, min(s + per, n))) for s in range(0, n, per)]
-                for group in (hosted_by if per > 1 else []):
-                    agents = []
-                    for i in group:
-                        a = {"index": i, "connect": agent_connect[i], "listen": agent_listen[i]}
-                        if live is not None and live.agent_spec(i) is not None:
-                            a["recording"] = live.agent_spec(i)
-                        agents.append(a)
-                    spec = {"scenario": scenario, "agents": agents, "run_id": run_id, "secret": secret,
-                            "mode": mode, "agent_factory": agent_factory,
-                            "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
-                            "sync": sync, "die_with_parent": True}
-                    p = ctx.Process(target=agent_group_main, args=(spec,),
-                                    name=f"zenform-agents-{group[0]}-{group[-1]}")
-                    p.start()
-                    procs.append(p)
-                    entry = {"role": "agents", "indices": group, "pid": p.pid}
-                    if mode == "peer":
-                        entry["endpoints"] = [agent_listen[i] for i in group]
-                    processes.append(entry)
-                for i in (range(n) if per == 1 else []):
-                    spec = {"scenario": scenario, "index": i, "run_id": run_id, "secret": secret,
-                            "connect": agent_connect[i], "listen": agent_listen[i], "mode": mode,
-                            "agent_factory": agent_factory,
-                            "wait_timeout": wait_timeout, "startup_timeout": startup_timeout,
-                            "sync": sync, "die_with_parent": True}
-                    if live is not None and live.agent_spec(i) is not None:
-                        spec["recording"] = live.agent_spec(i)
-                    p = ctx.Process(target=agent_main, args=(spec,), name=f"zenform-agent-{i}")
-                    p.start()
-                    procs.append(p)
-                    processes.append({"role": "agent", "index": i, "pid": p.pid,
-                                      **({"endpoint": agent_listen[i]} if agent_listen[i] else {})})
-                monitor = _ChildMonitor(procs, coord, hosted_by if per > 1 else None)
-                monitor.start()
-                if rundir is not None:
-                    rundir.write_manifest(router_endpoint=endpoint, transport_mode=mode, sync=sync,
-                                          processes=processes)
-                if on_start is not None:
-                    on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint,
-                              "processes": [dict(p) for p in processes]})
+                say(f"starting {len(agents.groups)} processes")
+                agents.start(coord)
+                _announce(rundir, on_start, run_id, keys, top, mode, sync)
                 report = coord.run()
-                monitor.stop.set()
                 ok = True
             finally:
-                if monitor is not None:
-                    monitor.stop.set()
-                _reap(procs, grace=3.0 if ok else 0.0)
+                agents.reap(ok)
     except BaseException as exc:
         if live is not None:
             live.close(None)
         if rundir is not None:
             rundir.fail(exc)
-            if coord_box and coord_box[0].partial:
-                _write_partial(rundir, coord_box[0])
+            if coord is not None and coord.partial:
+                write_partial(rundir, coord)
         raise
     finally:
-        if in_main and previous_term is not None:
-            signal.signal(signal.SIGTERM, previous_term)
-
-    run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
+        restore_sigterm()
+    run = assemble_run(scenario, report, endpoint=top.endpoint, processes=top.processes,
                        wall_s=time.monotonic() - t_start)
     if live is not None:
         run.recording = live.close(run.sim_result(scenario))
     if rundir is not None:
-        _finish_rundir(rundir, scenario, run, processes, figures, tol)
+        finish_rundir(rundir, scenario, run, top.processes, figures, tol)
     return run
 
 
-def _finish_rundir(rundir, scenario, run: "DistributedRun", processes: list[dict], figures: bool,
-                   tol: float | None) -> None:
-    """The end of a distributed run's directory: processes, results, traffic, faults."""
-    from zenform.runtime.metrics import DEFAULT_TOL
-
-    rundir.write_manifest(processes=processes)
-    run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
-                                tol=DEFAULT_TOL if tol is None else tol,
-                                info={"timing": run.timing, "wall_s": run.wall_s})
-    _write_faults(rundir.path, scenario, run)
-
-
-class _LiveRecording:
-    """The launcher's side of a live rerun recording: opens its own stream (the blueprint,
-    the leader; after the run the formation polygon), tells each agent where to log, and for
-    an ``.rrd`` merges the per-process parts into the file at the end. Never raises."""
-
-    def __init__(self, recording: dict, scenario, run_id: str):
-        import tempfile
-        import warnings
-
-        from zenform.runtime import recording as rec_mod   # analytics off, then rerun
-
-        self.mod, self.scenario, self.run_id = rec_mod, scenario, run_id
-        self.options = {k: recording[k] for k in ("stride", "trail") if recording.get(k) is not None}
-        self.rrd = recording.get("rrd")
-        self.parts_dir = None
-        self.connect = recording.get("connect")
-        self.stream = None
-        try:
-            if self.rrd is not None:
-                out = os.path.abspath(str(self.rrd))
-                self.rrd = out
-                self.parts_dir = tempfile.mkdtemp(prefix=".zenform-rrd-", dir=os.path.dirname(out) or ".")
-                self.stream = rec_mod.open_stream(run_id, rrd=os.path.join(self.parts_dir, "launcher.rrd"))
-            elif recording.get("spawn"):
-                port = int(recording.get("port", 9876))
-                self.stream = rec_mod.open_stream(run_id, spawn=False)
-                self.stream.spawn(port=port)
-                self.connect = f"rerun+http://127.0.0.1:{port}/proxy"
-            else:
-                self.stream = rec_mod.open_stream(run_id, connect=self.connect)
-            self.stream.send_recording_name(f"{getattr(scenario, 'name', 'run')} (distributed {run_id})")
-            rec_mod.log_shared(self.stream, scenario, stride=int(self.options.get("stride", rec_mod.DEFAULT_STRIDE)))
-        except Exception as exc:  # noqa: BLE001
-            warnings.warn(f"rerun recording: {type(exc).__name__}: {exc}; the run continues", RuntimeWarning)
-
-    def agent_spec(self, i: int) -> dict | None:
-        if self.parts_dir is not None:
-            return {"rrd": os.path.join(self.parts_dir, f"agent-{i}.rrd"), **self.options}
-        if self.connect is not None:
-            return {"connect": self.connect, **self.options}
-        return None
-
-    def close(self, result) -> dict:
-        """Log the parts that need the whole run (``result``; None after a failure), flush,
-        and merge an ``.rrd``. Returns {"rrd": FILE} or {"connect": URL} (+ "error")."""
-        import shutil
-        import warnings
-
-        out: dict = {"rrd": self.rrd} if self.rrd is not None else {"connect": self.connect}
-        try:
-            if self.stream is not None:
-                if result is not None:
-                    self.mod.log_shared(self.stream, self.scenario, result,
-                                        stride=int(self.options.get("stride", self.mod.DEFAULT_STRIDE)))
-                if self.parts_dir is not None:
-                    self.stream.flush()
-                else:                       # a viewer that went away must not hold us up
-                    self.stream.flush(timeout_sec=3.0)
-                self.stream.disconnect()
-                self.stream = None
-            if self.parts_dir is not None:
-                parts = sorted(os.path.join(self.parts_dir, f) for f in os.listdir(self.parts_dir)
-                               if f.endswith(".rrd"))
-                self.mod.merge_rrd(parts, self.rrd)
-                shutil.rmtree(self.parts_dir, ignore_errors=True)
-                self.parts_dir = None
-        except Exception as exc:  # noqa: BLE001
-            out["error"] = f"{type(exc).__name__}: {exc}"
-            where = f" (the parts are kept in {self.parts_dir})" if self.parts_dir else ""
-            warnings.warn(f"rerun recording: {out['error']}{where}", RuntimeWarning)
-        return out
-
-
-def _warm_kernel_cache(agent_factory, scenario) -> None:
-    """Step a throwaway follower once in this process, so that a JIT-compiled kernel (numba,
-    ``cache=True``) is in the on-disk cache before N agents start and load it, instead of
-    compiling it N times at once (a fresh clone: ~64 s of start-up with 4 agents on 2 cores)."""
-    import numpy as np
-    factory = resolve_factory(agent_factory)
-    if int(scenario.n_followers) == 0:
-        return
-    nbrs = tuple(int(j) for j in factory(scenario, 0).neighbours)
-    init = initial_broadcasts(factory, scenario, nbrs)
-    held = np.array([init[j] for j in nbrs], dtype=np.float64).reshape(len(nbrs), 6)
-    warm_up(factory, scenario, 0, held)
-
-
-def _write_partial(rundir, coord) -> None:
-    """The records the agents handed over when the run was aborted: ``partial.npz`` holds
-    ``<field>.<i>`` (each agent's history arrays, NaN past its last tick) and
-    ``trigger_ticks.<i>``; the manifest (still ``complete: false``) says what is there."""
-    import io
-
-    import numpy as np
-
-    from zenform.runtime.rundir import atomic_write_bytes
-    arrays = {}
-    for i, r in sorted(coord.partial.items()):
-        for name, a in r.history.items():
-            arrays[f"{name}.{i}"] = a
-        arrays[f"trigger_ticks.{i}"] = np.asarray(r.trigger_ticks, dtype=np.int64)
-    bio = io.BytesIO()
-    np.savez_compressed(bio, **arrays)
-    atomic_write_bytes(rundir.path / "partial.npz", bio.getvalue())
-    rundir.write_manifest(partial={
-        "file": "partial.npz", "agents": sorted(coord.partial),
-        "last_tick": {str(i): r.counters.get("last_tick") for i, r in sorted(coord.partial.items())},
-        "coordinator_tick": coord.tick,
-        "rejected": {"coordinator": coord.codec.counts(),
-                     **{f"agent {i}": r.counters.get("rejected", {}) for i, r in sorted(coord.partial.items())}}})
-
-
-def _write_faults(path, scenario, run: DistributedRun) -> None:
-    """``faults.npz`` and the fault totals in ``traffic.json`` (faulted runs only)."""
-    if run.fault_events is None:
-        return
-    from zenform.runtime import faults
-    totals = faults.write_record(path, scenario, run.fault_events,
-                                 extra={"crashed": run.traffic.get("crashed", [])})
-    run.traffic.update(totals)
+def _announce(rundir, on_start, run_id: str, keys: Keys, top: _Topology, mode: str, sync: str) -> None:
+    """Every process is started: the manifest (still incomplete) and ``on_start``."""
+    if rundir is not None:
+        rundir.write_manifest(router_endpoint=top.endpoint, transport_mode=mode, sync=sync,
+                              processes=top.processes)
+    if on_start is not None:
+        on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": top.endpoint,
+                  "processes": [dict(p) for p in top.processes]})
 
 
 def _linked(scenario) -> list[set[int]]:
@@ -489,43 +266,10 @@ def _linked(scenario) -> list[set[int]]:
     return [{int(j) for j in range(n) if j != i and (a[i, j] or a[j, i])} for i in range(n)]
 
 
-def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
-                 wall_s: float) -> DistributedRun:
-    """A ``DistributedRun`` (histories, trigger ticks, traffic, timing) from the coordinator's
-    report; also what a multi-host ``zenform coordinator`` uses after ``run_coordinator``."""
-    run_id = report.run_id
-    counters = {i: r.counters for i, r in report.results.items()}
-    traffic = build_traffic(scenario, run_id, counters, report.counters, report.kernel)
-    ticks_s = report.counters["ticks_s"]
-    timing = {
-        "startup_s": report.counters["startup_s"], "ticks_s": ticks_s,
-        "ticks_per_s": scenario.n_ticks / ticks_s if ticks_s > 0 else None,
-        "coordinator_wait_s": report.counters["wait_s"],
-        "coordinator_cpu_s": {k: report.counters[k] for k in ("cpu_main_s", "cpu_other_s")
-                              if k in report.counters},
-        "agents": {str(i): {k: c[k] for k in ("wait_s", "compute_s", "send_s", "cpu_main_s", "cpu_other_s")
-                            if k in c}
-                   for i, c in sorted(counters.items())},
-    }
-    events = None
-    if not getattr(scenario, "plain", True):
-        from zenform.runtime import faults
-        flat = [v for i in sorted(counters) for v in counters[i].get("fault_events", [])]
-        events = faults.event_array(faults.crash_events(scenario) + [tuple(flat[r:r + 6])
-                                                                     for r in range(0, len(flat), 6)])
-        traffic["crashed"] = report.counters.get("crashed", [])
-        for c in counters.values():
-            c.pop("fault_events", None)
-    return DistributedRun(
-        run_id=run_id, prefix=Keys(run_id).prefix, endpoint=endpoint, processes=processes,
-        histories={i: r.history for i, r in sorted(report.results.items())},
-        trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
-        traffic=traffic, wall_s=wall_s, timing=timing, fault_events=events)
-
-
 def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None,
-               progress: Callable[[dict], None] | None = None, startup_timeout: float = 600.0,
-               wait_timeout: float = 10.0, figures: bool = True, overwrite: bool = False,
+               progress: Callable[[dict], None] | None = None,
+               startup_timeout: float = protocol.MULTIHOST_STARTUP_TIMEOUT,
+               wait_timeout: float = protocol.WAIT_TIMEOUT, figures: bool = True, overwrite: bool = False,
                tol: float | None = None, on_start: Callable[[dict], None] | None = None,
                secret: bytes | None = None, sync: str = "coordinator") -> DistributedRun:
     """The coordinator of a multi-host run (``zenform coordinator``), into a run directory.
@@ -560,7 +304,8 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
     try:
         report = run_coordinator(scenario, run_id=run_id, connect=connect, listen=listen,
                                  startup_timeout=startup_timeout, wait_timeout=wait_timeout,
-                                 progress=progress, secret=secret, sync=sync)
+                                 progress=progress, secret=secret, sync=sync,
+                                 broadcast_length=broadcast_length(agent_factory_for(None, scenario), scenario))
     except BaseException as exc:
         if rundir is not None:
             rundir.fail(exc)
@@ -572,5 +317,5 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
     run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
                        wall_s=time.monotonic() - t_start)
     if rundir is not None:
-        _finish_rundir(rundir, scenario, run, processes, figures, tol)
+        finish_rundir(rundir, scenario, run, processes, figures, tol)
     return run

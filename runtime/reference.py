@@ -1,13 +1,17 @@
 """The in-process reference engine: every follower in one process, the same agent code.
 
-Delivery semantics (the README's time scheme): a broadcast made at the end of tick k is
-what its neighbours hold during tick k+1; at t = 0 the initial states count as known.
+Any law keeping the agent contract (``agents/contract.py``) runs here, stepped one tick at
+a time; the compiled grouped path below is the paper's ``FollowerAgent`` only.
+
+Delivery semantics (the README's time scheme, ``runtime/delivery.py``): a broadcast made at
+the end of tick k is what its neighbours hold from tick k+1; at t = 0 the initial states
+count as known.
 
 With the compiled kernel the followers' ticks run in ``kernel.group_ticks``, one compiled
 call per disturbance chunk (``NOISE_CHUNK`` ticks): the same ``_tick`` and trigger code
 as ``FollowerAgent.step`` (which the distributed runtime calls), on the agents' own
 parameters, disturbance draws and state, without a Python round trip per tick.
-``compiled=False`` steps the agents one tick at a time through ``FollowerAgent.step``.
+``compiled=False``, and any plug-in law, steps the agents one tick at a time through ``step``.
 
 A scenario with faults or a Section 6 extension (``not scenario.plain``) runs stepwise too,
 each receiver holding its neighbours through a ``runtime.faults.Inbox`` (the fault
@@ -25,46 +29,72 @@ import numpy as np
 
 from zenform.agents import kernel
 from zenform.agents.agent import NOISE_CHUNK, FollowerAgent
+from zenform.agents.contract import checked_agent_class
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import Scenario
 from zenform.runtime import faults
+from zenform.runtime.delivery import held_from
 from zenform.runtime.result import SimResult
 
 #: progress(ticks_done, n_ticks, broadcasts_so_far) is called about this often (s)
 PROGRESS_PERIOD = 0.5
 
 
+def build_agents(scenario: Scenario, *, compiled: bool = True) -> list:
+    """Every follower of the scenario's law (its ``[agent]`` class, else ``FollowerAgent``);
+    a plug-in class is checked against the contract first (``AgentContractError``)."""
+    cls = checked_agent_class(scenario)
+    if cls is FollowerAgent:
+        return [FollowerAgent(scenario, i, compiled=compiled) for i in range(scenario.n_followers)]
+    return [cls(scenario, i) for i in range(scenario.n_followers)]
+
+
 def run_reference(scenario: Scenario, *, compiled: bool = True,
                   progress: Callable[[int, int, int], None] | None = None) -> SimResult:
-    """Simulate the scenario in-process and return the result (raises DivergenceError)."""
-    agents = [FollowerAgent(scenario, i, compiled=compiled) for i in range(scenario.n_followers)]
+    """Simulate the scenario in-process and return the result (raises DivergenceError;
+    AgentContractError for a plug-in law that breaks the contract)."""
+    agents = build_agents(scenario, compiled=compiled)
+    paper = all(isinstance(a, FollowerAgent) for a in agents)
     events = held = None
     if not scenario.plain:
-        events, held = _run_faulted(scenario, agents, progress)
-    elif compiled:
+        events, held, ticks = _run_faulted(scenario, agents, progress)
+    elif compiled and paper:
         _run_grouped(scenario, agents, progress)
+        ticks = [a.trigger_ticks for a in agents]
     else:
-        _run_stepwise(scenario, agents, progress)
-    info = {"max_refine": int(max(a.max_refine_seen for a in agents))}
+        ticks = _run_stepwise(scenario, agents, progress)
+    info = {}
+    refine = [getattr(a, "max_refine_seen", None) for a in agents]
+    if refine and all(r is not None for r in refine):
+        info["max_refine"] = int(max(refine))
     if events is not None:
         info["faults"] = faults.summary(events, scenario)
-    result = SimResult.from_histories(scenario, [a.history() for a in agents],
-                                      [a.trigger_ticks for a in agents], info=info)
+    result = SimResult.from_histories(scenario, [a.history() for a in agents], ticks, info=info)
     if events is not None:
         result.fault_events = events
-        result.held_at_end = held       # per follower, the (K, 6) broadcasts it held last
+        result.held_at_end = held       # per follower, the (K, B) broadcasts it held last
     return result
 
 
+def _report(progress, k: int, n_ticks: int, sent: int, t_last: float) -> float:
+    """Call ``progress`` about every PROGRESS_PERIOD s and at the end; the new t_last."""
+    if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k == n_ticks):
+        progress(k, n_ticks, sent)
+        return time.perf_counter()
+    return t_last
+
+
 def _run_faulted(scenario, agents, progress):
-    """Stepwise, every receiver through its ``Inbox``; returns the fault events and what
-    each follower held at the end (raw broadcasts, before the predictor)."""
+    """Stepwise, every receiver through its ``Inbox``; returns the fault events, what each
+    follower held at the end (raw broadcasts, before the predictor) and the trigger ticks."""
     n, n_ticks = len(agents), scenario.n_ticks
-    init = {i: a.initial_broadcast() for i, a in enumerate(agents)}
-    inboxes = [faults.Inbox(scenario, i, a.neighbours, init) for i, a in enumerate(agents)]
+    nbrs = [scenario.neighbours(i) for i in range(n)]
+    init = {i: np.asarray(a.initial_broadcast(), dtype=float) for i, a in enumerate(agents)}
+    inboxes = [faults.Inbox(scenario, i, nbrs[i], init) for i in range(n)]
     listeners = [[i for i in range(n) if j in inboxes[i].row] for j in range(n)]
     crash = faults.crash_ticks(scenario)
     seq = [0] * n
+    ticks: list[list[int]] = [[] for _ in range(n)]
     sent = 0
     t_last = time.perf_counter()
     for k in range(n_ticks):
@@ -72,35 +102,39 @@ def _run_faulted(scenario, agents, progress):
                  if faults.alive(crash, i, k) and a.step(k, inboxes[i].held(k))]
         for j in fired:                   # offered for tick k+1, after every agent stepped
             seq[j] += 1
-            vec = agents[j].broadcast()
+            ticks[j].append(k)
+            vec = np.asarray(agents[j].broadcast(), dtype=float)
             for i in listeners[j]:
                 if faults.receives(crash, i, k):
                     inboxes[i].offer(j, seq[j], k, vec)
         sent += len(fired)
-        if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k + 1 == n_ticks):
-            t_last = time.perf_counter()
-            progress(k + 1, n_ticks, sent)
+        t_last = _report(progress, k + 1, n_ticks, sent, t_last)
     events = faults.crash_events(scenario)
     for box in inboxes:
         box.finish()
         events.extend(box.events)
-    return faults.event_array(events), [box.raw.copy() for box in inboxes]
+    return faults.event_array(events), [box.raw.copy() for box in inboxes], ticks
 
 
-def _run_stepwise(scenario, agents, progress) -> None:
-    held = np.array([a.initial_broadcast() for a in agents])      # (N, 6) last broadcasts
-    rows = [np.array(a.neighbours, dtype=np.int64) for a in agents]
-    n_ticks = scenario.n_ticks
+def _run_stepwise(scenario, agents, progress) -> list[list[int]]:
+    """One tick at a time through ``step``; returns each follower's trigger ticks."""
+    n, n_ticks = len(agents), scenario.n_ticks
+    held = np.array([np.asarray(a.initial_broadcast(), dtype=float) for a in agents])  # (N, B) last broadcasts
+    rows = [np.array(scenario.neighbours(i), dtype=np.int64) for i in range(n)]
+    ticks: list[list[int]] = [[] for _ in range(n)]
     sent = 0
     t_last = time.perf_counter()
+    arriving: dict[int, list] = {}        # tick -> broadcasts held from it on
     for k in range(n_ticks):
+        for i, vec in arriving.pop(k, ()):
+            held[i] = vec
         fired = [i for i, a in enumerate(agents) if a.step(k, held[rows[i]])]
-        for i in fired:                   # delivered for tick k+1, after every agent stepped
-            held[i] = agents[i].broadcast()
+        for i in fired:                   # read after every agent stepped, held from tick k+1
+            arriving.setdefault(held_from(k), []).append((i, agents[i].broadcast()))
+            ticks[i].append(k)
         sent += len(fired)
-        if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k + 1 == n_ticks):
-            t_last = time.perf_counter()
-            progress(k + 1, n_ticks, sent)
+        t_last = _report(progress, k + 1, n_ticks, sent, t_last)
+    return ticks
 
 
 def _run_grouped(scenario, agents, progress) -> None:
@@ -126,7 +160,7 @@ def _run_grouped(scenario, agents, progress) -> None:
     states, last, rec, aux_first, aux_last = (
         np.stack([getattr(b, name) for b in bufs]) for name in ("state", "last", "record", "aux_first", "aux_last"))
     refine = np.array([a.max_refine_seen for a in agents], dtype=np.int64)
-    eps_x, eps_v = agents[0]._eps
+    eps_x, eps_v = agents[0].thresholds
     chunk = NOISE_CHUNK
     noise = [np.empty((n, chunk, scenario.time.substeps, 3)) for _ in range(2)]
 
@@ -158,9 +192,7 @@ def _run_grouped(scenario, agents, progress) -> None:
                           f"needs {refine[who]} sub-substeps, above time.max_refine = {a.params.max_refine}")
                 raise DivergenceError(who, int(k_bad), k_bad * a.params.tick, detail)
             sent += int(n_fired.sum())
-            if progress is not None and (time.perf_counter() - t_last > PROGRESS_PERIOD or k0 + nk == n_ticks):
-                t_last = time.perf_counter()
-                progress(k0 + nk, n_ticks, sent)
+            t_last = _report(progress, k0 + nk, n_ticks, sent, t_last)
     for i, b in enumerate(bufs):
         b.state[:] = states[i]
         b.last[:] = last[i]

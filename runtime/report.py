@@ -7,9 +7,10 @@ so it opens the same offline, from a mail attachment or an archive. Standard lib
 
 What it shows, where the folder has it:
 
-- a run directory (``manifest.json``): the resolved scenario, the metrics beside the paper's
-  Table 4 (the run's ``controller.law`` picks the column), every other metric, the traffic
-  table, and ``figures/*.png`` (redrawn with ``write_figures`` when the folder has none);
+- a run directory (``manifest.json``): what a reader came for first (the run in brief, the
+  metrics, beside the paper's Table 4 only for a scenario that compares with the paper, the
+  traffic and faults as tables, ``figures/*.png``, redrawn with ``write_figures`` when the
+  folder has none), then the resolved scenario's tables and the run's provenance;
 - a compare folder (``zenform compare``: ``table4.md``, ``fig7_comparison.png`` and one run
   directory per law): the table, Figure 7 and both runs;
 - a sweep folder (``zenform sweep``: ``sweep.md``, ``sweep.csv``, ``sweep.png``): the summary
@@ -20,13 +21,15 @@ from __future__ import annotations
 
 import base64
 import csv
-import json
 import os
 from datetime import datetime, timezone
 from html import escape
 from pathlib import Path
 
+from zenform.runtime.paper_table import LAW_LABELS, ROW_NAMES, compares_with_paper, paper_column, table4_rows
 from zenform.runtime.rundir import RunDirError, atomic_write_bytes
+from zenform.runtime.show import (Table, fault_tables, fmt_value, oriented, read_json, summary_table,
+                                  traffic_tables)
 
 FIGURE_CAPTIONS = {
     "fig2_trajectories.png": "Figure 2: paths of the leader and the followers, the formation at three instants",
@@ -53,40 +56,42 @@ figcaption { color: #444; font-size: 0.9em; margin-top: 0.3em; }
 .badge { display: inline-block; padding: 0.05em 0.5em; border-radius: 0.6em; font-size: 0.85em; }
 .ok { background: #dff3e3; color: #17692c; } .bad { background: #fbe3e3; color: #8a1c1c; }
 nav ul { columns: 2; } .grid { display: grid; grid-template-columns: repeat(auto-fit, minmax(300px, 1fr)); gap: 0 2em; }
+.tables { display: flex; flex-wrap: wrap; gap: 0 2em; align-items: flex-start; }
+.tables h4 { margin: 0.8em 0 0; }
 details { margin: 0.5em 0 1em; } summary { cursor: pointer; color: #0b57a3; }
 """
+LONG_TABLE = 24                            # rows beyond which a traffic table starts folded
 
 
 # ----------------------------------------------------------------------------- small pieces
 
-def _fmt(v) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, int):
-        return f"{v:,}"
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (list, tuple)):
-        return json.dumps(v)
-    return str(v)
-
-
 def _cell(v) -> str:
     num = isinstance(v, (int, float)) and not isinstance(v, bool)
-    return f'<td class="num">{escape(_fmt(v))}</td>' if num else f"<td>{escape(_fmt(v))}</td>"
+    return f'<td class="num">{escape(fmt_value(v))}</td>' if num else f"<td>{escape(fmt_value(v))}</td>"
 
 
-def _table(header: list[str], rows: list[list], highlight: set[int] = frozenset()) -> str:
-    head = "".join(f"<th>{escape(str(h))}</th>" for h in header)
+def _table(header: list[str] | None, rows: list[list], highlight: set[int] = frozenset()) -> str:
+    head = "".join(f"<th>{escape(str(h))}</th>" for h in header or ())
     body = "".join(f'<tr{" class=hl" if r in highlight else ""}>' + "".join(_cell(v) for v in row) + "</tr>"
                    for r, row in enumerate(rows))
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    thead = f"<thead><tr>{head}</tr></thead>" if header else ""
+    return f"<table>{thead}<tbody>{body}</tbody></table>"
 
 
 def _kv_table(d: dict) -> str:
     return _table(["key", "value"], [[k, v] for k, v in d.items()])
+
+
+def _tables_html(tables: list[Table], level: str) -> str:
+    """``runtime/show`` tables, each under its own small heading; key/value ones without a header row."""
+    out = []
+    for t in map(oriented, tables):
+        kv = t.header in (("key", "value"), ("field", "value"), ("metric", "value"))   # a header saying nothing
+        table = _table(None if kv else list(t.header), [list(r) for r in t.rows])
+        if len(t.rows) > LONG_TABLE:       # per link of a large swarm: there, but folded
+            table = f"<details><summary>{len(t.rows)} rows</summary>{table}</details>"
+        out.append(f"<div><{level}>{escape(t.title)}</{level}>{table}</div>")
+    return f'<div class="tables">{"".join(out)}</div>'
 
 
 def _png(path: Path, caption: str | None = None) -> str:
@@ -104,16 +109,13 @@ def markdown_table(text: str) -> tuple[list[str], list[list[str]]]:
     return (cells[0], cells[1:]) if cells else ([], [])
 
 
-def _md_table_html(path: Path) -> str:
+def _md_table_html(path: Path, drop: str | None = None) -> str:
+    """A markdown file's table; ``drop``: leave out the columns whose header contains it."""
     header, rows = markdown_table(path.read_text())
-    return _table(header, rows) if header else f"<pre>{escape(path.read_text())}</pre>"
-
-
-def _read_json(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
+    if not header:
+        return f"<pre>{escape(path.read_text())}</pre>"
+    keep = [i for i, h in enumerate(header) if drop is None or drop not in h]
+    return _table([header[i] for i in keep], [[r[i] for i in keep if i < len(r)] for r in rows])
 
 
 def _anchor(prefix: str, name: str) -> str:
@@ -136,18 +138,19 @@ def _law(manifest: dict) -> str:
 
 
 def _table4_html(metrics: dict, law: str) -> str:
-    from zenform.cli.sim import PAPER_TABLE4, ROW_NAMES
-
-    col = 1 if law == "finite_time" else 0
-    label = "finite-time comparator" if col else "fixed-time law"
-    rows = []
-    for key, name in ROW_NAMES.items():
-        ours, paper = metrics.get(key), PAPER_TABLE4[key][col]
-        ratio = ours / paper if isinstance(ours, (int, float)) and paper else None
-        rows.append([name, ours, paper, None if ratio is None else float(ratio)])
+    label = LAW_LABELS[paper_column(law)]
     return (f"<p>The paper's Table 4, column <b>{escape(label)}</b> (the run's "
             f"<code>controller.law = {escape(law)}</code>).</p>"
-            + _table(["metric", "this run", "paper (Table 4)", "this run / paper"], rows))
+            + _table(["metric", "this run", "paper (Table 4)", "this run / paper"], table4_rows(metrics, law)))
+
+
+def _metrics_html(metrics: dict, manifest: dict) -> str:
+    """The headline metrics (beside Table 4 for the paper's scenario only), then every metric."""
+    if compares_with_paper(manifest):
+        head = _table4_html(metrics, _law(manifest))
+    else:
+        head = _table(["metric", "this run"], [[name, metrics.get(key)] for key, name in ROW_NAMES.items()])
+    return head + "<details><summary>all metrics</summary>" + _kv_table(metrics) + "</details>"
 
 
 def _figures(run_dir: Path, manifest: dict) -> tuple[list[Path], str]:
@@ -173,46 +176,46 @@ def _figures(run_dir: Path, manifest: dict) -> tuple[list[Path], str]:
             "figures redrawn for this report (run directory not writable)"
 
 
+def _provenance(run_dir: Path, manifest: dict) -> str:
+    info = {"run directory": str(run_dir), "run id": manifest.get("run_id"), "started": manifest.get("started"),
+            "finished": manifest.get("finished"), "command": " ".join(manifest.get("command") or []) or None}
+    out = _kv_table({k: v for k, v in info.items() if v is not None})
+    versions = manifest.get("versions") or {}
+    return out + ("<details><summary>versions</summary>" + _kv_table(versions) + "</details>" if versions else "")
+
+
 def run_section(run_dir: Path, *, level: int = 2, title: str | None = None) -> tuple[str, list[tuple[str, str]]]:
-    """The HTML of one run directory and its table-of-contents entries (anchor, text)."""
-    manifest = _read_json(run_dir / "manifest.json")
-    if manifest is None:
+    """The HTML of one run directory and its table-of-contents entries (anchor, text).
+
+    Results first (the run in brief, metrics, traffic, faults, figures), settings after them.
+    """
+    manifest = read_json(run_dir / "manifest.json")
+    if not isinstance(manifest, dict):
         raise RunDirError(f"{run_dir}: no readable manifest.json (not a run directory)")
     name = manifest.get("name", run_dir.name)
     a = _anchor("run", run_dir.name)
-    h, hs = f"h{level}", f"h{level + 1}"
+    h, hs, h4 = f"h{level}", f"h{level + 1}", f"h{level + 2}"
     toc = [(a, title or f"Run {name} ({manifest.get('engine', '?')})")]
     status = ('<span class="badge ok">complete</span>' if manifest.get("complete")
               else '<span class="badge bad">incomplete</span>')
-    info = {"run directory": str(run_dir), "engine": manifest.get("engine"), "seed": manifest.get("seed"),
-            "run id": manifest.get("run_id"), "started": manifest.get("started"),
-            "finished": manifest.get("finished"), "wall time (s)": manifest.get("wall_time"),
-            "command": " ".join(manifest.get("command") or []) or None, "error": manifest.get("error")}
-    versions = manifest.get("versions") or {}
+    brief = summary_table(manifest)
     out = [f'<section id="{a}"><{h}>{escape(toc[0][1])} {status}</{h}>',
-           _kv_table({k: v for k, v in info.items() if v is not None})]
-    if versions:
-        out.append("<details><summary>versions</summary>" + _kv_table(versions) + "</details>")
+           _table(None, [list(r) for r in brief.rows])]
 
-    out.append(f'<{hs} id="{a}-scenario">Scenario (resolved)</{hs}>')
-    out.append(_scenario_html(manifest.get("scenario") or {}))
-
-    metrics = _read_json(run_dir / "metrics.json")
-    if metrics is not None:
-        out.append(f'<{hs} id="{a}-metrics">Metrics beside the paper\'s Table 4</{hs}>')
-        out.append(_table4_html(metrics, _law(manifest)))
-        out.append("<details><summary>all metrics</summary>" + _kv_table(metrics) + "</details>")
+    metrics = read_json(run_dir / "metrics.json")
+    if isinstance(metrics, dict):
+        heading = "Metrics beside the paper's Table 4" if compares_with_paper(manifest) else "Metrics"
+        out.append(f'<{hs} id="{a}-metrics">{escape(heading)}</{hs}>' + _metrics_html(metrics, manifest))
         toc.append((f"{a}-metrics", "metrics"))
 
-    traffic = _read_json(run_dir / "traffic.json")
-    if traffic is not None:
-        out.append(f'<{hs} id="{a}-traffic">Traffic</{hs}>')
-        flat = {k: v for k, v in traffic.items() if not isinstance(v, dict)}
-        out.append(_kv_table(flat))
-        for key, sub in traffic.items():
-            if isinstance(sub, dict):
-                out.append(f"<p><b>{escape(key)}</b></p>" + _kv_table(sub))
+    traffic = read_json(run_dir / "traffic.json")
+    if isinstance(traffic, dict):
+        out.append(f'<{hs} id="{a}-traffic">Traffic</{hs}>' + _tables_html(traffic_tables(traffic), h4))
         toc.append((f"{a}-traffic", "traffic"))
+        faults = fault_tables(traffic)
+        if faults:
+            out.append(f'<{hs} id="{a}-faults">Faults</{hs}>' + _tables_html(faults, h4))
+            toc.append((f"{a}-faults", "faults"))
 
     if manifest.get("complete"):
         pngs, note = _figures(run_dir, manifest)
@@ -221,15 +224,24 @@ def run_section(run_dir: Path, *, level: int = 2, title: str | None = None) -> t
             out.append(f"<p>{escape(note)}</p>")
         out.extend(_png(p) for p in pngs)
         toc.append((f"{a}-figures", "figures"))
+
+    out.append(f'<{hs} id="{a}-scenario">Scenario (resolved)</{hs}>')
+    out.append(_scenario_html(manifest.get("scenario") or {}))
+    toc.append((f"{a}-scenario", "scenario"))
+    out.append(f'<{hs} id="{a}-provenance">Provenance</{hs}>' + _provenance(run_dir, manifest))
     out.append("</section>")
     return "".join(out), toc
 
 
 def compare_section(folder: Path) -> tuple[str, list[tuple[str, str]]]:
+    paper = all(compares_with_paper(read_json(sub / "manifest.json") or {}) for sub in _run_dirs(folder))
     out = ['<section id="compare"><h2>Comparison: fixed-time law against the finite-time comparator</h2>']
-    toc = [("compare", "comparison (Table 4, Figure 7)")]
+    toc = [("compare", "comparison (Table 4, Figure 7)" if paper else "comparison (both laws, Figure 7)")]
     if (folder / "table4.md").exists():
-        out.append("<h3>Table 4, ours beside the paper's</h3>" + _md_table_html(folder / "table4.md"))
+        if paper:
+            out.append("<h3>Table 4, ours beside the paper's</h3>" + _md_table_html(folder / "table4.md"))
+        else:                              # another scenario: the paper's numbers measure something else
+            out.append("<h3>Both laws</h3>" + _md_table_html(folder / "table4.md", drop="(paper)"))
     if (folder / "fig7_comparison.png").exists():
         out.append(_png(folder / "fig7_comparison.png"))
     out.append("</section>")
@@ -242,7 +254,7 @@ def compare_section(folder: Path) -> tuple[str, list[tuple[str, str]]]:
 
 def sweep_section(folder: Path) -> tuple[str, list[tuple[str, str]]]:
     out = ['<section id="sweep"><h2>Sweep</h2>']
-    spec = _read_json(folder / "sweep.json")
+    spec = read_json(folder / "sweep.json")
     if isinstance(spec, dict):
         out.append(_kv_table({k: spec.get(k) for k in ("scenario", "overrides", "vary", "seeds") if k in spec}))
     if (folder / "sweep.md").exists():

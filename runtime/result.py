@@ -1,4 +1,12 @@
-"""The outcome of a run, the same for every engine: arrays at tick boundaries and triggers."""
+"""The outcome of a run, the same for every engine and every law: named series at tick
+boundaries and the trigger ticks.
+
+``series`` holds each entry of the agents' ``history()`` stacked over followers,
+``(n_ticks + 1, N, ...)``. For the paper's law (``FollowerAgent``) these are x, v, u, w_hat, w
+and the formation error ``x_i - x_0 - sigma_i``, computed here from x; a plug-in law may give
+its own ``"error"`` entry (the convergence metrics read it). Every series is also an
+attribute (``result.x``, ``result.error``...).
+"""
 
 from __future__ import annotations
 
@@ -6,50 +14,58 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from zenform.agents.agent import formation_error_series
 from zenform.agents.scenario import Scenario
 
+#: the paper law's series, in the order ``timeseries.npz`` has always stored them
 SERIES = ("x", "v", "u", "error", "w_hat", "w")
+#: names in ``timeseries.npz`` that are not series
+RESERVED = ("t", "trigger_agent", "trigger_tick")
 
 
 @dataclass
 class SimResult:
-    """``t`` (K,) and (K, N, 3) series sampled at t = k*tick, k = 0..n_ticks.
+    """``t`` (K,) and ``series[name]`` (K, N, ...) sampled at t = k*tick, k = 0..n_ticks.
 
     ``trigger_ticks[i]`` holds the ticks k at whose end follower i broadcast (its trigger
     instants are ``(k + 1) * tick``); t = 0 is not a trigger.
     """
 
     t: np.ndarray
-    x: np.ndarray
-    v: np.ndarray
-    u: np.ndarray
-    error: np.ndarray
-    w_hat: np.ndarray
-    w: np.ndarray
+    series: dict[str, np.ndarray]
     trigger_ticks: list[np.ndarray]
     info: dict = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        # only reached when normal lookup fails: a series by name (x, v, error, ...)
+        series = self.__dict__.get("series")
+        if series is not None and name in series:
+            return series[name]
+        raise AttributeError(f"{type(self).__name__} has no attribute or series {name!r}")
 
     @classmethod
     def from_histories(cls, scenario: Scenario, histories: list[dict], trigger_ticks: list,
                        info: dict | None = None) -> "SimResult":
-        """Assemble per-agent histories (FollowerAgent.history()) into one result."""
+        """Assemble per-agent histories (``Agent.history()``) into one result."""
         t = np.arange(scenario.n_ticks + 1) * scenario.time.tick
-        stack = {name: np.stack([h[name] for h in histories], axis=1) for name in ("x", "v", "u", "w_hat", "w")}
-        error = formation_error_series(scenario, t, stack["x"])
-        return cls(t=t, error=error, trigger_ticks=[np.asarray(k, dtype=np.int64) for k in trigger_ticks],
-                   info=dict(info or {}), **stack)
+        names = list(histories[0]) if histories else []
+        stack = {name: np.stack([np.asarray(h[name]) for h in histories], axis=1) for name in names}
+        if "error" not in stack and "x" in stack and _paper_law(scenario):
+            from zenform.agents.agent import formation_error_series
+            stack["error"] = formation_error_series(scenario, t, stack["x"])
+        return cls(t=t, series=_ordered(stack),
+                   trigger_ticks=[np.asarray(k, dtype=np.int64) for k in trigger_ticks],
+                   info=dict(info or {}))
 
     @property
     def n_followers(self) -> int:
-        return self.x.shape[1]
+        return len(self.trigger_ticks)
 
     def trigger_times(self, tick: float) -> list[np.ndarray]:
         return [(k + 1) * tick for k in self.trigger_ticks]
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """What ``timeseries.npz`` holds."""
-        out = {"t": self.t, **{name: getattr(self, name) for name in SERIES}}
+        """What ``timeseries.npz`` holds: ``t``, every series by name, the triggers."""
+        out = {"t": self.t, **self.series}
         agents = np.concatenate([np.full(len(k), i) for i, k in enumerate(self.trigger_ticks)]
                                 or [np.zeros(0)]).astype(np.int64)
         ticks = np.concatenate(self.trigger_ticks or [np.zeros(0)]).astype(np.int64)
@@ -59,7 +75,27 @@ class SimResult:
 
     @classmethod
     def from_arrays(cls, arrays, info: dict | None = None) -> "SimResult":
-        n = arrays["x"].shape[1]
+        """The inverse of ``arrays()``, for any law's ``timeseries.npz``."""
+        series = {name: arrays[name] for name in arrays if name not in RESERVED}
         agents, ticks = arrays["trigger_agent"], arrays["trigger_tick"]
-        return cls(t=arrays["t"], trigger_ticks=[ticks[agents == i] for i in range(n)],
-                   info=dict(info or {}), **{name: arrays[name] for name in SERIES})
+        if series:
+            n = next(iter(series.values())).shape[1]
+        else:
+            n = int(agents.max()) + 1 if len(agents) else 0
+        return cls(t=arrays["t"], series=_ordered(series),
+                   trigger_ticks=[ticks[agents == i] for i in range(n)], info=dict(info or {}))
+
+
+def _ordered(stack: dict) -> dict:
+    """The paper's series first, in their historical order, then the others as given."""
+    out = {name: stack[name] for name in SERIES if name in stack}
+    out.update((name, arr) for name, arr in stack.items() if name not in out)
+    return out
+
+
+def _paper_law(scenario) -> bool:
+    """True when the scenario runs the paper's law (no ``[agent]`` table, or naming it)."""
+    if getattr(scenario, "agent", None) is None:
+        return True
+    from zenform.agents.contract import is_default_agent
+    return is_default_agent(scenario)

@@ -5,12 +5,15 @@ runtime: router, coordinator and one process per follower, one point at a time b
 a diverging point is a row with its error, never a crash of the sweep. Output:
 ``sweep.csv``, ``sweep.md``, ``sweep.json`` and ``sweep.png`` (convergence time, late
 formation error and broadcasts per second against the first varied key, one line per
-combination of the others, mean and spread over seeds).
+combination of the others, mean and spread over seeds); with ``keep_runs`` also one run
+directory per point under ``runs/`` (``zenform replay`` and ``zenform report`` read them).
 
-``mean_abs_error_late`` is the mean |error| over the second half of the run (every
-follower still running, axes, samples): unlike the post-convergence error it exists when
-a faulted run never settles within the tolerance. Fault totals come from the engines
-(``state_messages_dropped``, ``state_messages_delayed``).
+``mean_abs_error_late`` is the mean |error| over the late window ``late_window`` (the last
+half of the run, as ``metrics.json`` defines it; every follower still running, axes,
+samples): unlike the post-convergence error it exists when a faulted run never settles
+within the tolerance. Fault totals come from the engines (``state_messages_dropped``,
+``state_messages_delayed``). Each row's ``status``: ``converged``, ``did not converge``
+(the run ended above the tolerance) or ``failed`` (it raised: diverged, a transport error).
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ import itertools
 import json
 import multiprocessing as mp
 import os
+import re
+import shutil
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -27,28 +32,36 @@ from pathlib import Path
 
 import numpy as np
 
-from zenform.agents.errors import DivergenceError, ScenarioError
+from zenform.agents.errors import DivergenceError, Problem, ScenarioError
 from zenform.agents.scenario import load_scenario, parse_override
+from zenform.runtime.rundir import RunDirError
 
 METRIC_COLUMNS = ("convergence_time", "mean_abs_error_post", "max_abs_error_post",
                   "control_variance_post", "mean_trigger_interval", "min_trigger_interval",
                   "triggers_total", "broadcasts_per_second", "broadcasts_per_tick_post",
                   "mean_abs_error_late", "state_messages_dropped", "state_messages_delayed")
-
+#: what a sweep writes into its folder (``prepare_folder`` clears exactly these)
+OUTPUTS = ("sweep.csv", "sweep.md", "sweep.json", "sweep.png", "report.html")
+RUNS = "runs"
+CONVERGED, NOT_CONVERGED, FAILED = "converged", "did not converge", "failed"
 
 def late_error(result) -> float:
-    """Mean |error| over the second half of the run (NaN rows of crashed followers skipped)."""
+    """Mean |error| over the late window, the last half of the run (NaN rows of crashed
+    followers skipped): the fallback for metrics without ``mean_abs_error_late``."""
     late = np.abs(result.error[len(result.t) // 2:])
     return float(np.nanmean(late)) if np.isfinite(late).any() else float("nan")
+
+
+def late_window(result) -> list[float]:
+    """[t_start, t_end] of ``late_error``'s window."""
+    return [float(result.t[len(result.t) // 2]), float(result.t[-1])]
 
 
 def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
     """``KEY=V1,V2,...`` (commas inside [...] stay with their value)."""
     out = []
     for item in items:
-        if "=" not in item:
-            raise ScenarioError([], f"--vary {item!r}: expected KEY=V1,V2,...")
-        key, values = item.split("=", 1)
+        key, _, values = item.partition("=")
         parts, depth, cur = [], 0, ""
         for ch in values:
             depth += ch == "["
@@ -59,7 +72,11 @@ def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
             else:
                 cur += ch
         parts.append(cur)
-        out.append((key.strip(), [p.strip() for p in parts if p.strip()]))
+        parts = [p.strip() for p in parts if p.strip()]
+        if not key.strip() or not parts:
+            raise ScenarioError([Problem("--vary", item, "expected KEY=V1,V2,... with at least one value")],
+                                source="sweep")
+        out.append((key.strip(), parts))
     return out
 
 
@@ -72,11 +89,76 @@ def grid(vary: list[tuple[str, list[str]]], seeds: int, base_seed: int) -> list[
     return points
 
 
-def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
-              distributed: bool = False) -> dict:
-    """One sweep point, in a worker process."""
-    from zenform.runtime.errors import TransportError
+def point_dir_name(index: int, point: dict, width: int = 3) -> str:
+    """``003-trigger.eps_x=0.05-seed1``: the grid order first, then what was set (characters
+    other than letters, digits and ``._=-`` become ``_``)."""
+    parts = [f"{k}={v}" for k, v in point["values"].items()] + [f"seed{point['seed']}"]
+    return f"{index:0{width}d}-" + re.sub(r"[^A-Za-z0-9._=-]", "_", "-".join(parts))
+
+
+def prepare_folder(out: Path, *, overwrite: bool) -> None:
+    """Create the sweep folder; refuse one that holds a sweep unless ``overwrite``, which
+    removes the old outputs (a stale report.html included) and the old point run directories."""
+    if out.exists() and not out.is_dir():
+        raise RunDirError(f"{out} exists and is not a folder")
+    held = [name for name in (*OUTPUTS, RUNS) if (out / name).exists()]
+    if held and not overwrite:
+        raise RunDirError(f"{out} already holds a sweep ({', '.join(held)}); choose another --out "
+                          "or pass --overwrite")
+    for name in held:
+        target = out / name
+        if name == RUNS:
+            for run in target.iterdir():          # only run directories: nothing else of the user's
+                if (run / "manifest.json").exists():
+                    shutil.rmtree(run)
+            if not any(target.iterdir()):
+                target.rmdir()
+        else:
+            target.unlink()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirError(f"cannot create sweep folder {out}: {exc.strerror or exc}") from None
+
+
+def _reference_point(scenario, tol: float, run_dir: Path | None):
+    """(result, metrics) of the reference engine; with ``run_dir`` also a run directory
+    (manifest, timeseries, metrics, traffic, faults.npz for a faulted scenario; no figures,
+    which would cost a sweep more than its runs: ``zenform sim`` of the point draws them)."""
     from zenform.runtime.jobs import simulate_in_memory
+
+    if run_dir is None:
+        return simulate_in_memory(scenario, tol)
+    from zenform.runtime.reference import run_reference
+    from zenform.runtime.rundir import RunDir
+    from zenform.runtime.traffic_model import periodic_baseline
+
+    rundir = RunDir(run_dir, scenario, "sim")
+    try:
+        result = run_reference(scenario)
+    except DivergenceError as exc:
+        rundir.fail(exc)
+        raise
+    metrics = rundir.finish(result, traffic=periodic_baseline(scenario, result.trigger_ticks), tol=tol,
+                            figures=False, info=result.info)
+    if not scenario.plain:
+        from zenform.runtime.faults import write_record
+        write_record(run_dir, scenario)
+    return result, metrics
+
+
+def status(row: dict) -> str:
+    """``failed`` (the run raised), ``did not converge`` (it ended above the tolerance) or
+    ``converged``."""
+    if row["error"]:
+        return FAILED
+    return NOT_CONVERGED if row["convergence_time"] is None else CONVERGED
+
+
+def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
+              distributed: bool = False, run_dir: str | None = None) -> dict:
+    """One sweep point, in a worker process (``run_dir``: keep its run directory there)."""
+    from zenform.runtime.errors import TransportError
     from zenform.runtime.metrics import compute_metrics
 
     sets = list(overrides) + [f"{k}={v}" for k, v in point["values"].items()] + [f"seed={point['seed']}"]
@@ -86,22 +168,27 @@ def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
         scenario = load_scenario(scenario_path, sets)
         if distributed:
             from zenform.runtime.launcher import run_distributed
-            run = run_distributed(scenario, figures=False)
+            run = run_distributed(scenario, figures=False, out_dir=run_dir, tol=tol)
             result = run.sim_result(scenario)
-            metrics = compute_metrics(result, scenario.time.tick, tol)
+            metrics = run.metrics if run_dir else compute_metrics(result, scenario.time.tick, tol)
             fault_totals = run.traffic
         else:
-            result, metrics = simulate_in_memory(scenario, tol)
+            result, metrics = _reference_point(scenario, tol, None if run_dir is None else Path(run_dir))
             fault_totals = result.info.get("faults", {})
-        metrics = dict(metrics, mean_abs_error_late=late_error(result),
-                       state_messages_dropped=fault_totals.get("state_messages_dropped", 0),
+        if "mean_abs_error_late" not in metrics:          # a metrics.json of before late_window
+            metrics = dict(metrics, mean_abs_error_late=late_error(result), late_window=late_window(result))
+        metrics = dict(metrics, state_messages_dropped=fault_totals.get("state_messages_dropped", 0),
                        state_messages_delayed=fault_totals.get("state_messages_delayed", 0))
         row.update({m: metrics.get(m) for m in METRIC_COLUMNS})
+        row["late_window"] = list(metrics["late_window"])
         row["max_refine"] = result.info.get("max_refine")
         row["error"] = ""
     except (DivergenceError, ScenarioError, TransportError) as exc:
         row.update({m: None for m in METRIC_COLUMNS})
+        row["late_window"] = None
         row["error"] = str(exc).replace("\n", " ")
+    row["status"] = status(row)
+    row["run_dir"] = "" if run_dir is None else str(Path(RUNS) / Path(run_dir).name)
     row["wall_s"] = round(time.perf_counter() - t0, 3)
     return row
 
@@ -109,8 +196,10 @@ def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
 def run_sweep(*, scenario_path: str, overrides: list[str], vary: list[str], seeds: int = 1,
               out: str | Path, tol: float = 0.01, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None,
-              distributed: bool = False) -> list[dict]:
-    """Run the grid, write the table and the plot, return the rows."""
+              distributed: bool = False, keep_runs: bool = False, overwrite: bool = False) -> list[dict]:
+    """Run the grid, write the table and the plot, return the rows. ``keep_runs``: every
+    point's run directory under ``OUT/runs/``; ``overwrite``: replace an earlier sweep in
+    ``out`` (else RunDirError)."""
     base = load_scenario(scenario_path, overrides)       # fail early, before any worker
     spec = parse_vary(vary)
     for key, values in spec:                              # every value must validate too
@@ -118,13 +207,18 @@ def run_sweep(*, scenario_path: str, overrides: list[str], vary: list[str], seed
             load_scenario(scenario_path, list(overrides) + [f"{key}={v}"])
     points = grid(spec, seeds, base.seed)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_folder(out, overwrite=overwrite)
+    run_dirs: list[str | None] = [None] * len(points)
+    if keep_runs:
+        width = len(str(len(points) - 1))
+        run_dirs = [str(out / RUNS / point_dir_name(i, p, width)) for i, p in enumerate(points)]
     # a distributed point is already N + 1 processes: one point at a time unless asked
     workers = workers or (1 if distributed else max(1, min(len(points), os.cpu_count() or 1)))
     rows: list[dict] = [None] * len(points)  # type: ignore[list-item]
     ctx = mp.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(run_point, scenario_path, list(overrides), p, tol, distributed): i for i, p in enumerate(points)}
+        futures = {pool.submit(run_point, scenario_path, list(overrides), p, tol, distributed, d): i
+                   for i, (p, d) in enumerate(zip(points, run_dirs))}
         try:
             for n, fut in enumerate(as_completed(futures), 1):
                 rows[futures[fut]] = fut.result()
@@ -146,23 +240,42 @@ def run_sweep(*, scenario_path: str, overrides: list[str], vary: list[str], seed
     return rows
 
 
+def _window_text(window) -> str:
+    return "-" if not window else f"{window[0]:g}-{window[1]:g} s"
+
+
+def late_header(summary: list[dict]) -> tuple[str, bool]:
+    """The late-error column's name, with its window when every point shares one; and
+    whether the windows differ (then each row gives its own)."""
+    windows = {tuple(s["late_window"]) for s in summary if s["late_window"]}
+    if len(windows) == 1:
+        (t0, t1), = windows
+        return f"mean abs error, t = {t0:g}-{t1:g} s (m)", False
+    return "mean abs error late (m)", len(windows) > 1
+
+
 def write_table(out: Path, rows: list[dict], keys: list[str]) -> None:
-    cols = keys + ["seed"] + list(METRIC_COLUMNS) + ["max_refine", "wall_s", "error"]
+    cols = (keys + ["seed", "status"] + list(METRIC_COLUMNS)
+            + ["late_window", "max_refine", "wall_s", "run_dir", "error"])
     with open(out / "sweep.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
-        w.writerows(rows)
+        w.writerows(dict(r, late_window=_window_text(r.get("late_window")).removesuffix(" s")
+                         if r.get("late_window") else "") for r in rows)
     summary = summarise(rows, keys)
-    lines = ["| " + " | ".join(keys + ["runs", "convergence time (s)", "mean abs error post (m)",
-                                       "mean abs error late (m)", "broadcasts per s", "dropped", "delayed",
-                                       "failed"]) + " |",
-             "|" + "---|" * (len(keys) + 8)]
+    late, per_row = late_header(summary)
+    names = keys + ["runs", "convergence time (s)", "mean abs error post (m)", late]
+    names += ["late window"] if per_row else []
+    names += ["broadcasts per s", "dropped", "delayed", NOT_CONVERGED, FAILED]
+    lines = ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
     for s in summary:
-        lines.append("| " + " | ".join([str(s[k]) for k in keys] + [
+        cells = [str(s[k]) for k in keys] + [
             str(s["runs"]), _pm(s["convergence_time"]), _pm(s["mean_abs_error_post"], "{:.2e}"),
-            _pm(s["mean_abs_error_late"], "{:.2e}"), _pm(s["broadcasts_per_second"], "{:.0f}"),
-            _pm(s["state_messages_dropped"], "{:.0f}"), _pm(s["state_messages_delayed"], "{:.0f}"),
-            str(s["failed"])]) + " |")
+            _pm(s["mean_abs_error_late"], "{:.2e}")]
+        cells += [_window_text(s["late_window"])] if per_row else []
+        cells += [_pm(s["broadcasts_per_second"], "{:.0f}"), _pm(s["state_messages_dropped"], "{:.0f}"),
+                  _pm(s["state_messages_delayed"], "{:.0f}"), str(s[NOT_CONVERGED]), str(s[FAILED])]
+        lines.append("| " + " | ".join(cells) + " |")
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
 
 
@@ -174,7 +287,8 @@ def _pm(stat, fmt="{:.4f}"):
 
 
 def summarise(rows: list[dict], keys: list[str]) -> list[dict]:
-    """Mean and spread over seeds for each grid point."""
+    """Mean and spread over seeds for each grid point; how many runs did not converge and
+    how many failed; the late window when the point's runs share one."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r[k] for k in keys), []).append(r)
@@ -182,7 +296,10 @@ def summarise(rows: list[dict], keys: list[str]) -> list[dict]:
     for combo, rs in groups.items():
         s = dict(zip(keys, combo))
         s["runs"] = len(rs)
-        s["failed"] = sum(1 for r in rs if r["error"] or r["convergence_time"] is None)
+        s[NOT_CONVERGED] = sum(1 for r in rs if status(r) == NOT_CONVERGED)
+        s[FAILED] = sum(1 for r in rs if status(r) == FAILED)
+        windows = {tuple(r["late_window"]) for r in rs if r.get("late_window")}
+        s["late_window"] = list(windows.pop()) if len(windows) == 1 else None
         for m in METRIC_COLUMNS:
             vals = [r[m] for r in rs if r.get(m) is not None and r.get(m) == r.get(m)]
             s[m] = (float(np.mean(vals)), float(np.std(vals))) if vals else None
@@ -208,7 +325,7 @@ def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
     summary = summarise(rows, keys)
     xkey, others = keys[0], keys[1:]
     panels = ("convergence_time", "mean_abs_error_late", "broadcasts_per_second")
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), sharex=True)
     lines: dict[tuple, list[dict]] = {}
     for s in summary:
         lines.setdefault(tuple(s[k] for k in others), []).append(s)
@@ -217,16 +334,19 @@ def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
         xs = [(_as_number(s[xkey]) if numeric else str(s[xkey])) for s in ss]
         name = ", ".join(f"{k}={v}" for k, v in zip(others, label)) or "all"
         for ax, metric in zip(axes, panels):
+            for x in (x for x, s in zip(xs, ss) if s[metric] is None):   # failed or did not converge
+                ax.axvline(x, color="red", alpha=0.2)
             pts = [(x, s[metric]) for x, s in zip(xs, ss) if s[metric] is not None]
             if not pts:
                 continue
             px, stat = zip(*pts)
             ax.errorbar(px, [m for m, _ in stat], yerr=[sd for _, sd in stat], marker="o", capsize=3, label=name)
-            failed = [x for x, s in zip(xs, ss) if s[metric] is None]
-            for x in failed:
-                ax.axvline(x, color="red", alpha=0.2)
     axes[0].set_ylabel("convergence time (s)")
-    axes[1].set_ylabel("mean |error|, second half of the run (m)")
+    if all(s["convergence_time"] is None for s in summary):
+        axes[0].text(0.5, 0.5, "no point converged\n(within the tolerance, by the end of the run)",
+                     transform=axes[0].transAxes, ha="center", va="center", color="red")
+    late, _ = late_header(summary)
+    axes[1].set_ylabel(late.replace("mean abs error", "mean |error|").replace(" late", ", last half of the run"))
     axes[1].set_yscale("log")
     axes[2].set_ylabel("broadcasts per simulated second")
     for ax in axes:
@@ -235,10 +355,12 @@ def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
             vals = [_as_number(s[xkey]) for s in summary]
             if min(vals) > 0 and max(vals) / min(vals) >= 10:
                 ax.set_xscale("log")
+            if len(set(vals)) <= 8:                      # the grid's own values, not 0.0195 0.0200...
+                ax.set_xticks(sorted(set(vals)), [f"{v:g}" for v in sorted(set(vals))])
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    fig.suptitle(f"Sweep over {', '.join(keys)} (mean ± sd over seeds; red: diverged or not converged)")
+    fig.suptitle(f"Sweep over {', '.join(keys)} (mean ± sd over seeds; red: failed or did not converge)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

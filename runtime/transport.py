@@ -1,4 +1,5 @@
-"""Zenoh session helpers: configurations, the router, bounded receives and TCP byte counters.
+"""The Zenoh transport (the only module that imports ``zenoh``): configurations, the
+router, ``ZenohTransport`` (``bus.Transport`` on a session) and TCP byte counters.
 
 Every process of a run opens exactly one Zenoh session in a ``with`` block. Two
 topologies: a star (``client`` mode: one router listening on a TCP endpoint, every other
@@ -8,11 +9,11 @@ message takes one hop instead of two). Multicast scouting is off, so a run only 
 to the endpoints it is given; so is Zenoh's shared-memory transport (nothing in /dev/shm).
 
 Receiving: subscribers use FIFO channels read from the main loop (measured 15-35% faster
-than callbacks here). A channel's ``recv()`` has no timeout, so ``Watchdog`` gives it one: a
-background Python thread that, when a wait passes its deadline or a membership event arrives
-(a liveliness token went), publishes a process-local ``Wake`` on the key being waited on
-(``allowed_destination=SESSION_LOCAL``; it never leaves the process). No Python runs on
-Zenoh's threads and no callback ever blocks.
+than callbacks here). A channel's ``recv()`` has no timeout, so ``bus.Watchdog`` gives it one:
+a background Python thread that, when a wait passes its deadline or a membership event
+arrives (a liveliness token went), publishes a process-local ``Wake`` on the key being
+waited on (``ZenohTransport.wake``: ``allowed_destination=SESSION_LOCAL``; it never leaves
+the process). No Python runs on Zenoh's threads and no callback ever blocks.
 """
 
 from __future__ import annotations
@@ -21,13 +22,9 @@ import json
 import re
 import socket
 import subprocess
-import threading
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import zenoh
-
-from zenform.runtime import codec
 
 CHANNEL_CAPACITY = 1 << 16
 
@@ -155,98 +152,88 @@ def subscriber(session: zenoh.Session, key: str):
     return session.declare_subscriber(key, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
 
 
-class Watchdog:
-    """Bounded ``recv`` on FIFO subscribers, and a thread that watches liveliness channels.
+class _Subscriber:
+    """A FIFO subscriber giving payload bytes (``bus.Subscriber``)."""
 
-    ``recv(sub, key, deadline)`` returns the next valid message (decoded by ``codec``, a
-    ``codec.Codec``; anything it rejects is counted by kind and skipped), or ``None`` once
-    ``deadline`` (a ``time.monotonic()`` value) has passed; if a failure was reported
-    (``fail``), it raises that failure instead. ``watch(sub, handler)`` has ``handler(sample)`` called on the
-    watchdog thread for every sample of ``sub`` (a liveliness subscriber); the handler may
-    call ``fail``.
-    """
+    __slots__ = ("_sub", "recv", "try_recv")
 
-    def __init__(self, session: zenoh.Session, codec_: codec.Codec, *, poll: float = 0.02):
-        self._session = session
-        self.codec = codec_
-        self._wake = codec_.encode(codec.WAKE)
-        self._poll = poll
-        self._wait: tuple[int, str, float] | None = None
-        self._n = 0
-        self._poked = -1
-        self.failures: list[BaseException] = []
-        self._watches: list[tuple[object, Callable]] = []
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="zenform-watchdog", daemon=True)
+    def __init__(self, sub):
+        self._sub = sub
+        recv, try_recv = sub.recv, sub.try_recv
 
-    def __enter__(self) -> Watchdog:
-        self._thread.start()
+        def _recv() -> bytes:
+            return recv().payload.to_bytes()
+
+        def _try_recv() -> bytes | None:
+            sample = try_recv()
+            return None if sample is None else sample.payload.to_bytes()
+
+        self.recv, self.try_recv = _recv, _try_recv
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()
+
+
+class _Presence:
+    """A liveliness subscriber (history on) giving ``(key, alive)`` events (``bus.Presence``)."""
+
+    __slots__ = ("_sub",)
+
+    def __init__(self, sub):
+        self._sub = sub
+
+    def try_recv(self) -> tuple[str, bool] | None:
+        sample = self._sub.try_recv()
+        if sample is None:
+            return None
+        return str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()
+
+
+class ZenohTransport:
+    """``bus.Transport`` on one Zenoh session (opened here, or an open one to wrap: then
+    closing is its owner's business)."""
+
+    def __init__(self, session: zenoh.Session, *, owned: bool = False):
+        self.session = session
+        self._owned = owned
+
+    @classmethod
+    def open(cls, mode: str, *, listen=None, connect=None) -> ZenohTransport:
+        return cls(open_session(mode, listen=listen, connect=connect), owned=True)
+
+    def __enter__(self) -> ZenohTransport:
         return self
 
     def __exit__(self, *exc) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._owned:
+            self.session.close()
 
-    def watch(self, sub, handler: Callable[[zenoh.Sample], None]) -> None:
-        with self._lock:
-            self._watches.append((sub, handler))
+    def subscriber(self, key: str) -> _Subscriber:
+        return _Subscriber(subscriber(self.session, key))
 
-    def fail(self, exc: BaseException) -> None:
-        """Report a failure from any thread; the blocked (or next) ``recv`` raises it."""
-        self.failures.append(exc)
+    def publisher(self, key: str) -> zenoh.Publisher:
+        return publisher(self.session, key)
 
-    def check(self) -> None:
-        if self.failures:
-            raise self.failures[0]
+    def token(self, key: str):
+        return self.session.liveliness().declare_token(key)
 
-    def recv(self, sub, key: str, deadline: float, limit: int = codec.MAX_CONTROL):
-        if self.failures:
-            raise self.failures[0]
-        decode = self.codec.decode
-        while True:
-            self._n += 1
-            self._wait = (self._n, key, deadline)
-            sample = sub.recv()
-            self._wait = None
-            try:
-                msg = decode(sample.payload.to_bytes(), limit)
-            except codec.Rejected as exc:
-                self.codec.reject(exc.kind)
-                if time.monotonic() >= deadline:   # a flood must not hide the deadline
-                    self.check()
-                    return None
-                continue
-            if msg is codec.WAKE:
-                if self.failures:
-                    raise self.failures[0]
-                if time.monotonic() >= deadline:
-                    return None
-                continue  # a late wake-up meant for an earlier wait
-            return msg
+    def presence(self, key: str) -> _Presence:
+        return _Presence(self.session.liveliness().declare_subscriber(
+            key, zenoh.handlers.FifoChannel(1024), history=True))
 
-    def _run(self) -> None:
-        while not self._stop.wait(self._poll):
-            with self._lock:
-                watches = list(self._watches)
-            for sub, handler in watches:
-                try:
-                    while (sample := sub.try_recv()) is not None:
-                        handler(sample)
-                except Exception as exc:  # a closed session while shutting down
-                    if not self._stop.is_set():
-                        self.fail(exc)
-            wait = self._wait
-            if wait is None or wait[0] == self._poked:
-                continue
-            n, key, deadline = wait
-            if self.failures or time.monotonic() >= deadline:
-                self._poked = n
-                try:
-                    self._session.put(key, self._wake,
-                                      allowed_destination=zenoh.Locality.SESSION_LOCAL)
-                except Exception:
-                    pass  # the session is closing; the main loop is leaving anyway
+    def wake(self, key: str, payload: bytes) -> None:
+        self.session.put(key, payload, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+
+    def connected(self) -> bool:
+        return router_connected(self.session)
+
+
+def as_transport(session) -> ZenohTransport:
+    """A ``bus.Transport`` for ``session``: itself if it is one, else a Zenoh session wrapped."""
+    return session if hasattr(session, "presence") else ZenohTransport(session)
 
 
 def tcp_bytes_on_ports(ports) -> dict | None:

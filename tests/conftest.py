@@ -1,3 +1,4 @@
+import shutil
 from pathlib import Path
 
 import pytest
@@ -33,3 +34,59 @@ def reaped():
         for pipe in (proc.stdin, proc.stdout, proc.stderr):
             if pipe is not None:
                 pipe.close()
+
+
+# ----------------------------------------------------------------------------- headless Chromium
+
+CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
+# every host name but loopback resolves to nothing, so neither a page nor the browser itself
+# reaches anything but servers on 127.0.0.1
+LOOPBACK_ONLY = "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE localhost, EXCLUDE 127.0.0.1"
+# WebGL through ANGLE's software rasteriser (SwiftShader): no GPU, no display
+WEBGL_FLAGS = ("--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--ignore-gpu-blocklist")
+
+
+def chromium_binary() -> str | None:
+    """The first Chromium (or Chrome) on PATH, or None. CI installs Debian's ``chromium``."""
+    for name in CHROMIUM_NAMES:
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+@pytest.fixture
+def chromium() -> str:
+    """The Chromium binary; the test is skipped where there is none."""
+    path = chromium_binary()
+    if path is None:
+        pytest.skip("no chromium binary installed (Debian: apt-get install chromium)")
+    return path
+
+
+@pytest.fixture
+def webgl_page(chromium):
+    """A Playwright page (1400 x 900) in headless Chromium with software WebGL, loopback only.
+
+    Playwright drives the system Chromium (its own browser download is never used); the
+    browser and Playwright's driver are closed when the test ends, however it ends."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox", LOOPBACK_ONLY, *WEBGL_FLAGS])
+        try:
+            yield browser.new_page(viewport={"width": 1400, "height": 900})
+        finally:
+            browser.close()
+
+
+def assert_same_run(dist, ref, series: list[str] | None = None) -> None:
+    """Two engines' results (``SimResult``) agree bit for bit: every series (NaN where both
+    are NaN) and every follower's trigger ticks; ``series`` also pins which entries exist."""
+    import numpy as np
+
+    if series is not None:
+        assert list(dist.series) == list(ref.series) == series
+    for name, arr in ref.series.items():
+        assert np.array_equal(dist.series[name], arr, equal_nan=True), name
+    assert [list(k) for k in dist.trigger_ticks] == [list(k) for k in ref.trigger_ticks]

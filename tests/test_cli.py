@@ -135,3 +135,60 @@ def test_ctrl_c_on_sweep_stops_workers(tmp_path, paper_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_run_directory_files_are_0644(tmp_path, paper_path):
+    """Every file of a run directory is readable by others, as a plain open() would make it
+    (mkstemp's 0600 would hide a shared run from the rest of a group)."""
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        r = invoke("sim", paper_path, "--set", "time.duration=0.05", "--set", "faults.loss=0.1",
+                   "--no-figures", "--out", tmp_path / "run")
+    finally:
+        os.umask(old)
+    assert r.exit_code == 0, r.output
+    files = sorted(p for p in (tmp_path / "run").rglob("*") if p.is_file())
+    assert {p.name for p in files} >= {"manifest.json", "metrics.json", "timeseries.npz", "traffic.json",
+                                       "faults.npz"}
+    assert {p.name: oct(stat.S_IMODE(p.stat().st_mode)) for p in files} == {p.name: "0o644" for p in files}
+
+
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o027, 0o640), (0o077, 0o600)])
+def test_atomic_write_honours_the_umask(tmp_path, umask, mode):
+    import os
+    import stat
+
+    from zenform.runtime.rundir import atomic_write_bytes, current_umask
+
+    old = os.umask(umask)
+    try:
+        assert current_umask() == umask
+        atomic_write_bytes(tmp_path / "f.json", b"{}")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "f.json").stat().st_mode) == mode
+    assert [p.name for p in tmp_path.iterdir()] == ["f.json"]          # no temporary left behind
+
+
+@pytest.mark.zenoh
+def test_run_prints_the_faults_line_of_sim_and_a_wall_time_with_figures(tmp_path, paper_path):
+    import re
+
+    sets = ["--set", "time.duration=0.1", "--set", "faults.loss=0.2"]
+    sim = invoke("sim", paper_path, *sets, "--no-figures", "--out", tmp_path / "sim")
+    run = invoke("run", paper_path, *sets, "--out", tmp_path / "run")        # figures drawn
+    assert sim.exit_code == 0 and run.exit_code == 0, run.output
+    faults = [[ln for ln in r.stdout.splitlines() if ln.startswith("faults: ")] for r in (sim, run)]
+    assert len(faults[0]) == 1 and faults[0] == faults[1]           # the same losses, the same line
+    assert " 0 state messages dropped" not in faults[0][0]
+    wall = float(re.search(r"([\d.]+) s wall", run.stdout)[1])
+    manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert (tmp_path / "run" / "figures" / "fig2_trajectories.png").exists()
+    # the summary's wall covers the run directory's whole life, figures included (0.05: the
+    # summary rounds to 0.1 s)
+    assert wall >= manifest["wall_time"] - 0.05
+    status = [ln for ln in run.stderr.splitlines() if ln.startswith("run: ")]
+    assert status and "tick 0" in status[-1]                       # start-up told, ending at tick 0

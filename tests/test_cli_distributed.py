@@ -80,6 +80,8 @@ def test_ctrl_c_on_zenform_run_leaves_no_process(tmp_path, reaped):
     proc = reaped(subprocess.Popen([sys.executable, "-m", "zenform", "run", PAPER, "--out", str(out), "--no-figures"],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
     line = proc.stderr.readline()          # the first progress line: ticks are running
+    while line.startswith("run: "):        # after the start-up status lines
+        line = proc.stderr.readline()
     assert line.startswith("run t ="), line + proc.stderr.read()
     manifest = json.loads((out / "manifest.json").read_text())
     pids = [p["pid"] for p in manifest["processes"] if p["role"] == "agent"]

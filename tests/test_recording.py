@@ -122,33 +122,151 @@ def test_replay_refuses_what_is_not_a_finished_run(tmp_path):
     assert r.exit_code == 2 and "incomplete" in r.output and "boom" in r.output
 
 
-def test_log_agent_tick_logs_and_never_raises(tmp_path):
+def test_polygon_order_follows_the_formation_angle():
+    from types import SimpleNamespace
+
+    from zenform.agents.formation import OFFSETS, ROTATING_POLYGON, polygon_order
+
+    # phases beyond 2 pi and negative ones wrap: 350 deg comes last, -90 deg (= 270) before it
+    ring = SimpleNamespace(code=ROTATING_POLYGON, phases=np.deg2rad([350.0, 10.0, -90.0, 100.0]), offsets=None)
+    assert polygon_order(ring).tolist() == [1, 3, 2, 0]
+    square = SimpleNamespace(code=OFFSETS, phases=None,
+                             offsets=np.array([[0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0]], dtype=float))
+    assert polygon_order(square).tolist() == [0, 1, 3, 2]       # atan2: -90, 0, 90, 180 deg
+    assert polygon_order(SimpleNamespace(formation=square)).tolist() == [0, 1, 3, 2]   # a scenario
+
+
+SCENARIOS = PAPER.parent
+# the example laws: (scenario, plotted series -> components per sample, the width of "x")
+LAWS = {"consensus": ({"x": 1, "u": 1, "error": 1}, 1),
+        "double_integrator": ({"v": 2, "u": 2, "error": 4}, 2)}
+
+
+@pytest.fixture(scope="module", params=sorted(LAWS))
+def law_run(request, tmp_path_factory):
+    out = tmp_path_factory.mktemp("law") / request.param
+    r = invoke("sim", SCENARIOS / f"{request.param}.toml", "--set", "time.duration=0.3", "--no-figures", "--out", out)
+    assert r.exit_code == 0, r.output
+    return request.param, out
+
+
+def positions_of_entity(path, entity):
+    """(rows, 3) Points3D positions of ``entity``, temporal rows in time order."""
     import rerun as rr
 
-    from zenform.runtime.recording import log_agent_tick, new_trail, open_stream
+    rows = []
+    for chunk in rr.chunk.RrdReader(path).stream().to_chunks():
+        if chunk.entity_path == entity and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            t = batch.column("sim_time").to_numpy(zero_copy_only=False)
+            pos = batch.column("Points3D:positions").to_pylist()
+            rows += [(ti, p) for ti, p in zip(t, pos)]
+    return np.array([p for _, p in sorted(rows, key=lambda r: r[0])], dtype=float).reshape(len(rows), -1, 3)
 
-    stream = open_stream("live-test", rrd=tmp_path / "live.rrd")
-    trail = new_trail(tick=0.001)
-    x = np.zeros(3)
-    for k in range(1, 31):
-        x = x + 0.01
-        log_agent_tick(stream, 0, k, x, x + 0.1, triggered=(k % 5 == 0), dt=0.001, error=x, u=-x,
-                       receivers={1: x + 1.0, 2: x - 1.0}, dropped=(2,), interval=0.005, trail=trail, n=4)
-    stream.flush()
-    stream.disconnect()
-    _, rows, _ = read_rrd(tmp_path / "live.rrd")
-    assert rows["/events/triggers"] == 6 and rows["/plots/error/0"] == 30 and rows["/world/followers/0"] == 3
 
-    class Broken:
-        def set_time(self, *a, **k):
-            raise RuntimeError("viewer went away")
+def test_replay_of_a_plugin_law_draws_what_its_history_has(law_run, tmp_path):
+    name, run = law_run
+    series, width = LAWS[name]
+    rrd = tmp_path / "law.rrd"
+    r = invoke("replay", run, "--rrd", rrd)
+    assert r.exit_code == 0, r.output
+    metrics = json.loads((run / "metrics.json").read_text())
+    traffic = json.loads((run / "traffic.json").read_text())
+    with np.load(run / "timeseries.npz") as z:
+        arrays = dict(z)
+    recordings, rows, instances = read_rrd(rrd)
+    assert [(e.application_id, e.recording_id) for e in recordings] == [("zenform", name)]
+    n, k_total = arrays["x"].shape[1], len(arrays["t"])
+    expected = {"/events/triggers"}
+    for i in range(n):
+        expected |= {f"/world/followers/{i}", f"/world/followers/{i}/trail"}
+        expected |= {f"/plots/{s}/{i}" for s in series}
+    assert expected <= set(rows), expected - set(rows)
+    # no leader, no formation in these scenarios: nothing is made up for them
+    assert not any(p.startswith(("/world/leader", "/world/desired", "/world/formation")) for p in rows)
+    if width > 1:                      # a 2-D x is drawn as points, not plotted
+        assert not any(p.startswith("/plots/x/") for p in rows)
+    # every sample of every series, each component a value
+    for s, comps in series.items():
+        assert rows[f"/plots/{s}/0"] == k_total
+        assert instances[(f"/plots/{s}/0", "Scalars:scalars")] == comps * k_total
+    # the points are the law's x, padded to 3-D with zeros, every 10th sample (+ the last)
+    idx = np.append(np.arange(0, k_total, 10), k_total - 1) if (k_total - 1) % 10 else np.arange(0, k_total, 10)
+    pts = positions_of_entity(rrd, "/world/followers/1")[:, 0]
+    assert pts.shape == (len(idx), 3)
+    # float32 on the wire: the positions agree to float32 rounding of values of order 1
+    np.testing.assert_allclose(pts[:, :width], arrays["x"][idx, 1], rtol=0, atol=1e-6)
+    assert not pts[:, width:].any()
+    # every broadcast is one event and one arrow per listener
+    assert rows["/events/triggers"] == metrics["triggers_total"] > 0
+    assert sum(rows[f"/plots/trigger_interval/{i}"] for i in range(n)) == metrics["triggers_total"]
+    arrows = sum(v for (path, comp), v in instances.items()
+                 if path.startswith("/world/broadcasts/") and comp == "Arrows3D:vectors")
+    assert arrows == traffic["state_messages_delivered"]
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        log_agent_tick(Broken(), 3, 1, x, x, True, dt=0.001)
-        log_agent_tick(Broken(), 3, 2, x, x, True, dt=0.001)
-    assert len([w for w in caught if "rerun logging failed" in str(w.message)]) == 1   # warned once
-    assert rr is not None
+
+def drive_recorded(scenario, parts):
+    """Every follower of ``scenario`` stepped in this process under the delivery rule (a
+    broadcast at the end of tick k is held from tick k+1), each with an ``AgentRecorder``
+    writing ``parts[i]`` and called as the agent node calls it. Returns the recorders."""
+    from zenform.agents.contract import agent_class_for
+    from zenform.runtime.recording import AgentRecorder, open_stream
+    from zenform.runtime.traffic_model import listeners
+
+    n = scenario.n_followers
+    agents = [agent_class_for(scenario)(scenario, i) for i in range(n)]
+    recorders = [AgentRecorder(open_stream("live-law", rrd=parts[i]), scenario, i, flush_ticks=7) for i in range(n)]
+    last = [a.initial_broadcast() for a in agents]
+    for k in range(scenario.n_ticks):
+        held = [np.stack([last[j] for j in scenario.neighbours(i)]) for i in range(n)]
+        for i, a in enumerate(agents):
+            recorders[i].maybe_flush(a, k)
+        fired = [bool(a.step(k, held[i])) for i, a in enumerate(agents)]
+        for j in np.flatnonzero(fired):
+            last[j] = agents[j].broadcast()
+            recorders[j].broadcast(k)
+            for listener in listeners(scenario, j):
+                recorders[listener].received(j, k, last[j][:3], False)
+    for rec, a in zip(recorders, agents):
+        rec.finish(a, scenario.n_ticks)
+    return recorders
+
+
+def test_live_recorder_of_a_plugin_law(law_run, tmp_path):
+    from zenform.agents.scenario import scenario_from_dict
+    from zenform.runtime.recording import log_shared, merge_rrd, open_stream
+    from zenform.runtime.rundir import load_run
+
+    name, run = law_run
+    series, width = LAWS[name]
+    manifest, result = load_run(run)
+    scenario = scenario_from_dict(manifest["scenario"])
+    metrics = json.loads((run / "metrics.json").read_text())
+    traffic = json.loads((run / "traffic.json").read_text())
+    n, k_total = scenario.n_followers, scenario.n_ticks + 1
+    parts = [tmp_path / f"agent-{i}.rrd" for i in range(n)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")             # strict in tests: a logging failure fails
+        recorders = drive_recorded(scenario, parts)
+        launcher = open_stream("live-law", rrd=tmp_path / "launcher.rrd")
+        log_shared(launcher, scenario)
+        log_shared(launcher, scenario, result)
+        launcher.disconnect()
+    assert all(r.ok for r in recorders)
+    merge_rrd([*parts, tmp_path / "launcher.rrd"], tmp_path / "run.rrd")
+    recordings, rows, instances = read_rrd(tmp_path / "run.rrd")
+    assert [(e.application_id, e.recording_id) for e in recordings] == [("zenform", "live-law")]
+    for i in range(n):
+        assert rows[f"/world/followers/{i}"] == 4                    # samples 0, 10, 20, 30
+        for s, comps in series.items():
+            assert instances[(f"/plots/{s}/{i}", "Scalars:scalars")] == comps * k_total
+    assert not any(p.startswith(("/world/leader", "/world/desired", "/world/formation")) for p in rows)
+    # the in-process drive is the reference engine's schedule: the same broadcasts as the run
+    assert rows["/events/triggers"] == sum(r.triggers_logged for r in recorders) == metrics["triggers_total"]
+    # the launcher draws a plug-in's arrows from the result: one per delivery
+    arrows = sum(v for (path, comp), v in instances.items()
+                 if path.startswith("/world/broadcasts/") and comp == "Arrows3D:vectors")
+    assert arrows == traffic["state_messages_delivered"]
 
 
 ANALYTICS_PROBE = r"""

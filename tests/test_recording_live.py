@@ -16,8 +16,8 @@ PAPER = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
 N = 4
 
 
-def zenform_run(*args, env=None):
-    out = subprocess.run([sys.executable, "-m", "zenform", "run", str(PAPER), "--set", "time.duration=0.3",
+def zenform_run(*args, env=None, scenario=PAPER):
+    out = subprocess.run([sys.executable, "-m", "zenform", "run", str(scenario), "--set", "time.duration=0.3",
                           "--no-figures", *map(str, args)], capture_output=True, text=True, timeout=180, env=env)
     assert out.returncode == 0, out.stdout + out.stderr
     return out
@@ -76,6 +76,28 @@ def test_recording_does_not_change_the_run_directory(runs):
     assert ta == tb
     ma, mb = (json.loads((d / "manifest.json").read_text()) for d in (a, b))
     assert ma["scenario"] == mb["scenario"] and ma["complete"] is mb["complete"] is True
+
+
+def test_rrd_of_a_live_plugin_law_run(tmp_path):
+    """A law of its own (no leader, no formation, a 1-D state): each agent logs the series its
+    history has, the launcher the arrows after the run; every trigger an event."""
+    out = zenform_run("--out", tmp_path / "run", "--run-id", "live-law", "--rrd", tmp_path / "run.rrd",
+                      scenario=PAPER.parent / "consensus.toml")
+    assert "rerun recording:" in out.stdout and "rerun logging failed" not in out.stderr
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    traffic = json.loads((tmp_path / "run" / "traffic.json").read_text())
+    recordings, rows, instances = read_rrd(tmp_path / "run.rrd")
+    assert [(e.application_id, e.recording_id) for e in recordings] == [("zenform", "live-law")]
+    n = len(metrics["triggers_per_agent"])
+    for i in range(n):
+        assert rows[f"/world/followers/{i}"] == 4                      # samples 0, 10, 20, 30
+        assert {f"/plots/x/{i}", f"/plots/u/{i}", f"/plots/error/{i}"} <= set(rows)
+        assert rows[f"/plots/x/{i}"] == 31
+    assert not any(p.startswith(("/world/leader", "/world/desired", "/world/formation")) for p in rows)
+    assert rows["/events/triggers"] == metrics["triggers_total"]
+    arrows = sum(v for (path, comp), v in instances.items()
+                 if path.startswith("/world/broadcasts/") and comp == "Arrows3D:vectors")
+    assert arrows == traffic["state_messages_delivered"]
 
 
 def test_no_rerun_import_without_a_recording_option():

@@ -21,7 +21,7 @@ from zenform.runtime.errors import CodecError
 SECRET = bytes(range(32))
 CODEC = codec.Codec("r1", SECRET)
 GENUINE = [CODEC.encode(m) for m in (
-    codec.State("r1", 2, 7, 3, (0.5, -1.0, 2.25), (0.0, 1e-3, -4.0)), codec.Grant("r1", 8, (0, 2)),
+    codec.State("r1", 2, 7, 3, (0.5, -1.0, 2.25, 0.0, 1e-3, -4.0)), codec.Grant("r1", 8, (0, 2)),
     codec.Ack("r1", 2, 7, True, 3), codec.Stop("r1", False, 9, "x"), codec.Fault("r1", 1, 2, "y"))]
 runner = CliRunner()
 
@@ -74,7 +74,7 @@ def test_sealed_structures_decode_or_are_rejected(value):
     for payload in (body + CODEC.tag(body), body):
         msg = _decode(payload, codec.MAX_RESULT)
         if type(msg) is codec.State:
-            assert msg.run_id == "r1" and all(math.isfinite(v) for v in msg.position + msg.velocity)
+            assert msg.run_id == "r1" and all(math.isfinite(v) for v in msg.values)
 
 
 @settings(max_examples=200, deadline=None)

@@ -70,7 +70,7 @@ def report_page(run_dir):
 
 
 def test_run_report_is_complete_and_self_contained(run_dir, report_page):
-    from zenform.cli.sim import PAPER_TABLE4, ROW_NAMES
+    from zenform.runtime.paper_table import PAPER_TABLE4, ROW_NAMES
 
     page = report_page.read_text()
     parser = assert_self_contained(page)
@@ -84,9 +84,53 @@ def test_run_report_is_complete_and_self_contained(run_dir, report_page):
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert f"{metrics['triggers_total']:,}" in page
     for key in json.loads((run_dir / "traffic.json").read_text()):
-        assert key in page
+        assert key in page or key == "ratio_to_periodic"  # the same number as event_to_periodic_ratio
     for key in ("eps_x", "k9", "phases_deg", "adjacency"):  # the resolved scenario
         assert key in page
+
+
+def _section_order(page: str, anchor: str) -> list[str]:
+    return [name for _, name in sorted((page.index(f'id="{anchor}-{name}"'), name)
+                                       for name in ("metrics", "traffic", "figures", "scenario"))]
+
+
+def test_run_report_leads_with_the_results(run_dir, report_page):
+    page = report_page.read_text()
+    # metrics, traffic and figures first; the resolved scenario's fourteen tables after them
+    assert _section_order(page, "run-run") == ["metrics", "traffic", "figures", "scenario"]
+    assert page.index('id="run-run-metrics"') < page.index("<h4>[controller]</h4>")
+    start = page.index('id="run-run-traffic"')
+    traffic = re.sub(r"<[^>]+>", " ", page[start:page.index("<h3", start + 1)])
+    assert "state_messages_sent" in traffic and "event_to_periodic_ratio" in traffic
+    assert not set("{}[]") & set(traffic), traffic                # no dict or list strings
+    assert "ratio_to_periodic" not in traffic.replace("event_to_periodic_ratio", "")
+    assert "paper (Table 4)" in page                              # the paper's own scenario
+
+
+def test_report_of_another_scenario_has_no_table4_columns(tmp_path):
+    out = tmp_path / "ring6"
+    r = invoke("sim", PAPER.parent / "ring6.toml", "--set", "time.duration=0.1", "--no-figures", "--out", out)
+    assert r.exit_code == 0, r.output
+    r = invoke("report", out)
+    assert r.exit_code == 0, r.output
+    page = (out / "report.html").read_text()
+    assert "paper (Table 4)" not in page and "Table 4" not in page and "this run / paper" not in page
+    assert "Total triggering events" in page and "<h3 id=\"run-ring6-metrics\">Metrics</h3>" in page
+    assert _section_order(page, "run-ring6") == ["metrics", "traffic", "figures", "scenario"]
+    assert "8 directed links; leader heard by 0, 3" in page
+
+    # a compare folder of this scenario: both laws side by side, without the paper's columns
+    from zenform.cli.sim import table4
+
+    cmp = tmp_path / "cmp"
+    metrics = json.loads((out / "metrics.json").read_text())
+    for law in ("fixed_time", "finite_time"):
+        shutil.copytree(out, cmp / law, ignore=shutil.ignore_patterns("report.html"))
+    (cmp / "table4.md").write_text(table4(metrics, metrics) + "\n")
+    r = invoke("report", cmp)
+    assert r.exit_code == 0, r.output
+    page = (cmp / "report.html").read_text()
+    assert "fixed-time (ours)" in page and "(paper)" not in page and "Table 4" not in page
 
 
 def test_compare_and_sweep_folders(tmp_path):
@@ -100,6 +144,7 @@ def test_compare_and_sweep_folders(tmp_path):
     parser = assert_self_contained(page)
     assert len(parser.images) == 1 + 2 * 5               # Figure 7 and both runs' figures
     assert "finite-time comparator" in page and "Run finite_time" in page and "Run fixed_time" in page
+    assert "fixed-time (paper)" in page and "paper (Table 4)" in page   # the paper's scenario
 
     sweep = tmp_path / "sweep"
     sweep.mkdir()

@@ -16,7 +16,7 @@ pytest.importorskip("zenform.agents.agent")
 reference = pytest.importorskip("zenform.runtime.reference")
 
 from zenform.agents.scenario import load_scenario  # noqa: E402
-from zenform.runtime.agent_process import PROGRESS_EVERY, check_sync  # noqa: E402
+from zenform.runtime.protocol import PROGRESS_EVERY, check_sync  # noqa: E402
 from zenform.runtime.launcher import run_distributed  # noqa: E402
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from zenform.runtime import codec, transport
-from zenform.runtime.agent_process import agent_main
+from zenform.runtime.spawn import agent_main
 from zenform.runtime.coordinator import run_coordinator, run_router
 from zenform.runtime.errors import AgentLost, TransportError
 from zenform.runtime.keys import Keys

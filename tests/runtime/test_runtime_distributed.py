@@ -17,7 +17,7 @@ import pytest
 import zenoh
 
 from zenform.runtime import codec, transport
-from zenform.runtime.agent_process import agent_main
+from zenform.runtime.spawn import agent_main
 from zenform.runtime.coordinator import Coordinator
 from zenform.runtime.errors import AgentFailed, AgentLost, StartupTimeout
 from zenform.runtime.keys import Keys
@@ -87,7 +87,7 @@ def check_equal_to_reference(scenario, run, sync: str = "coordinator"):
     if sync == "coordinator":
         assert t["sync"]["acks_sent"] == n * n_ticks and t["sync"]["grants_sent"] == n_ticks + 1
     else:   # neighbour sync: one grant; quiet notes where no state went out, progress acks
-        from zenform.runtime.agent_process import PROGRESS_EVERY
+        from zenform.runtime.protocol import PROGRESS_EVERY
         progress = n * (n_ticks // PROGRESS_EVERY + (1 if n_ticks % PROGRESS_EVERY else 0))
         assert t["sync"]["grants_sent"] == 1
         assert t["sync"]["acks_sent"] == n * n_ticks - t["state_messages_sent"] + progress

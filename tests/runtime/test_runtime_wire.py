@@ -11,7 +11,7 @@ from zenform.runtime.codec import Ack, Codec, Fault, Grant, Rejected, Result, St
 from zenform.runtime.errors import CodecError
 from zenform.runtime.keys import Keys, check_run_id
 
-STATE = State("r1", 2, 7, 3, (0.5, -1.0, 2.25), (0.0, 1e-3, -4.0))
+STATE = State("r1", 2, 7, 3, (0.5, -1.0, 2.25, 0.0, 1e-3, -4.0))
 SECRET = bytes(range(32))
 PINNED_GRANT_TAG = "b077c8a13387e29e6ff031fc9d7c0902"   # keyed BLAKE2b-128 of the Grant body
 CODEC = Codec("r1", SECRET)
@@ -62,6 +62,18 @@ def test_result_round_trip_keeps_arrays_exactly():
         assert r.history[name].dtype == a.dtype and np.array_equal(r.history[name], a)
 
 
+@pytest.mark.parametrize("b", [1, 2, 6, 9, 10, 40])
+def test_state_of_any_broadcast_length(b):
+    # a plug-in law broadcasts B floats: the same flat tail (B = 6 keeps the pinned bytes)
+    s = codec.state_from_vector("r1", 2, 7, 3, np.arange(b) / 3.0)
+    payload = encode(s)
+    back = decode(payload, codec.max_state(b))
+    assert back == s and np.array_equal(back.vector(), np.arange(b) / 3.0)
+    assert len(payload) == codec.state_size("r1", 2, 7, 3, b) <= codec.max_state(b)
+    longest = codec.state_from_vector("r" * 24, 2**32, 2**33, 2**34, np.full(b, np.pi))
+    assert len(Codec("r" * 24, SECRET).encode(longest)) <= codec.max_state(b)
+
+
 def test_state_payload_size_with_the_tag():
     # 100 bytes with a generated (19-character) run id and 4 followers; at most 114 with the
     # longest run id and tick and seq past 65,535 (MAX_STATE = 128 leaves room)
@@ -86,7 +98,7 @@ def test_state_payload_size_with_the_tag():
     (Codec("r1", b"k" * 32).encode(STATE), "mac"),                           # another key
     (encode(STATE)[:40] + bytes([encode(STATE)[40] ^ 1]) + encode(STATE)[41:], "mac"),  # 1 bit flipped
     (seal(msgpack.packb({"a": 1})), "malformed"), (seal(msgpack.packb([2, 1])), "malformed"),
-    (seal(msgpack.packb([2, 1, "r1", 2, 7, 3, 0.5, -1.0, 2.25, 0.0, 1e-3])), "malformed"),
+    (seal(msgpack.packb([2, 1, "r1", 2, 7, 3])), "malformed"),                  # no vector (B = 0)
     (seal(msgpack.packb([2, 1, "r1", 2, 7, 3, 0.5, -1.0, 2.25, 0.0, 1e-3, 4])), "malformed"),
     (seal(msgpack.packb([2, 1, "r1", -2, 7, 3, 0.5, -1.0, 2.25, 0.0, 1e-3, -4.0])), "malformed"),
     (seal(msgpack.packb([2, 1, b"r1", 2, 7, 3, 0.5, -1.0, 2.25, 0.0, 1e-3, -4.0],

@@ -86,3 +86,48 @@ class DummyAgent:
 
     def history(self) -> dict[str, np.ndarray]:
         return {"x": self._x, "held": self._held}
+
+
+class VectorAgent:
+    """Event-triggered average consensus of single integrators on a B-vector (a plug-in law
+    whose broadcast is not the paper's 6): ``x' = sum_j (x_hat_j - x_hat_i)``, broadcast when
+    ``|x - x_hat_i|`` exceeds the threshold. ``B`` is the class's."""
+
+    B = 1
+
+    def __init__(self, scenario: DummyScenario, index: int):
+        a = scenario.adjacency
+        self.neighbours = tuple(int(j) for j in np.flatnonzero(a[index] > 0) if j != index)
+        rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, 7]).spawn(a.shape[0])[index])
+        self.x = rng.uniform(-1.0, 1.0, self.B)
+        self.dt = scenario.time.tick
+        self.threshold = getattr(scenario, "threshold", 0.05)
+        self._last = self.x.copy()
+        self._rec = np.full((scenario.n_ticks + 1, self.B), np.nan)
+        self._rec[0] = self.x
+
+    def initial_broadcast(self) -> np.ndarray:
+        return self.x.copy()
+
+    def broadcast(self) -> np.ndarray:
+        return self._last.copy()
+
+    def step(self, k: int, held: np.ndarray) -> bool:
+        held = np.asarray(held, dtype=float).reshape(len(self.neighbours), self.B)
+        self.x = self.x + self.dt * (held - self._last).sum(axis=0)
+        self._rec[k + 1] = self.x
+        if np.abs(self.x - self._last).max() > self.threshold:
+            self._last = self.x.copy()
+            return True
+        return False
+
+    def history(self) -> dict[str, np.ndarray]:
+        return {"x": self._rec}
+
+
+class ScalarAgent(VectorAgent):
+    B = 1
+
+
+class WideAgent(VectorAgent):
+    B = 10          # 16 items in the State body: msgpack's array16 head

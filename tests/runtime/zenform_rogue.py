@@ -57,7 +57,7 @@ def rogue_main(endpoint: str, run_id: str, n: int, stop, sent, *, mode: str = "m
             r += 1
             for i in range(n):
                 st_pub, ack_pub = pubs[i]
-                fake = codec.State(run_id, i, r, r, (0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+                fake = codec.State(run_id, i, r, r, (0.0, 0.0, 0.0, 1.0, 1.0, 1.0))
                 st_pub.put(wrong.encode(fake))                               # spoofed
                 st_pub.put(os.urandom(1 + r % 90))                           # garbage
                 st_pub.put(msgpack.packb([1, 1, run_id, i, r, r] + [0.0] * 6))  # schema 1
@@ -71,10 +71,10 @@ def rogue_main(endpoint: str, run_id: str, n: int, stop, sent, *, mode: str = "m
                     count += 3
                 if inside is not None:
                     j = (i + 1) % n
-                    st_pub.put(inside.encode(codec.State(run_id, j, r, 1, (0.0,) * 3, (0.0,) * 3)))
-                    st_pub.put(inside.encode(codec.State(run_id, i, 10**9, 10**9, (0.0,) * 3, (0.0,) * 3)))
+                    st_pub.put(inside.encode(codec.State(run_id, j, r, 1, (0.0,) * 6)))
+                    st_pub.put(inside.encode(codec.State(run_id, i, 10**9, 10**9, (0.0,) * 6)))
                     st_pub.put(_sealed_nan(inside, run_id, i, r))
-                    st_pub.put(other.encode(codec.State("another-run", i, r, r, (0.0,) * 3, (0.0,) * 3)))
+                    st_pub.put(other.encode(codec.State("another-run", i, r, r, (0.0,) * 6)))
                     ack_pub.put(inside.encode(codec.Ack(run_id, n + 7, r, True, 1)))
                     ack_pub.put(inside.encode(codec.Ack(run_id, i, 10**9, True, 1)))
                     count += 6
@@ -96,5 +96,5 @@ def rogue_main(endpoint: str, run_id: str, n: int, stop, sent, *, mode: str = "m
 def _sealed_nan(cod: codec.Codec, run_id: str, i: int, r: int) -> bytes:
     """A State whose position is NaN, sealed with the run's key (``encode`` itself would
     pack it; the receiver must refuse it)."""
-    body = codec.encode_body(codec.State(run_id, i, r, r, (float("nan"), 0.0, 0.0), (0.0,) * 3))
+    body = codec.encode_body(codec.State(run_id, i, r, r, (float("nan"),) + (0.0,) * 5))
     return body + cod.tag(body)

@@ -1,0 +1,227 @@
+"""The agent contract: what a law must provide for every engine to drive it.
+
+A law is one class, constructed as ``Class(scenario, index)`` for follower ``index``. The
+engines (``runtime/reference.py`` in-process, one OS process per agent under
+``runtime/launcher.py``) call only the four methods of ``Agent``; the delivery rule, faults,
+traffic accounting and the run directory are theirs. A scenario names the class in its
+``[agent]`` table (``class = "module:attr"`` or a name registered in the ``zenform.agents``
+entry-point group); without the table the paper's ``FollowerAgent`` runs.
+
+``check_agent`` builds follower 0 on a throwaway instance and steps it once with the initial
+broadcasts held, so a bad class is rejected at load (``AgentContractError``, exit 2 in the
+CLI), never as a hang in the middle of a distributed run; ``checked_agent_class(scenario)``,
+what every engine calls before it starts, resolves the scenario's law and checks it.
+"""
+
+from __future__ import annotations
+
+import importlib
+from importlib import metadata
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from zenform.agents.errors import Problem, ScenarioError
+
+#: the entry-point group in which installed packages register laws by name
+ENTRY_POINT_GROUP = "zenform.agents"
+#: the paper's law, run when a scenario has no ``[agent]`` table
+DEFAULT_AGENT = "zenform.agents.agent:FollowerAgent"
+METHODS = ("initial_broadcast", "step", "broadcast", "history")
+#: the scenario tables the paper's law reads (optional for a plug-in law)
+PAPER_TABLES = ("leader", "formation", "followers", "controller", "trigger")
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """One follower of a distributed law, stepped one tick at a time.
+
+    ``B`` is the broadcast length, the law's choice (a float64 vector on the wire); ``K``
+    the number of neighbours, ``scenario.neighbours(index)``, in that order.
+    """
+
+    def initial_broadcast(self) -> np.ndarray:
+        """(B,): what the neighbours hold during tick 0, known without a message."""
+
+    def step(self, k: int, held: np.ndarray) -> bool:
+        """Advance over tick k, [k*tick, (k+1)*tick], holding ``held`` (K, B), the
+        neighbours' newest broadcasts; return True to broadcast at the end of tick k."""
+
+    def broadcast(self) -> np.ndarray:
+        """(B,): the vector sent when ``step`` returned True (read right after it)."""
+
+    def history(self) -> dict[str, np.ndarray]:
+        """Named records at the tick boundaries, each (n_ticks + 1, ...); an ``"error"``
+        entry, if present, feeds the convergence metrics."""
+
+    # Optional: ``warm_up(scenario, index)``, a classmethod or staticmethod that triggers any
+    # JIT compilation before a distributed agent declares itself ready.
+
+
+class AgentContractError(ScenarioError):
+    """A law that cannot be run: not importable, or not keeping the contract."""
+
+    def __init__(self, spec: str, reason: str):
+        self.spec = spec
+        self.reason = reason
+        super().__init__([Problem("agent.class", spec, reason)], source="agent")
+
+
+def _entry_point(name: str):
+    found = [ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
+    return found[0] if found else None
+
+
+def registered_agents() -> dict[str, str]:
+    """The laws installed under the ``zenform.agents`` entry-point group: name -> value."""
+    return {ep.name: ep.value for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def load_agent_class(spec: str):
+    """The class named by ``spec``: ``"module:attr"`` (attr may be dotted) or the name of an
+    entry point in the ``zenform.agents`` group. Raises AgentContractError."""
+    if not isinstance(spec, str) or not spec:
+        raise AgentContractError(repr(spec), "agent.class must be 'module:attr' or a registered name")
+    if ":" not in spec:
+        ep = _entry_point(spec)
+        if ep is None:
+            known = ", ".join(sorted(registered_agents())) or "none"
+            raise AgentContractError(spec, f"not 'module:attr' and no entry point {spec!r} in group "
+                                           f"{ENTRY_POINT_GROUP!r} (registered: {known})")
+        try:
+            return ep.load()
+        except Exception as exc:  # noqa: BLE001 - any import failure is the plug-in's
+            raise AgentContractError(spec, f"entry point {ep.value!r} is not importable: "
+                                           f"{type(exc).__name__}: {exc}") from exc
+    mod, _, attr = spec.partition(":")
+    try:
+        obj = importlib.import_module(mod)
+    except Exception as exc:  # noqa: BLE001
+        raise AgentContractError(spec, f"module {mod!r} is not importable: {type(exc).__name__}: {exc}") from exc
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise AgentContractError(spec, f"module {mod!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def agent_spec_for(scenario) -> str:
+    """The ``[agent] class`` of the scenario, else the paper's law."""
+    spec = getattr(scenario, "agent", None)
+    return spec.cls if spec is not None else DEFAULT_AGENT
+
+
+def agent_params_for(scenario) -> dict:
+    """The ``[agent.params]`` table as a dict (empty without one)."""
+    params = getattr(scenario, "agent_params", None)
+    if params is None:
+        spec = getattr(scenario, "agent", None)
+        params = getattr(spec, "params", None) if spec is not None else None
+    return dict(params or {})
+
+
+def agent_class_for(scenario):
+    """The law the scenario runs (its ``[agent]`` table, else ``FollowerAgent``)."""
+    spec = getattr(scenario, "agent", None)
+    if spec is None:
+        from zenform.agents.agent import FollowerAgent
+        return FollowerAgent
+    return load_agent_class(spec.cls)
+
+
+def checked_agent_class(scenario):
+    """``agent_class_for`` and, for any law but the paper's, ``check_agent``: what an engine
+    calls before it starts, so a bad class fails at load (AgentContractError), never mid-run."""
+    from zenform.agents.agent import FollowerAgent
+    cls = agent_class_for(scenario)
+    spec = agent_spec_for(scenario)
+    if cls is FollowerAgent:
+        missing = [name for name in PAPER_TABLES if getattr(scenario, name, None) is None]
+        if missing:
+            raise AgentContractError(spec, "the paper's law needs the scenario tables "
+                                           + ", ".join(f"[{name}]" for name in missing))
+        return cls
+    check_agent(cls, scenario, spec=spec if ":" in spec else f"{spec} = {_name(cls)}")
+    return cls
+
+
+def is_default_agent(scenario) -> bool:
+    """True when the scenario runs the paper's law (no ``[agent]`` or naming it)."""
+    from zenform.agents.agent import FollowerAgent
+    return agent_class_for(scenario) is FollowerAgent
+
+
+def _name(cls) -> str:
+    if not hasattr(cls, "__qualname__"):
+        return repr(cls)
+    return f"{getattr(cls, '__module__', '?')}:{cls.__qualname__}"
+
+
+def _vector(spec: str, what: str, value) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise AgentContractError(spec, f"{what} is not a float vector: {exc}") from exc
+    if arr.ndim != 1 or arr.size == 0:
+        raise AgentContractError(spec, f"{what} must be a non-empty 1-D vector (B,), got shape {arr.shape}")
+    return arr
+
+
+def check_agent(cls, scenario, index: int = 0, *, spec: str | None = None) -> None:
+    """Build follower ``index`` (a throwaway instance), check its methods and, on a first
+    step with the neighbours' initial broadcasts held, the shapes the contract asks for.
+    Raises AgentContractError naming the class (``spec``, default its module:qualname) and
+    what is wrong."""
+    spec = spec or _name(cls)
+    if not callable(cls):
+        raise AgentContractError(spec, "is not a class (not callable as Class(scenario, index))")
+    missing = [m for m in METHODS if not callable(getattr(cls, m, None))]
+    if missing:
+        raise AgentContractError(spec, f"missing method(s) {', '.join(missing)} of the agent contract "
+                                       f"({', '.join(METHODS)})")
+    if scenario.n_followers == 0:
+        return
+    nbrs = scenario.neighbours(index)
+    try:
+        agent = cls(scenario, index)
+        init = {j: cls(scenario, j).initial_broadcast() for j in nbrs}
+        own = agent.initial_broadcast()
+    except AgentContractError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the plug-in's own failure, reported as such
+        raise AgentContractError(spec, f"Class(scenario, {index}) or initial_broadcast() raised "
+                                       f"{type(exc).__name__}: {exc}") from exc
+    b = _vector(spec, "initial_broadcast()", own).size
+    for j, vec in init.items():
+        if _vector(spec, f"initial_broadcast() of follower {j}", vec).size != b:
+            raise AgentContractError(spec, f"initial_broadcast() of follower {j} has length "
+                                           f"{np.size(vec)}, follower {index}'s has {b}")
+    if scenario.n_ticks == 0:
+        return
+    held = np.array([init[j] for j in nbrs], dtype=np.float64).reshape(len(nbrs), b)
+    try:
+        fired = agent.step(0, held)
+        out = agent.broadcast()
+        hist = agent.history()
+    except Exception as exc:  # noqa: BLE001
+        raise AgentContractError(spec, f"the first step(0, held (K={len(nbrs)}, B={b})) raised "
+                                       f"{type(exc).__name__}: {exc}") from exc
+    if not isinstance(fired, (bool, np.bool_)):
+        raise AgentContractError(spec, f"step() must return a bool, got {type(fired).__name__}")
+    if _vector(spec, "broadcast()", out).size != b:
+        raise AgentContractError(spec, f"broadcast() has length {np.size(out)}, "
+                                       f"initial_broadcast() has {b}: B must not change")
+    _check_history(spec, hist, scenario.n_ticks + 1)
+
+
+def _check_history(spec: str, hist, n: int) -> None:
+    if not isinstance(hist, dict) or not hist:
+        raise AgentContractError(spec, "history() must return a non-empty dict of arrays")
+    for name, arr in hist.items():
+        if not isinstance(name, str) or not name.isidentifier() or name in ("t", "trigger_agent", "trigger_tick"):
+            raise AgentContractError(spec, f"history() key {name!r} must be an identifier other than "
+                                           "t, trigger_agent, trigger_tick")
+        shape = np.shape(arr)
+        if len(shape) == 0 or shape[0] != n:
+            raise AgentContractError(spec, f"history()[{name!r}] has shape {shape}, "
+                                           f"expected (n_ticks + 1 = {n}, ...)")

@@ -1,0 +1,142 @@
+"""Communication graphs: generators and the few questions asked of an adjacency matrix.
+
+Convention, everywhere in zenform: ``adjacency`` is an (n, n) float64 array with
+``a_ij > 0`` when follower i hears follower j (a directed edge j -> i) and a zero diagonal;
+the leader weights ``b_i > 0`` mark the followers that hear the leader (Section 2, the
+matrices A and B). Every function here is pure and deterministic (seeded generators).
+
+Generators (``GENERATORS``, the ``[graph] type`` of a scenario):
+
+- ``ring(n, k, directed=False)``: follower i hears i +- 1 .. i +- k (mod n), symmetric;
+  with ``directed`` only i - 1 .. i - k (a one-way ring as in ``scenarios/ring6.toml``).
+- ``k_nearest(n, k, seed)``: n points uniform in the unit square; i hears its k nearest
+  other points (directed: j may not hear i).
+- ``random_geometric(n, radius, seed)``: n points uniform in the unit square; i and j hear
+  each other when closer than ``radius`` (symmetric; may be disconnected).
+- ``complete(n)``: everyone hears everyone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _check_n(n: int) -> int:
+    n = int(n)
+    if n < 1:
+        raise ValueError(f"n = {n}: a graph needs at least one follower")
+    return n
+
+
+def ring(n: int, k: int = 1, *, directed: bool = False) -> np.ndarray:
+    """A ring lattice: follower i hears the ``k`` followers on each side (``directed``: the
+    ``k`` before it, i - 1 .. i - k). A ``k`` past half the ring saturates (complete)."""
+    n = _check_n(n)
+    k = int(k)
+    if k < 1:
+        raise ValueError(f"k = {k}: at least 1")
+    adj = np.zeros((n, n), dtype=np.float64)
+    for i in range(n):
+        for d in range(1, k + 1):
+            for j in (((i - d) % n,) if directed else ((i + d) % n, (i - d) % n)):
+                if j != i:
+                    adj[i, j] = 1.0
+    return adj
+
+
+def unit_square_points(n: int, seed: int) -> np.ndarray:
+    """(n, 2) points uniform in the unit square, from ``default_rng(seed)``."""
+    return np.random.default_rng(seed).random((n, 2))
+
+
+def _distances(p: np.ndarray) -> np.ndarray:
+    d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1))
+    np.fill_diagonal(d, np.inf)
+    return d
+
+
+def random_geometric(n: int, radius: float, seed: int = 0) -> np.ndarray:
+    """A random geometric graph on n points uniform in the unit square (seeded): i and j
+    hear each other when their distance is below ``radius``."""
+    n = _check_n(n)
+    if not radius > 0:
+        raise ValueError(f"radius = {radius}: must be > 0")
+    return (_distances(unit_square_points(n, seed)) < float(radius)).astype(np.float64)
+
+
+def k_nearest(n: int, k: int, seed: int = 0) -> np.ndarray:
+    """Each of n points uniform in the unit square (seeded) hears its ``k`` nearest others
+    (ties broken by index)."""
+    n = _check_n(n)
+    k = int(k)
+    if not 1 <= k <= n - 1:
+        raise ValueError(f"k = {k}: between 1 and n - 1 = {n - 1}")
+    d = _distances(unit_square_points(n, seed))
+    adj = np.zeros((n, n), dtype=np.float64)
+    nearest = np.argsort(d, axis=1, kind="stable")[:, :k]
+    adj[np.repeat(np.arange(n), k), nearest.ravel()] = 1.0
+    return adj
+
+
+def complete(n: int) -> np.ndarray:
+    """Every follower hears every other one."""
+    n = _check_n(n)
+    return np.ones((n, n), dtype=np.float64) - np.eye(n)
+
+
+GENERATORS = {"ring": ring, "k_nearest": k_nearest, "random_geometric": random_geometric,
+              "complete": complete}
+
+
+# ----------------------------------------------------------------------------- questions
+
+def neighbours(adjacency: np.ndarray, i: int) -> tuple[int, ...]:
+    """The followers that follower ``i`` hears (row i, ``a_ij > 0``, j != i), in index order."""
+    return tuple(int(j) for j in np.flatnonzero(np.asarray(adjacency)[i] > 0) if j != i)
+
+
+def listeners(adjacency: np.ndarray, j: int) -> tuple[int, ...]:
+    """The followers that hear follower ``j`` (column j, ``a_ij > 0``, i != j), in index order."""
+    return tuple(int(i) for i in np.flatnonzero(np.asarray(adjacency)[:, j] > 0) if i != j)
+
+
+def linked(adjacency: np.ndarray, i: int) -> tuple[int, ...]:
+    """The followers that ``i`` hears or that hear ``i`` (direction ignored), in index order."""
+    a = np.asarray(adjacency) > 0
+    return tuple(int(j) for j in np.flatnonzero(a[i] | a[:, i]) if j != i)
+
+
+def links(adjacency: np.ndarray) -> list[tuple[int, int]]:
+    """Directed links ``(sender j, receiver i)`` for every ``a_ij > 0``, ``i != j``, row by row."""
+    a = np.asarray(adjacency)
+    return [(int(j), int(i)) for i in range(a.shape[0]) for j in range(a.shape[1])
+            if i != j and a[i, j] > 0]
+
+
+def reached_from(adjacency: np.ndarray, sources) -> np.ndarray:
+    """(n,) bool: the followers that information from ``sources`` reaches along the edges
+    ``j -> i`` (i hears j); the sources themselves included."""
+    hears = np.asarray(adjacency) > 0
+    reached = np.zeros(hears.shape[0], dtype=bool)
+    frontier = [int(s) for s in sources]
+    reached[frontier] = True
+    while frontier:
+        j = frontier.pop()
+        for i in np.flatnonzero(hears[:, j] & ~reached):
+            reached[i] = True
+            frontier.append(int(i))
+    return reached
+
+
+def components(adjacency: np.ndarray) -> list[list[int]]:
+    """The weakly connected components (edge direction ignored), each sorted, in order of
+    their smallest member."""
+    a = np.asarray(adjacency) > 0
+    both = a | a.T
+    left = np.ones(a.shape[0], dtype=bool)
+    out = []
+    while left.any():
+        part = reached_from(both, [int(np.flatnonzero(left)[0])])
+        out.append(np.flatnonzero(part).tolist())
+        left &= ~part
+    return out

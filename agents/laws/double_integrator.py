@@ -1,0 +1,91 @@
+"""Event-triggered consensus of double integrators with model-based broadcast estimates.
+
+Agent i, ``x_i' = v_i, v_i' = u_i``, broadcasts ``(x_i, v_i)`` and the send time ``s_i`` at
+its events. Between events every agent (itself included) estimates i by the open-loop model
+``x_hat_i(t) = x_i(s_i) + (t - s_i) v_i(s_i)``, ``v_hat_i(t) = v_i(s_i)``, and the control is
+the second-order consensus law of Ren and Beard on the estimates:
+
+    u_i(t) = - sum_j a_ij [(x_hat_i - x_hat_j) + gamma (v_hat_i - v_hat_j)]
+
+Agent i broadcasts when its estimation error leaves the time-dependent threshold of Seyboth,
+Dimarogonas and Johansson (their double-integrator case):
+
+    ||(x_hat_i - x_i, v_hat_i - v_i)|| > c0 + c1 exp(-alpha t)
+
+On a connected undirected graph (gamma > 0) positions and velocities converge to (a ball
+around, c0 > 0) the average motion ``x_bar(0) + t v_bar(0), v_bar(0)``. Within a tick the
+estimates are affine in t, so u_i is too: ``u_i = u0 + s tau`` and the tick is integrated
+exactly (v += u0 h + s h^2/2, x += v h + u0 h^2/2 + s h^3/6). The send time in the broadcast
+(B = 2 d + 1) keeps the estimate right when the network delays a message.
+
+- G. S. Seyboth, D. V. Dimarogonas, K. H. Johansson, "Event-based broadcasting for
+  multi-agent average consensus", Automatica 49(1), 245-252, 2013.
+- W. Ren, R. W. Beard, "Distributed Consensus in Multi-vehicle Cooperative Control",
+  Springer, 2008 (the second-order consensus law).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from zenform.agents.laws.common import initial_values, read_params, require_undirected
+
+DEFAULTS = {"gamma": 1.5, "c0": 0.0, "c1": 0.1, "alpha": 0.4, "dim": 2, "x0": None, "v0": None}
+
+
+class EventDoubleIntegrator:
+    """Follower ``index``: ``[agent.params]`` gamma, c0, c1, alpha, dim, x0, v0 (N rows each)."""
+
+    def __init__(self, scenario, index: int):
+        p = read_params(scenario, DEFAULTS, "EventDoubleIntegrator")
+        a = require_undirected(scenario, "EventDoubleIntegrator")
+        x0 = initial_values(scenario, p["x0"], p["dim"], "x0", "EventDoubleIntegrator")
+        v0 = initial_values(scenario, p["v0"], p["dim"], "v0", "EventDoubleIntegrator", stream=1, spread=0.5)
+        self.nbr = list(scenario.neighbours(index))
+        self.a = a[index, self.nbr]
+        self.gamma, self.c0, self.c1, self.alpha = p["gamma"], p["c0"], p["c1"], p["alpha"]
+        d = x0.shape[1]
+        self.h, self.d = scenario.time.tick, d
+        self.x, self.v = x0[index].copy(), v0[index].copy()
+        self.sent = np.concatenate([self.x, self.v, [0.0]])      # (x, v, send time) last broadcast
+        self.x_bar0, self.v_bar = x0.mean(axis=0), v0.mean(axis=0)  # the average motion: a record only
+        n = scenario.n_ticks + 1
+        self.rec = {"x": np.full((n, d), np.nan), "v": np.full((n, d), np.nan),
+                    "u": np.full((n, d), np.nan), "error": np.full((n, 2 * d), np.nan)}
+        self._record(0, np.full(d, np.nan))       # u(0) is set by the first step
+
+    def initial_broadcast(self) -> np.ndarray:
+        return self.sent.copy()
+
+    def broadcast(self) -> np.ndarray:
+        return self.sent.copy()
+
+    def _estimate(self, vec: np.ndarray, t: float) -> np.ndarray:
+        """(.., d) positions predicted at t from broadcasts (.., 2d + 1)."""
+        d = self.d
+        return vec[..., :d] + (t - vec[..., 2 * d:]) * vec[..., d:2 * d]
+
+    def _record(self, k: int, u: np.ndarray) -> None:
+        t = k * self.h
+        self.rec["x"][k], self.rec["v"][k], self.rec["u"][k] = self.x, self.v, u
+        self.rec["error"][k] = np.concatenate([self.x - self.x_bar0 - t * self.v_bar, self.v - self.v_bar])
+
+    def step(self, k: int, held: np.ndarray) -> bool:
+        d, h, t0 = self.d, self.h, k * self.h
+        dp = self.a @ (self._estimate(self.sent, t0) - self._estimate(held, t0))   # sum a_ij (x_hat_i - x_hat_j)
+        dv = self.a @ (self.sent[d:2 * d] - held[:, d:2 * d])                      # sum a_ij (v_hat_i - v_hat_j)
+        u0, s = -(dp + self.gamma * dv), -dv                  # u_i(t0 + tau) = u0 + s tau
+        self.x = self.x + self.v * h + u0 * h ** 2 / 2 + s * h ** 3 / 6
+        self.v = self.v + u0 * h + s * h ** 2 / 2
+        if k == 0:
+            self.rec["u"][0] = u0
+        self._record(k + 1, u0 + s * h)
+        t = t0 + h
+        gap = np.concatenate([self._estimate(self.sent, t) - self.x, self.sent[d:2 * d] - self.v])
+        if np.linalg.norm(gap) > self.c0 + self.c1 * np.exp(-self.alpha * t):
+            self.sent = np.concatenate([self.x, self.v, [t]])
+            return True
+        return False
+
+    def history(self) -> dict[str, np.ndarray]:
+        return {name: arr.copy() for name, arr in self.rec.items()}

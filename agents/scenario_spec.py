@@ -1,0 +1,165 @@
+"""The scenario as frozen dataclasses: what every engine and law reads once it is validated.
+
+Built only by the loader (``agents/scenario_load.py``); the fault schema's dataclasses are in
+``agents/scenario_faults.py``. A scenario with an ``[agent]`` table (a plug-in law) may leave
+out the paper's tables: ``leader``, ``formation``, ``followers``, ``controller`` and
+``trigger`` are then None.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from zenform.agents import graphs
+from zenform.agents.scenario_faults import NO_FAULTS, FaultsSpec
+
+INTEGRATORS = ("euler", "rk4")
+LAWS = ("fixed_time", "finite_time")
+SIGNS = ("sgn", "tanh")
+#: controller.predictor: false = "off"; true = "age" (extrapolate over the message's whole
+#: age, bridges delays and losses); "delay" (only over the delivery delay)
+PREDICTORS = ("off", "age", "delay")
+#: trigger.loss_compensation: false = "off"; true = "linear" (eps (1 - p)); "sqrt"
+#: (eps sqrt(1 - p)); "silence" (re-broadcast after silence_ticks without a broadcast)
+COMPENSATIONS = ("off", "linear", "sqrt", "silence")
+
+
+@dataclass(frozen=True)
+class TimeSpec:
+    duration: float
+    tick: float
+    substeps: int
+    integrator: str
+    adaptive: bool
+    stability_factor: float
+    max_refine: int
+
+    @property
+    def n_ticks(self) -> int:
+        return int(round(self.duration / self.tick))
+
+    @property
+    def substep(self) -> float:
+        return self.tick / self.substeps
+
+
+@dataclass(frozen=True)
+class LeaderSpec:
+    trajectory: str
+    code: int
+    r: float
+    omega: float
+    vz: float
+    origin: np.ndarray
+    velocity: np.ndarray
+
+
+@dataclass(frozen=True)
+class FormationSpec:
+    shape: str
+    code: int
+    n: int
+    radius: float
+    omega: float
+    phases: np.ndarray       # (N,) radians
+    offsets: np.ndarray      # (N, 3)
+
+
+@dataclass(frozen=True)
+class FollowersSpec:
+    positions: np.ndarray    # (N, 3)
+    velocities: np.ndarray   # (N, 3)
+    mass: float
+    drag: np.ndarray         # (3,) diagonal of C
+    gravity: np.ndarray      # (3,)
+    disturbance_std: np.ndarray  # (3,)
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    law: str
+    observer: str
+    sign: str
+    tanh_width: float
+    p: float
+    q: float
+    k1: np.ndarray
+    k2: np.ndarray
+    k3: np.ndarray
+    k4: np.ndarray
+    k5: np.ndarray
+    k6: np.ndarray
+    k7: np.ndarray
+    k8: np.ndarray
+    k9: np.ndarray
+    gamma: np.ndarray
+    tf: float
+    a: float
+
+
+@dataclass(frozen=True)
+class TriggerSpec:
+    eps_x: float
+    eps_v: float
+    loss_compensation: str = "off"   # COMPENSATIONS
+    silence_ticks: int = 20
+    period_ticks: int = 0            # > 0: periodic broadcast every P ticks (baseline)
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """The ``[agent]`` table: the law's class and its free ``[agent.params]`` table.
+
+    ``cls`` is ``"module:attr"`` or a name in the ``zenform.agents`` entry-point group; it is
+    imported by ``agents/contract.py``, never here.
+    """
+
+    cls: str
+    params: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    seed: int
+    time: TimeSpec
+    adjacency: np.ndarray    # (N, N): a_ij > 0 means follower i hears follower j
+    leader_weights: np.ndarray  # (N,): b_i (zeros when a plug-in law has no leader)
+    leader: LeaderSpec | None
+    formation: FormationSpec | None
+    followers: FollowersSpec | None
+    controller: ControllerSpec | None
+    trigger: TriggerSpec | None
+    resolved: dict = field(repr=False, compare=False)  # the scenario as TOML data, defaults filled
+    faults: FaultsSpec = NO_FAULTS
+    predictor: str = "off"           # PREDICTORS
+    predictor_horizon: float = 0.1   # s: the predictor never extrapolates further
+    agent: AgentSpec | None = None   # None: the paper's law
+    compare_with_paper: bool = False  # the report sets the metrics beside the paper's Table 4
+
+    @property
+    def plain(self) -> bool:
+        """No fault and no extension: the paper's scheme exactly (the grouped fast path)."""
+        trigger_plain = self.trigger is None or (self.trigger.loss_compensation == "off"
+                                                 and self.trigger.period_ticks == 0)
+        return not self.faults.active and self.predictor == "off" and trigger_plain
+
+    @property
+    def agent_params(self) -> dict:
+        """The ``[agent.params]`` table as a dict ({} without an ``[agent]`` table); a deep
+        copy each call, so no agent can change what another one is handed."""
+        return copy.deepcopy(self.agent.params) if self.agent is not None else {}
+
+    @property
+    def n_followers(self) -> int:
+        return self.adjacency.shape[0]
+
+    @property
+    def n_ticks(self) -> int:
+        return self.time.n_ticks
+
+    def neighbours(self, i: int) -> tuple[int, ...]:
+        return graphs.neighbours(self.adjacency, i)

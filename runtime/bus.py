@@ -1,0 +1,177 @@
+"""The seam between the runtime and the network: what a node and the coordinator use.
+
+``Transport`` is one participant's session: publishers and FIFO subscribers on key
+expressions (``runtime/keys.py``; ``*`` matches one chunk), liveliness tokens and their
+presence events, and a process-local wake-up. Two implementations: ``transport.ZenohTransport``
+(the only module that imports ``zenoh``) and ``inproc.InProcTransport`` (threads and queues,
+for tests). ``Watchdog`` gives a subscriber's blocking ``recv`` a deadline on either.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Protocol
+
+from zenform.runtime import codec
+
+
+class Subscriber(Protocol):
+    def recv(self) -> bytes:
+        """The next payload (blocks)."""
+
+    def try_recv(self) -> bytes | None:
+        """The next payload, or None if nothing waits."""
+
+    def undeclare(self) -> None: ...
+
+
+class Publisher(Protocol):
+    def put(self, payload: bytes) -> None: ...
+
+
+class Presence(Protocol):
+    """Liveliness events on a key expression (with history): ``(key, alive)``."""
+
+    def try_recv(self) -> tuple[str, bool] | None: ...
+
+    def undeclare(self) -> None: ...
+
+
+class Token(Protocol):
+    def undeclare(self) -> None: ...
+
+
+class Transport(Protocol):
+    """One participant of a run (a session); used in a ``with`` block."""
+
+    def subscriber(self, key: str) -> Subscriber: ...
+
+    def publisher(self, key: str) -> Publisher: ...
+
+    def token(self, key: str) -> Token:
+        """Declare a liveliness token (present until undeclared or the session ends)."""
+
+    def presence(self, key: str) -> Presence:
+        """Liveliness events of the tokens matching ``key``, present ones first."""
+
+    def wake(self, key: str, payload: bytes) -> None:
+        """Put ``payload`` on ``key`` for this participant's own subscribers only."""
+
+    def connected(self) -> bool:
+        """Whether a client still reaches its router (other kinds: True)."""
+
+    def __enter__(self) -> Transport: ...
+
+    def __exit__(self, *exc) -> None: ...
+
+
+class Watchdog:
+    """Bounded ``recv`` on subscribers, and a thread that watches presence channels.
+
+    ``recv(sub, key, deadline)`` returns the next valid message (decoded by ``codec``, a
+    ``codec.Codec``; anything it rejects is counted by kind and skipped), or ``None`` once
+    ``deadline`` (a ``time.monotonic()`` value) has passed; if a failure was reported
+    (``fail``), it raises that failure instead. ``watch(presence, handler)`` has
+    ``handler(key, alive)`` called on the watchdog thread for every event; it may call
+    ``fail``. The thread wakes a blocked ``recv`` with a process-local ``Wake`` on its key.
+    """
+
+    def __init__(self, bus: Transport, codec_: codec.Codec, *, poll: float = 0.02):
+        self._bus = bus
+        self.codec = codec_
+        self._wake = codec_.encode(codec.WAKE)
+        self._poll = poll
+        self._wait: tuple[int, str, float] | None = None
+        self._n = 0
+        self._poked = -1
+        self.failures: list[BaseException] = []
+        self._watches: list[tuple[Presence, Callable]] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="zenform-watchdog", daemon=True)
+
+    def __enter__(self) -> Watchdog:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+    def watch(self, presence: Presence, handler: Callable[[str, bool], None]) -> None:
+        with self._lock:
+            self._watches.append((presence, handler))
+
+    def fail(self, exc: BaseException) -> None:
+        """Report a failure from any thread; the blocked (or next) ``recv`` raises it."""
+        self.failures.append(exc)
+
+    def check(self) -> None:
+        if self.failures:
+            raise self.failures[0]
+
+    def recv(self, sub: Subscriber, key: str, deadline: float, limit: int = codec.MAX_CONTROL):
+        if self.failures:
+            raise self.failures[0]
+        decode = self.codec.decode
+        while True:
+            self._n += 1
+            self._wait = (self._n, key, deadline)
+            payload = sub.recv()
+            self._wait = None
+            try:
+                msg = decode(payload, limit)
+            except codec.Rejected as exc:
+                self.codec.reject(exc.kind)
+                if time.monotonic() >= deadline:   # a flood must not hide the deadline
+                    self.check()
+                    return None
+                continue
+            if msg is codec.WAKE:
+                if self.failures:
+                    raise self.failures[0]
+                if time.monotonic() >= deadline:
+                    return None
+                continue  # a late wake-up meant for an earlier wait
+            return msg
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._poll):
+            with self._lock:
+                watches = list(self._watches)
+            for presence, handler in watches:
+                try:
+                    while (event := presence.try_recv()) is not None:
+                        handler(*event)
+                except Exception as exc:  # a closed session while shutting down
+                    if not self._stop.is_set():
+                        self.fail(exc)
+            wait = self._wait
+            if wait is None or wait[0] == self._poked:
+                continue
+            n, key, deadline = wait
+            if self.failures or time.monotonic() >= deadline:
+                self._poked = n
+                try:
+                    self._bus.wake(key, self._wake)
+                except Exception:
+                    pass  # the session is closing; the main loop is leaving anyway
+
+
+def drain(sub: Subscriber, cod: codec.Codec, limit: int = codec.MAX_CONTROL):
+    """Every valid message already waiting in ``sub`` (foreign traffic counted and skipped)."""
+    while (payload := sub.try_recv()) is not None:
+        try:
+            yield cod.decode(payload, limit)
+        except codec.Rejected as exc:
+            cod.reject(exc.kind)
+
+
+def find_stop(sub, cod):
+    """A ``Stop`` already waiting in ``sub`` (foreign traffic skipped and counted), or None."""
+    for msg in drain(sub, cod):
+        if type(msg) is codec.Stop:
+            return msg
+    return None

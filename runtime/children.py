@@ -1,0 +1,125 @@
+"""The agent processes of a run on this machine: spawned from typed specs, watched, reaped.
+
+Every follower (or, in scale mode, every group of K followers) runs in a fresh process
+(``multiprocessing`` "spawn": a new interpreter, never a fork of a process holding a Zenoh
+session) whose target is ``spawn.agent_main``. A process that exits before the run is over
+is reported to the coordinator (``AgentLost``); at the end every process is reaped: a grace
+period, then SIGTERM, then SIGKILL.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import multiprocessing.connection
+import os
+import signal
+import threading
+import time
+
+from zenform.runtime.errors import AgentLost
+from zenform.runtime.spawn import NodeSpec, ProcessSpec, agent_main
+
+TERMINATE_GRACE = 2.0   # SIGTERM -> SIGKILL; with the final join this stays within 5 s
+REAP_GRACE = 3.0        # after a clean run, how long the agents get to exit by themselves
+
+
+def _reap(procs: list, *, grace: float) -> None:
+    """Wait up to ``grace`` s for the processes to exit, then SIGTERM, then SIGKILL."""
+    deadline = time.monotonic() + grace
+    for p in procs:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+    alive = [p for p in procs if p.is_alive()]
+    for p in alive:
+        p.terminate()
+    deadline = time.monotonic() + TERMINATE_GRACE
+    for p in alive:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+    for p in alive:
+        if p.is_alive():
+            p.kill()
+    for p in alive:
+        p.join(timeout=1.0)
+
+
+class ChildMonitor(threading.Thread):
+    """Reports an agent process that exits before the run is over to the coordinator."""
+
+    def __init__(self, procs: list, coordinator, hosted: list[list[int]] | None = None):
+        super().__init__(name="zenform-child-monitor", daemon=True)
+        self.procs, self.coordinator = procs, coordinator
+        self.hosted = hosted or [[i] for i in range(len(procs))]   # agent indices per process
+        self.stop = threading.Event()
+        self.expected: set[int] = set()     # killed on purpose (fault injection: a crash)
+
+    def run(self) -> None:
+        pending = {p.sentinel: (q, p) for q, p in enumerate(self.procs)}
+        while pending and not self.stop.is_set():
+            for s in mp.connection.wait(list(pending), timeout=0.1):
+                q, p = pending.pop(s)
+                p.join(timeout=1.0)
+                lost = [i for i in self.hosted[q] if i not in self.expected]
+                if not self.stop.is_set() and lost:
+                    also = f" (hosting agents {', '.join(map(str, self.hosted[q]))})" if len(self.hosted[q]) > 1 else ""
+                    self.coordinator.fail(AgentLost(
+                        lost[0], self.coordinator.tick,
+                        f"its process (pid {p.pid}){also} exited with code {p.exitcode}"))
+
+
+class AgentProcesses:
+    """The agent processes of one run: spawned from typed specs, watched, killed on a crash."""
+
+    def __init__(self, scenario, top, per: int, node: dict, live):
+        """``top``: the launcher's topology (``agent_connect``, ``agent_listen``,
+        ``processes``); ``node``: the ``NodeSpec`` fields all agents share."""
+        self.scenario, self.top, self.per, self.node, self.live = scenario, top, per, node, live
+        n = int(scenario.n_followers)
+        self.groups = [list(range(s, min(s + per, n))) for s in range(0, n, per)]
+        self.procs: list = []
+        self.monitor: ChildMonitor | None = None
+
+    def spec(self, i: int) -> NodeSpec:
+        rec = self.live.agent_spec(i) if self.live is not None else None
+        return NodeSpec(i, connect=self.top.agent_connect[i], listen=self.top.agent_listen[i],
+                        recording=rec, **self.node)
+
+    def start(self, coord) -> None:
+        ctx = mp.get_context("spawn")
+        for group in self.groups:
+            name = f"zenform-agent-{group[0]}" if self.per == 1 else f"zenform-agents-{group[0]}-{group[-1]}"
+            p = ctx.Process(target=agent_main, args=(ProcessSpec(self.scenario, [self.spec(i) for i in group]),),
+                            name=name)
+            p.start()
+            self.procs.append(p)
+            self.top.processes.append(self.entry(group, p.pid))
+        self.monitor = ChildMonitor(self.procs, coord, self.groups)
+        self.monitor.start()
+
+    def entry(self, group: list[int], pid: int) -> dict:
+        listen = self.top.agent_listen
+        if self.per == 1:
+            i = group[0]
+            return {"role": "agent", "index": i, "pid": pid, **({"endpoint": listen[i]} if listen[i] else {})}
+        entry = {"role": "agents", "indices": group, "pid": pid}
+        if listen[group[0]] is not None:
+            entry["endpoints"] = [listen[i] for i in group]
+        return entry
+
+    def kill_crashed(self, a: int, k: int) -> dict:
+        """Fault injection: the agent's crash is a real SIGKILL of its process (one process
+        per agent: scale mode refuses crash faults)."""
+        p = self.procs[a]
+        self.monitor.expected.add(a)
+        os.kill(p.pid, signal.SIGKILL)
+        p.join(timeout=5.0)
+        deadline = time.monotonic() + 5.0   # the child monitor may be reaping it too
+        while p.exitcode is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for entry in self.top.processes:
+            if entry.get("role") == "agent" and entry.get("index") == a:
+                entry.update(crashed=True, killed_at_tick=k, signal="SIGKILL")
+        return {"pid": p.pid, "signal": "SIGKILL", "exitcode": p.exitcode}
+
+    def reap(self, ok: bool) -> None:
+        if self.monitor is not None:
+            self.monitor.stop.set()
+        _reap(self.procs, grace=REAP_GRACE if ok else 0.0)

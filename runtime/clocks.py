@@ -1,0 +1,144 @@
+"""The coordinator's two clocks (``protocol.COORDINATOR`` and ``protocol.NEIGHBOURS``).
+
+``GrantClock``: one round trip per tick: ``Grant(k, B)`` to all agents, then one ``Ack`` from
+every agent (B' = those that broadcast), crashes handled between ticks; ``Grant(n_ticks, B')``
+lets the receivers drain the last broadcasts. ``NeighbourClock``: ``Grant(0)`` starts the run,
+after which the agents clock each other; it follows their progress acknowledgements (every
+``protocol.PROGRESS_EVERY`` ticks and at the last tick) until every agent is done.
+
+Both work on a ``coordinator.Coordinator`` (its subscriptions, watchdog, counters ``c``).
+"""
+
+from __future__ import annotations
+
+import time
+
+from zenform.runtime import codec, protocol
+from zenform.runtime.errors import AgentFailed, LockstepTimeout
+
+
+class _Clock:
+    def __init__(self, co):
+        self.co = co
+        self.next_progress = 0.0
+
+    def grant(self, k: int, broadcasters) -> None:
+        co, c = self.co, self.co.c
+        co.tick = k
+        payload = co.codec.encode(codec.Grant(co.run_id, k, tuple(broadcasters)))
+        co.grant_pub.put(payload)
+        c["grants_sent"] += 1
+        c["grant_bytes"] += len(payload)
+
+    def report(self, ticks_done: int, t_ticks: float) -> None:
+        """A progress report, at most every ``progress_interval`` s."""
+        co = self.co
+        if co.progress is not None and (now := time.monotonic()) >= self.next_progress:
+            self.next_progress = now + co.progress_interval
+            co.progress(co.progress_report(ticks_done, now - t_ticks))
+
+
+class GrantClock(_Clock):
+    """Every tick starts on the coordinator's grant."""
+
+    def run(self, t_ticks: float) -> None:
+        co = self.co
+        self.next_progress = t_ticks + co.progress_interval
+        broadcasters: list[int] = []
+        for k in range(co.n_ticks + 1):
+            self.grant(k, broadcasters)
+            if k == co.n_ticks:
+                break
+            crashing = [a for a, kc in co.crash_at.items() if kc == k]
+            broadcasters = self.collect(k, crashing)
+            if crashing:
+                co.crash(crashing, k)
+            if protocol.every(k, protocol.RESULT_DRAIN_EVERY):
+                co.drain_results()
+            if protocol.every(k, protocol.PROGRESS_CHECK_EVERY):
+                self.report(k + 1, t_ticks)
+
+    def collect(self, k: int, crashing) -> list[int]:
+        """Every live agent's acknowledgement of tick k; returns the broadcasters, sorted."""
+        co, c, n = self.co, self.co.c, self.co.n
+        seen = bytearray(1 if (a in co.dead or a in crashing) else 0 for a in range(n))
+        got = sum(seen)
+        wait = co.wait_timeout if k else max(co.wait_timeout, co.startup_timeout)
+        deadline = time.monotonic() + wait
+        broadcasters = []
+        t0 = time.perf_counter()
+        while got < n:
+            msg = co.wd.recv(co.ack_sub, co.wake_ack, deadline)
+            match msg:
+                case None:
+                    missing = ", ".join(f"agent {a}" for a in range(n) if not seen[a])
+                    raise LockstepTimeout(sender=missing, receiver="coordinator", tick=k,
+                                          waited=wait, what="acknowledgement")
+                case codec.Ack():
+                    kind = protocol.admit_ack(msg, k, n, seen)
+                    if kind is not None:
+                        co.codec.reject(kind)
+                        continue
+                    seen[msg.sender] = 1
+                    got += 1
+                    if msg.broadcast:
+                        broadcasters.append(msg.sender)
+                        co.count_states(msg.sender, k, msg.seq - 1, msg.seq)
+                case codec.Fault() if msg.sender < n and msg.tick <= k:
+                    raise AgentFailed(msg.sender, msg.tick, msg.reason)
+                case codec.Fault():
+                    co.codec.reject("tick")
+                case _:
+                    co.codec.reject("unexpected")
+        c["wait_s"] += time.perf_counter() - t0
+        c["acks_received"] += n - len(co.dead) - len(crashing)
+        return sorted(broadcasters)
+
+
+class NeighbourClock(_Clock):
+    """After ``Grant(0)`` the agents start each tick on their neighbours' messages."""
+
+    def run(self, t_ticks: float) -> None:
+        co, n = self.co, self.co.n
+        self.next_progress = t_ticks + co.progress_interval
+        self.grant(0, ())
+        self.last = [-1] * n
+        self.sent = [0] * n
+        self.done = 0
+        window = protocol.end_timeout(co.wait_timeout)
+        deadline = time.monotonic() + max(window, co.startup_timeout)
+        t0 = time.perf_counter()
+        while self.done < n:
+            msg = co.wd.recv(co.ack_sub, co.wake_ack, deadline)
+            match msg:
+                case None:
+                    missing = ", ".join(f"agent {a}" for a in range(n) if self.last[a] < co.n_ticks - 1)
+                    raise LockstepTimeout(sender=missing, receiver="coordinator", tick=min(self.last) + 1,
+                                          waited=window, what="progress acknowledgement")
+                case codec.Ack() if msg.sender < n:
+                    if self.progressed(msg):
+                        deadline = time.monotonic() + window
+                case codec.Fault() if msg.sender < n:
+                    raise AgentFailed(msg.sender, msg.tick, msg.reason)
+                case codec.Ack():
+                    co.codec.reject("sender")
+                case _:
+                    co.codec.reject("unexpected")
+            self.report(co.tick, t_ticks)
+        co.c["wait_s"] += time.perf_counter() - t0
+        co.tick = co.n_ticks
+
+    def progressed(self, msg) -> bool:
+        """Take agent ``msg.sender``'s progress acknowledgement (False: rejected)."""
+        co, a, k = self.co, msg.sender, msg.tick
+        kind = protocol.admit_progress(msg, self.last[a], co.n_ticks)
+        if kind is not None:
+            co.codec.reject(kind)
+            return False
+        if k == co.n_ticks - 1:
+            self.done += 1
+        co.count_states(a, k, self.sent[a], msg.seq)       # the broadcasts since its last ack
+        self.sent[a], self.last[a] = msg.seq, k
+        co.c["acks_received"] += 1
+        co.tick = min(self.last) + 1
+        return True

@@ -1,0 +1,192 @@
+"""What the figures show, decided without matplotlib: time windows, decimation, axis scales.
+
+Pure functions of arrays, so each choice the figures make (where the transient panel ends,
+how a 30,001-sample series is reduced to a few hundred pixel columns, when an axis turns
+symlog and what the figure then says about the peak) is testable on its own.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: a series with more samples than this many per pixel column is drawn as an envelope
+SAMPLES_PER_COLUMN = 2
+#: the transient panel spans this many convergence times (rounded up to a nice number)
+TRANSIENT_SPAN = 2.0
+#: a spike this many times above the panel's 99th percentile turns the axis symlog
+SPIKE_FACTOR = 20.0
+#: the symlog axis' linear part spans this many decades' height
+SYMLOG_LINSCALE = 2.0
+#: broadcasts shown tick by tick in each raster window of Figure 6
+RASTER_TICKS = 200
+
+
+@dataclass(frozen=True)
+class SeriesSpec:
+    """How one series is labelled: ``symbol`` in mathtext without $ (``e``, ``u``), its
+    ``unit``, the names of its components (rows) and, if set, the tolerance band."""
+
+    title: str
+    symbol: str
+    unit: str
+    components: tuple[str, ...]
+    tol: float | None = None
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Where the panels split and where the run converged (None: it did not)."""
+
+    split: float
+    convergence: float | None
+    tol: float
+    #: what converging means, for the legend ("|e| < 0.01 m"); empty: no error series
+    criterion: str = ""
+
+
+def nice_ceil(x: float) -> float:
+    """The smallest of 1, 2, 2.5, 5 times a power of ten that is >= x (x > 0)."""
+    if not x > 0 or not math.isfinite(x):
+        raise ValueError(f"nice_ceil needs a positive finite number, got {x!r}")
+    exp = math.floor(math.log10(x))
+    for step in (1.0, 2.0, 2.5, 5.0, 10.0):
+        value = step * 10.0 ** exp
+        if value >= x * (1 - 1e-12):
+            return value
+    return 10.0 ** (exp + 1)  # pragma: no cover - the loop reaches 10
+
+
+def transient_end(duration: float, tick: float, convergence_time: float | None) -> float:
+    """Where the transient panel ends and the settled one starts.
+
+    TRANSIENT_SPAN convergence times, rounded up to a nice number, so the settled panel
+    shows only samples inside the tolerance (convergence_index: they stay below it);
+    without convergence a tenth of the run. At least 20 ticks, at most half the run.
+    """
+    if convergence_time is not None:
+        span = TRANSIENT_SPAN * max(convergence_time, tick)
+    else:
+        span = duration / 10
+    end = nice_ceil(max(span, 20 * tick))
+    return float(min(end, duration / 2))
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """A series reduced to columns: ``t`` (C,), per column ``lo``, ``hi``, ``mean`` (C, ...)."""
+
+    t: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    mean: np.ndarray
+    decimated: bool
+
+
+def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> Envelope:
+    """Min, max and mean of ``y`` (K, ...) over ``columns`` consecutive runs of samples.
+
+    Drawing ``lo``-``hi`` as a band paints the pixels the full-resolution line would
+    (every sample is inside its column's band), from about ``columns`` points instead of
+    K. A follower's NaN samples (after it crashed) are ignored; an all-NaN column is NaN.
+    With at most SAMPLES_PER_COLUMN * columns samples the series comes back unchanged.
+    """
+    t = np.asarray(t)
+    y = np.asarray(y, dtype=float)
+    if len(t) <= SAMPLES_PER_COLUMN * columns:
+        return Envelope(t, y, y, y, decimated=False)
+    starts = np.unique(np.linspace(0, len(t), columns + 1).astype(np.int64)[:-1])
+    lo = np.fmin.reduceat(y, starts, axis=0)
+    hi = np.fmax.reduceat(y, starts, axis=0)
+    finite = np.isfinite(y)
+    counts = np.add.reduceat(finite, starts, axis=0)
+    sums = np.add.reduceat(np.where(finite, y, 0.0), starts, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+    ends = np.append(starts[1:], len(t)) - 1
+    centre = 0.5 * (t[starts] + t[ends])
+    return Envelope(centre, lo, hi, mean, decimated=True)
+
+
+@dataclass(frozen=True)
+class AxisChoice:
+    """How one panel's y axis is drawn: ``scale`` "linear" or "symlog" (linear within
+    ±``linthresh``, labelled at ``ticks``), and ``note``, the sentence the figure prints
+    about the peak when the axis is not linear."""
+
+    scale: str
+    linthresh: float | None = None
+    ticks: tuple[float, ...] = ()
+    note: str | None = None
+
+
+def axis_choice(t: np.ndarray, y: np.ndarray, settled: np.ndarray | None = None,
+                symbol: str = "y", unit: str = "") -> AxisChoice:
+    """Linear, unless a spike dwarfs the rest (the input's 2.6e6 N at t = 0): then symlog,
+    linear up to the power of ten above the settled signal's range, and a note naming the
+    peak and its time.
+
+    A spike is a peak |y| above SPIKE_FACTOR times the panel's 99th percentile of |y|.
+    """
+    flat = np.abs(np.asarray(y, dtype=float)).reshape(len(y), -1)
+    finite = flat[np.isfinite(flat)]
+    if finite.size == 0:
+        return AxisChoice("linear")
+    peak = float(finite.max())
+    typical = float(np.percentile(finite, 99))
+    if not peak > SPIKE_FACTOR * max(typical, np.finfo(float).tiny):
+        return AxisChoice("linear")
+    ref = np.abs(np.asarray(settled if settled is not None and np.size(settled) else y, dtype=float))
+    ref = ref[np.isfinite(ref)]
+    level = float(np.percentile(ref, 99)) if ref.size else typical
+    low = math.ceil(math.log10(max(level, typical / 10, 1e-300)))
+    high = math.ceil(math.log10(peak))
+    step = max(1, math.ceil((high - low) / 3))
+    decades = [10.0 ** k for k in range(low, high + 1, step)]
+    row = int(np.argmax(np.where(np.isfinite(flat), flat, -np.inf).max(axis=1)))
+    unit_s = f" {unit}" if unit else ""
+    note = (f"symlog axis, linear within ±{10.0 ** low:g}{unit_s}\n"
+            f"peak |{symbol}| = {peak:.3g}{unit_s} at t = {float(t[row]):.3f} s")
+    return AxisChoice("symlog", linthresh=10.0 ** low,
+                      ticks=tuple([-d for d in reversed(decades)] + [0.0] + decades), note=note)
+
+
+def raster_windows(duration: float, tick: float, settle: float) -> list[tuple[float, float]]:
+    """Figure 6's raster windows: the first RASTER_TICKS ticks, and as many from the middle
+    of the settled part (after ``settle``), where single broadcasts are a few pixels apart;
+    in a short run, the first and the second half."""
+    width = min(RASTER_TICKS * tick, duration / 2)
+    start = max(settle, (settle + duration - width) / 2)
+    start = min(max(round(start / tick) * tick, width), duration - width)
+    return [(0.0, float(width)), (float(start), float(start + width))]
+
+
+def broadcast_rate(trigger_ticks: np.ndarray, n_ticks: int, tick: float,
+                   ticks_per_bin: int) -> tuple[np.ndarray, np.ndarray]:
+    """Broadcasts per second over consecutive bins of ticks (a broadcast at the end of tick
+    k counts in tick k's bin; the last bin may be shorter): (bin edges in s (B+1,), rate (B,))."""
+    ticks_per_bin = max(1, int(ticks_per_bin))
+    n_bins = max(1, -(-int(n_ticks) // ticks_per_bin))
+    counts = np.bincount(np.asarray(trigger_ticks, dtype=np.int64) // ticks_per_bin, minlength=n_bins)[:n_bins]
+    edges_ticks = np.minimum(np.arange(n_bins + 1) * ticks_per_bin, n_ticks)
+    return edges_ticks * tick, counts / (np.diff(edges_ticks) * tick)
+
+
+def polygon_order(formation) -> np.ndarray:
+    """Followers in the order of their formation angle, so a formation polygon is unbroken."""
+    if formation.shape == "rotating_polygon":
+        return np.argsort(formation.phases % (2 * np.pi))
+    return np.argsort(np.arctan2(formation.offsets[:, 1], formation.offsets[:, 0]))
+
+
+def thinned_indices(n: int, full_until: int, budget: int) -> np.ndarray:
+    """Sample indices: every one before ``full_until``, then evenly strided so that at most
+    about ``budget`` follow, the last sample always kept (for smooth trajectories)."""
+    full_until = max(0, min(n, full_until))
+    stride = max(1, -(-(n - full_until) // max(1, budget)))
+    idx = np.concatenate([np.arange(full_until), np.arange(full_until, n, stride)])
+    if n and idx[-1] != n - 1:
+        idx = np.append(idx, n - 1)
+    return idx

@@ -1,0 +1,148 @@
+"""Figures drawn in worker processes, started early so their imports overlap the engine.
+
+``prewarm()`` starts up to MAX_WORKERS fresh interpreters (``python -m
+zenform.runtime.figure_worker``: a new process, never a fork of one that may hold a Zenoh
+session or numba's threads, and unlike multiprocessing's spawn it never re-imports the
+caller's ``__main__``). They import matplotlib and the figure modules while the engine
+runs. ``submit`` then feeds them the figure jobs, one at a time to whichever is free, from
+one thread per worker, and returns; ``collect`` waits for the paths. A job is
+``("module:function", args)``, a figure function of plain arrays named by a string, so
+this process imports matplotlib only if it draws a job itself (the job is pickled over the
+worker's stdin; the answer comes back on its stdout). Without workers, or for any job a
+worker could not finish, the job runs in this process, so a real error surfaces here.
+"""
+
+from __future__ import annotations
+
+import atexit
+import importlib
+import os
+import pickle
+import queue
+import subprocess
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+Job = tuple[str, tuple]
+
+#: at most this many workers (two cores: they draw while this process writes the npz)
+MAX_WORKERS = 2
+#: seconds a worker may take to exit once its stdin is closed
+EXIT_TIMEOUT = 5.0
+
+_workers: list[subprocess.Popen] = []
+_owner = 0          # the pid that started them: a forked child must not use or end them
+
+
+def resolve(name: str) -> Callable:
+    """``"package.module:function"`` -> the function."""
+    module, _, attr = name.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def run_here(job: Job):
+    name, args = job
+    return resolve(name)(*args)
+
+
+def prewarm(workers: int | None = None) -> None:
+    """Start the workers unless they are running; returns at once."""
+    global _owner
+    if _workers and _owner == os.getpid():
+        return
+    _workers.clear()
+    _owner = os.getpid()
+    n = max(1, min(MAX_WORKERS, workers or os.cpu_count() or 1))
+    cmd = [sys.executable, "-m", "zenform.runtime.figure_worker"]
+    for _ in range(n):
+        _workers.append(subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                         stderr=subprocess.DEVNULL))
+
+
+def started() -> bool:
+    return bool(_workers) and _owner == os.getpid()
+
+
+def _close(proc: subprocess.Popen) -> None:
+    for stream in (proc.stdin, proc.stdout):
+        try:
+            stream.close()
+        except OSError:
+            pass
+    try:
+        proc.wait(timeout=EXIT_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def shutdown() -> None:
+    """End the workers that were started and not used (also at interpreter exit)."""
+    if _owner != os.getpid():
+        _workers.clear()
+        return
+    while _workers:
+        _close(_workers.pop())
+
+
+atexit.register(shutdown)
+
+
+class Batch:
+    """Jobs being drawn by the workers: ``results[i]`` is job i's path, or None if no
+    worker finished it."""
+
+    def __init__(self, jobs: list[Job], procs: list[subprocess.Popen]):
+        self.results: list[Path | None] = [None] * len(jobs)
+        self._todo: queue.SimpleQueue = queue.SimpleQueue()
+        for i, job in enumerate(jobs):
+            self._todo.put((i, job))
+        self._threads = [threading.Thread(target=self._feed, args=(p,), daemon=True) for p in procs]
+        for th in self._threads:
+            th.start()
+
+    def _feed(self, proc: subprocess.Popen) -> None:
+        try:
+            while True:
+                try:
+                    i, job = self._todo.get_nowait()
+                except queue.Empty:
+                    return
+                pickle.dump(job, proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                proc.stdin.flush()
+                ok, value = pickle.load(proc.stdout)
+                if not ok:      # the job failed there: it runs here, and raises here
+                    return
+                self.results[i] = value
+        except (OSError, EOFError, pickle.PickleError):
+            return              # a worker that died leaves its jobs to this process
+        finally:
+            _close(proc)
+
+    def join(self) -> None:
+        for th in self._threads:
+            th.join()
+
+
+def submit(jobs: list[Job]) -> Batch | None:
+    """Hand the jobs to the prewarmed workers (which then exit); None without workers."""
+    if not started() or not jobs:
+        return None
+    procs = list(_workers)
+    _workers.clear()
+    return Batch(jobs, procs)
+
+
+def collect(jobs: list[Job], batch: Batch | None) -> list[Path]:
+    """Every job's path, in order; a job no worker finished is drawn here."""
+    if batch is not None:
+        batch.join()
+    done = batch.results if batch is not None else [None] * len(jobs)
+    return [path if path is not None else run_here(job) for job, path in zip(jobs, done)]
+
+
+def run_jobs(jobs: list[Job]) -> list[Path]:
+    """Every job's path, in order: across the prewarmed workers, else here."""
+    return collect(jobs, submit(jobs))

@@ -1,0 +1,94 @@
+"""The look every figure shares: Agg backend, resolution, one colour and line style per follower."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+
+DPI = 110
+#: cycled with the colours, so followers differ in grey-scale print too
+LINESTYLES = ("-", (0, (5, 2)), (0, (5, 1.5, 1, 1.5)), (0, (1.2, 1.2)), (0, (8, 2, 1, 2, 1, 2)))
+HATCHES = ("", "////", "....", "xxxx", "\\\\\\\\")
+TIME_LABEL = "t (s)"
+
+
+def colours(n: int) -> list:
+    cmap = plt.get_cmap("tab10" if n <= 10 else "viridis")
+    return [cmap(i if n <= 10 else i / max(1, n - 1)) for i in range(n)]
+
+
+def follower_styles(n: int) -> list[dict]:
+    """Keyword arguments for follower i's line: a distinct colour and line style."""
+    return [dict(color=c, linestyle=LINESTYLES[i % len(LINESTYLES)]) for i, c in enumerate(colours(n))]
+
+
+def follower_handles(n: int, labels: list[str] | None = None, lw: float = 1.4) -> list[Line2D]:
+    labels = labels or [f"follower {i}" for i in range(n)]
+    return [Line2D([], [], lw=lw, label=labels[i], **s) for i, s in enumerate(follower_styles(n))]
+
+
+def figure(width: float, height: float):
+    """A figure with no layout engine: the grids below place every axes by fixed margins in
+    inches (the engines' extra text-measuring pass cost a third of the drawing time)."""
+    return plt.figure(figsize=(width, height))
+
+
+def grid(fig, rows: int, cols: int, *, top: float, bottom: float, left: float = 0.85, right: float = 0.2,
+         hgap: float = 0.55, wgap: float = 0.75, width_ratios=None, height_ratios=None):
+    """A GridSpec with its margins and the gaps between axes given in inches."""
+    w, h = fig.get_size_inches()
+    ax_h = (h - top - bottom - hgap * (rows - 1)) / rows
+    ax_w = (w - left - right - wgap * (cols - 1)) / cols
+    return fig.add_gridspec(rows, cols, left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
+                            hspace=hgap / ax_h, wspace=wgap / ax_w, width_ratios=width_ratios,
+                            height_ratios=height_ratios)
+
+
+def save(fig, path: Path) -> Path:
+    path = Path(path)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def panel_title(ax, text: str, size: float = 8) -> None:
+    """A left-aligned title at a fixed height (``y`` given: no per-draw title placement)."""
+    ax.set_title(text, fontsize=size, loc="left", y=1.0, pad=4)
+
+
+def title(fig, text: str) -> None:
+    fig.suptitle(text, y=1 - 0.08 / fig.get_size_inches()[1], va="top")
+
+
+def legend_rows(n_handles: int, ncol: int) -> int:
+    return -(-n_handles // max(1, ncol))
+
+
+LEGEND_ROW = 0.2   # inches per legend row
+LEGEND_COLUMNS = 6
+
+
+def legend_height(groups: list[list], ncol: int = LEGEND_COLUMNS) -> float:
+    """Inches the legends of ``legend_below`` take."""
+    return LEGEND_ROW * sum(legend_rows(len(g), ncol) for g in groups if g) + 0.05
+
+
+def legend_below(fig, groups: list[list], ncol: int = LEGEND_COLUMNS) -> None:
+    """Legends under the panels, outside every axes so they cover no data: one block per
+    group of handles (the followers, then the markers), each filled row by row with at
+    most ``ncol`` columns."""
+    y = 0.03 / fig.get_size_inches()[1]
+    most = ncol
+    for handles in reversed([g for g in groups if g]):
+        ncol = min(most, len(handles))
+        rows = legend_rows(len(handles), ncol)
+        # matplotlib fills columns first: reorder so the handles read row by row
+        order = [handles[r * ncol + c] for c in range(ncol) for r in range(rows) if r * ncol + c < len(handles)]
+        fig.legend(handles=order, loc="lower center", bbox_to_anchor=(0.5, y), ncol=ncol, fontsize=8,
+                   frameon=False, handlelength=3.0, columnspacing=1.8, borderpad=0.1, borderaxespad=0.0)
+        y += rows * LEGEND_ROW / fig.get_size_inches()[1]

@@ -1,0 +1,354 @@
+"""One follower of a distributed run: the agent node, on any ``bus.Transport``.
+
+Per tick k the node (1) waits for ``Grant(k, B)`` where B is the set of agents that
+broadcast at the end of tick k-1 (under neighbour sync, after tick 0, for each neighbour's
+message of tick k-1 instead: ``protocol``); (2) for every neighbour j in B waits for j's
+``State`` of tick k-1 and holds it (``inbound.Inbound``, ``delivery.held_from``); (3) runs ``agent.step(k, held)``;
+(4) if it triggered, publishes its ``State`` (tick k) and then (5) its ``Ack(k, broadcast,
+seq)``. ``Grant(n_ticks, B)`` ends the run: the node drains the last broadcasts, publishes
+its ``Result`` and waits for ``Stop``.
+
+Under a fault schedule (``runtime/faults.py``) every owed ``State`` is still received from
+the wire, then handed to the node's ``Inbox``, which drops it, holds it back until its due
+tick, or holds it (with the predictor applied), exactly as in the in-process engine. A node
+scheduled to crash before tick ``k_c`` publishes its ``Result`` (its record up to the crash)
+when it gets ``Grant(k_c)`` and then waits: the launcher SIGKILLs it.
+
+``AgentNode.phases()`` runs the node as a generator that pauses where another node of the
+same thread may have to act first (``DECLARED``, ``READY``, ``TICK``, ``PUBLISHED``), so one
+thread can drive several round-robin (scale mode, ``spawn.run_nodes``).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from collections.abc import Callable
+
+from zenform.runtime import codec, cpu, faults, protocol
+from zenform.runtime.bus import Transport, Watchdog, find_stop
+from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, NeighbourLost
+from zenform.runtime.factory import (agent_factory_for, held_rows, initial_broadcasts, listeners_of,
+                                     neighbours_of, warm_up)
+from zenform.runtime.inbound import Inbound
+from zenform.runtime.keys import Keys
+
+#: where ``phases`` pauses: alive token declared; ready; a tick done; Result published
+DECLARED, READY, TICK, PUBLISHED = "declared", "ready", "tick", "published"
+
+
+class AgentNode:
+    """Follower ``index`` on the transport ``open_bus()`` opens (``spawn.NodeSpec`` options).
+
+    ``secret``: the run's key for the message tags (None: the insecure key derived from the
+    run id). Anything arriving that is not a valid message of this run is rejected, counted
+    by kind and changes nothing. ``recording``: an ``AgentRecorder`` or None. Raises
+    ``TransportError`` subclasses: ``LockstepTimeout`` naming sender, receiver and tick;
+    ``CoordinatorLost``. The counters are the value of ``phases()``.
+    """
+
+    def __init__(self, scenario, index: int, open_bus: Callable[[], Transport], *, run_id: str,
+                 secret: bytes | None = None, agent_factory=None,
+                 wait_timeout: float = protocol.WAIT_TIMEOUT,
+                 startup_timeout: float = protocol.STARTUP_TIMEOUT, client: bool = True,
+                 recorder: Callable[[], object] | None = None, sync: str = protocol.COORDINATOR):
+        self.by_neighbours = protocol.check_sync(scenario, sync) == protocol.NEIGHBOURS
+        self.scenario, self.i, self.open_bus = scenario, int(index), open_bus
+        self.run_id, self.keys = run_id, Keys(run_id)
+        self.cod = codec.Codec(run_id, codec.insecure_secret(run_id) if secret is None else secret)
+        self.reject = self.cod.reject
+        self.agent_factory, self.recorder = agent_factory, recorder
+        self.wait_timeout, self.startup_timeout, self.client = wait_timeout, startup_timeout, client
+        self.n_ticks = int(scenario.n_ticks)
+        self.me = f"agent {self.i}"
+        self.k = -1
+        self.published = self.crashed = False
+        self.coordinator_seen = self.coordinator_gone = False
+        self.seen: set[int] = set()          # agents whose alive token was seen
+        self.ready = None
+        self.triggers: list[int] = []
+
+    # --- start-up -------------------------------------------------------------------------
+
+    def _build(self) -> None:
+        """The agent, what it holds at t = 0, its fault inbox and counters (before the bus)."""
+        sc, i = self.scenario, self.i
+        factory = agent_factory_for(self.agent_factory, sc)
+        self.agent = factory(sc, i)
+        self.nbrs = nbrs = neighbours_of(self.agent, sc, i)
+        init = initial_broadcasts(factory, sc, nbrs)
+        held = held_rows(nbrs, init)
+        warm_up(factory, sc, i, held)
+        self.rec = self.recorder() if self.recorder is not None else None
+        self.c = {"state_sent": 0, "state_bytes": 0, "ack_sent": 0, "ack_bytes": 0, "grants_received": 0,
+                  "delivered_from": {j: 0 for j in nbrs}, "delivered_bytes_from": {j: 0 for j in nbrs},
+                  "wait_s": 0.0, "compute_s": 0.0, "send_s": 0.0, "pid": os.getpid(),
+                  "host": socket.gethostname()}
+        self.seq = 0
+        faulted = not getattr(sc, "plain", True)
+        self.inbox = faults.Inbox(sc, i, nbrs, init) if faulted else None
+        self.crash = faults.crash_ticks(sc) if faulted else {}
+        self.crash_at = self.crash.get(i)
+        self.cpu_start = None
+        self.inbound = Inbound(self.me, self.run_id, self.cod, nbrs, held,
+                               {j: len(v) for j, v in init.items()}, inbox=self.inbox, counters=self.c,
+                               rec=self.rec, n_ticks=self.n_ticks, wait_timeout=self.wait_timeout)
+
+    def _declare(self, bus: Transport, wd: Watchdog) -> None:
+        """Subscribers and publishers, the presence watches, then the ``alive`` token."""
+        keys, i = self.keys, self.i
+        self.bus, self.wd = bus, wd
+        self.grant_key = keys.grant
+        self.grant_sub = bus.subscriber(self.grant_key)
+        self.inbound.bind(bus, keys, wd)
+        self.state_pub = bus.publisher(keys.state(i))
+        self.ack_pub = bus.publisher(keys.ack(i))
+        self.result_pub = bus.publisher(keys.result(i))
+        self.live = bus.presence(keys.alive_coordinator)
+        wd.watch(self.live, self._on_coordinator)
+        self.nbr_live = bus.presence(keys.all_alive_agents)
+        wd.watch(self.nbr_live, self._on_agent)
+        self.token = bus.token(keys.alive_agent(i))
+
+    def _on_coordinator(self, key: str, alive: bool) -> None:
+        if alive:
+            self.coordinator_seen = True
+        elif self.coordinator_seen:
+            self.coordinator_gone = True
+            lost = "" if self.bus.connected() or not self.client else " (the router is unreachable)"
+            self.wd.fail(CoordinatorLost(f"{self.me}: the coordinator's liveliness token disappeared{lost}"))
+
+    def _on_agent(self, key: str, alive: bool) -> None:
+        """A neighbour's token gone mid-run: stop waiting for its state (the wait would last
+        wait_timeout and miss the coordinator's partial-record window). Scheduled crashes
+        are the fault schedule's business, not a failure."""
+        try:
+            j = self.keys.agent_of(key)
+        except ValueError:
+            return
+        if alive:
+            self.seen.add(j)
+        elif j in self.inbound.row and j in self.seen and j not in self.crash and 0 <= self.k < self.n_ticks:
+            self.wd.fail(NeighbourLost(f"{self.me}: neighbour agent {j} disappeared at tick {self.k}"))
+
+    def _await_listeners(self) -> None:
+        """Block until the ``alive`` token of every listener is seen (bounded), then ready."""
+        want = set(listeners_of(self.scenario, self.i))
+        deadline = time.monotonic() + self.startup_timeout
+        while not want <= self.seen:
+            self.wd.check()
+            if time.monotonic() >= deadline:
+                missing = ", ".join(f"agent {j}" for j in sorted(want - self.seen))
+                raise LockstepTimeout(sender=missing, receiver=self.me, tick=0, waited=self.startup_timeout,
+                                      what="start-up: the liveliness token of listener(s)")
+            time.sleep(0.005)
+        self.ready = self.bus.token(self.keys.ready_agent(self.i))
+
+    def _start_ticks(self) -> None:
+        """The first grant is owed within the start-up wait; CPU time counts from here."""
+        self.deadline = time.monotonic() + self.startup_timeout
+        self.cpu_start = cpu.thread_split()
+
+    # --- ticks ----------------------------------------------------------------------------
+
+    def tick(self) -> bool:
+        """One tick: its start, the owed states, the step, the sends. False once the last
+        grant's broadcasts are drained, or at a scheduled crash (``crashed``)."""
+        perf = time.perf_counter
+        t0 = perf()
+        owed = self._neighbour_round() if self.by_neighbours and self.k >= 0 else self._await_grant()
+        if owed is None:
+            return False
+        self.inbound.take(owed, self.k, self.deadline)
+        if not self.by_neighbours:
+            self.inbound.drain_others(owed, self.k)
+        t1 = perf()
+        c, k = self.c, self.k
+        c["wait_s"] += t1 - t0
+        if k >= self.n_ticks:
+            return False
+        if self.rec is not None:
+            self.rec.maybe_flush(self.agent, k)
+        triggered = bool(self.agent.step(k, self.inbound.held_for(k)))
+        t2 = perf()
+        self._send(k, triggered)
+        c["compute_s"] += t2 - t1
+        c["send_s"] += perf() - t2
+        return True
+
+    def _await_grant(self):
+        """The next grant's broadcasters; None at a scheduled crash (the record published)."""
+        while True:
+            msg = self.wd.recv(self.grant_sub, self.grant_key, self.deadline)
+            if msg is None:
+                raise LockstepTimeout(sender="coordinator", receiver=self.me, tick=self.k + 1,
+                                      waited=self.startup_timeout if self.k < 0 else self.wait_timeout,
+                                      what="grant")
+            if type(msg) is codec.Stop:
+                raise CoordinatorLost(f"{self.me}: the coordinator stopped the run at tick {msg.tick}: {msg.reason}")
+            kind = protocol.admit_grant(msg, self.k)
+            if kind is None:
+                break
+            self.reject(kind)
+        self.k = k = msg.tick
+        self.c["grants_received"] += 1
+        if self.crash_at is not None and k >= self.crash_at:
+            self.published = self.crashed = True
+            if self.rec is not None:
+                self.rec.finish(self.agent, k)     # before the launcher's SIGKILL
+            record = self._record(k)
+            self.result_pub.put(self.cod.encode(record))
+            self.crash_counters = record.counters
+            return None
+        self.deadline = time.monotonic() + self.wait_timeout
+        return msg.broadcasters
+
+    def _neighbour_round(self) -> list[int]:
+        """Neighbour sync: tick k starts once every neighbour's message of tick k-1 is in,
+        its State (kept in ``pending``) or its quiet note; returns those that broadcast."""
+        self.k = k = self.k + 1
+        if protocol.every(k, protocol.STOP_POLL_EVERY) and (stop := find_stop(self.grant_sub, self.cod)):
+            raise CoordinatorLost(f"{self.me}: the coordinator stopped the run at tick {stop.tick}: {stop.reason}")
+        self.deadline = time.monotonic() + self.wait_timeout
+        return self.inbound.round(k, self.deadline)
+
+    def _send(self, k: int, triggered: bool) -> None:
+        """The State (if triggered), then the Ack: to the coordinator every tick, or under
+        neighbour sync as the quiet note to the listeners and for progress."""
+        c = self.c
+        if triggered:
+            self.triggers.append(k)
+            if self.rec is not None:
+                self.rec.broadcast(k)
+            self.seq += 1
+            payload = self.cod.encode(codec.state_from_vector(self.run_id, self.i, k, self.seq,
+                                                              self.agent.broadcast()))
+            self.state_pub.put(payload)
+            c["state_sent"] += 1
+            c["state_bytes"] += len(payload)
+        if not self.by_neighbours:
+            ack_to = (self.ack_pub,)
+        else:
+            ack_to = ((() if triggered else (self.state_pub,))
+                      + ((self.ack_pub,) if protocol.progress_due(k, self.n_ticks) else ()))
+        if ack_to:
+            payload = self.cod.encode(codec.Ack(self.run_id, self.i, k, triggered, self.seq))
+            for pub in ack_to:
+                pub.put(payload)
+            c["ack_sent"] += len(ack_to)
+            c["ack_bytes"] += len(payload) * len(ack_to)
+
+    # --- the end ----------------------------------------------------------------------------
+
+    def _record(self, crashed_at: int | None = None) -> codec.Result:
+        c = self.c
+        c.update(cpu.since(self.cpu_start))
+        if self.inbox is not None:
+            self.inbox.finish()
+            c["state_dropped"], c["state_delayed"] = self.inbox.dropped, self.inbox.delayed
+            c["fault_events"] = self.inbox.flat_events()
+        if crashed_at is not None:
+            c["crashed_at_tick"] = int(crashed_at)
+        counters = dict(c)
+        counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
+        counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
+        counters["rejected"] = self.cod.counts()
+        counters["last_tick"] = int(self.k)
+        return codec.Result(self.run_id, self.i, dict(self.agent.history()), tuple(self.triggers), counters)
+
+    def _publish_result(self) -> dict:
+        if self.rec is not None:
+            self.rec.finish(self.agent, self.n_ticks)
+        result = self._record()
+        self.published = True
+        self.result_pub.put(self.cod.encode(result))
+        return result.counters
+
+    def _await_stop(self, counters: dict) -> dict:
+        wait = protocol.end_timeout(self.wait_timeout)
+        while True:
+            try:
+                msg = self.wd.recv(self.grant_sub, self.grant_key, time.monotonic() + wait)
+            except CoordinatorLost:
+                # The coordinator's token may go before we read its Stop: look for it.
+                msg = find_stop(self.grant_sub, self.cod)
+                if msg is None:
+                    raise
+            if msg is None:
+                raise LockstepTimeout(sender="coordinator", receiver=self.me, tick=self.n_ticks,
+                                      waited=wait, what="stop")
+            if type(msg) is codec.Stop:
+                break
+            self.reject("replay" if type(msg) is codec.Grant else "unexpected")
+        if not msg.ok:
+            raise CoordinatorLost(f"{self.me}: the run ended abnormally after the last tick: {msg!r}")
+        counters["rejected"] = self.cod.counts()
+        return counters
+
+    def _await_kill(self) -> dict:
+        """Crashed: wait to be killed (SIGKILL by the launcher), or for the coordinator's
+        Stop when no launcher holds this process."""
+        while find_stop(self.grant_sub, self.cod) is None:
+            self.wd.check()
+            time.sleep(0.02)
+        return self.crash_counters
+
+    def _abort(self, exc: BaseException) -> None:
+        if not self.published:
+            # A clean abort: hand over the record so far (the coordinator keeps it in the run
+            # directory as the partial record), then say why.
+            try:
+                self.result_pub.put(self.cod.encode(self._record()))
+                # keep the session open until the coordinator has collected (it drops its
+                # token when done): closing at once can lose a queued large put
+                linger = time.monotonic() + protocol.ABORT_LINGER
+                while not self.coordinator_gone and time.monotonic() < linger:
+                    time.sleep(0.01)
+            except Exception:
+                pass
+        if not isinstance(exc, CoordinatorLost):
+            try:
+                self.ack_pub.put(self.cod.encode(codec.Fault(self.run_id, self.i, max(self.k, 0),
+                                                             f"{type(exc).__name__}: {exc}")))
+            except Exception:
+                pass
+
+    def _close(self) -> None:
+        if self.rec is not None:
+            self.rec.finish(self.agent, self.k)        # what an aborted run got to (no-op when done)
+        for t in (self.ready, self.token, self.live, self.nbr_live):
+            if t is not None:
+                t.undeclare()
+
+    def phases(self):
+        """The node as a generator (see the module docstring); its value is the counters."""
+        self._build()
+        with self.open_bus() as bus, Watchdog(bus, self.cod) as wd:
+            self._declare(bus, wd)
+            try:
+                yield DECLARED
+                self._await_listeners()
+                yield READY
+                self._start_ticks()
+                while self.tick():
+                    yield TICK
+                if self.crashed:
+                    return self._await_kill()
+                counters = self._publish_result()
+                yield PUBLISHED
+                return self._await_stop(counters)
+            except BaseException as exc:
+                self._abort(exc)
+                raise
+            finally:
+                self._close()
+
+    def run(self) -> dict:
+        """Drive ``phases`` to its end; returns the counters."""
+        phases = self.phases()
+        while True:
+            try:
+                next(phases)
+            except StopIteration as done:
+                return done.value

@@ -1,0 +1,115 @@
+"""What a distributed run produced, and the run directory's files written from it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from zenform.runtime.keys import Keys
+from zenform.runtime.traffic import build_traffic
+
+
+@dataclass
+class DistributedRun:
+    """What a distributed run produced, for the run-directory writer."""
+
+    run_id: str
+    prefix: str
+    endpoint: str
+    processes: list[dict]
+    histories: dict[int, dict] = field(repr=False)
+    trigger_ticks: dict[int, list[int]] = field(repr=False)
+    traffic: dict = field(repr=False)
+    wall_s: float = 0.0
+    timing: dict = field(default_factory=dict)
+    metrics: dict | None = field(default=None, repr=False)
+    fault_events: object = field(default=None, repr=False)   # (M, 6) faults.EVENT_FIELDS or None
+    recording: dict | None = None        # where the rerun recording went (``recording=``)
+
+    def sim_result(self, scenario):
+        """The histories as a ``SimResult`` (the same type the reference engine returns)."""
+        from zenform.runtime.result import SimResult
+        n = len(self.histories)
+        return SimResult.from_histories(scenario, [self.histories[i] for i in range(n)],
+                                        [self.trigger_ticks[i] for i in range(n)],
+                                        info={"engine": "distributed", "run_id": self.run_id})
+
+
+def finish_rundir(rundir, scenario, run: "DistributedRun", processes: list[dict], figures: bool,
+                   tol: float | None) -> None:
+    """The end of a distributed run's directory: processes, results, traffic, faults."""
+    from zenform.runtime.metrics import DEFAULT_TOL
+
+    rundir.write_manifest(processes=processes)
+    run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
+                                tol=DEFAULT_TOL if tol is None else tol,
+                                info={"timing": run.timing, "wall_s": run.wall_s})
+    write_faults(rundir.path, scenario, run)
+
+
+def write_partial(rundir, coord) -> None:
+    """The records the agents handed over when the run was aborted: ``partial.npz`` holds
+    ``<field>.<i>`` (each agent's history arrays, NaN past its last tick) and
+    ``trigger_ticks.<i>``; the manifest (still ``complete: false``) says what is there."""
+    import io
+
+    import numpy as np
+
+    from zenform.runtime.rundir import atomic_write_bytes
+    arrays = {}
+    for i, r in sorted(coord.partial.items()):
+        for name, a in r.history.items():
+            arrays[f"{name}.{i}"] = a
+        arrays[f"trigger_ticks.{i}"] = np.asarray(r.trigger_ticks, dtype=np.int64)
+    bio = io.BytesIO()
+    np.savez_compressed(bio, **arrays)
+    atomic_write_bytes(rundir.path / "partial.npz", bio.getvalue())
+    rundir.write_manifest(partial={
+        "file": "partial.npz", "agents": sorted(coord.partial),
+        "last_tick": {str(i): r.counters.get("last_tick") for i, r in sorted(coord.partial.items())},
+        "coordinator_tick": coord.tick,
+        "rejected": {"coordinator": coord.codec.counts(),
+                     **{f"agent {i}": r.counters.get("rejected", {}) for i, r in sorted(coord.partial.items())}}})
+
+
+def write_faults(path, scenario, run: DistributedRun) -> None:
+    """``faults.npz`` and the fault totals in ``traffic.json`` (faulted runs only)."""
+    if run.fault_events is None:
+        return
+    from zenform.runtime import faults
+    totals = faults.write_record(path, scenario, run.fault_events,
+                                 extra={"crashed": run.traffic.get("crashed", [])})
+    run.traffic.update(totals)
+
+
+def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
+                 wall_s: float) -> DistributedRun:
+    """A ``DistributedRun`` (histories, trigger ticks, traffic, timing) from the coordinator's
+    report; also what a multi-host ``zenform coordinator`` uses after ``run_coordinator``."""
+    run_id = report.run_id
+    counters = {i: r.counters for i, r in report.results.items()}
+    traffic = build_traffic(scenario, run_id, counters, report.counters, report.kernel)
+    ticks_s = report.counters["ticks_s"]
+    timing = {
+        "startup_s": report.counters["startup_s"], "ticks_s": ticks_s,
+        "ticks_per_s": scenario.n_ticks / ticks_s if ticks_s > 0 else None,
+        "coordinator_wait_s": report.counters["wait_s"],
+        "coordinator_cpu_s": {k: report.counters[k] for k in ("cpu_main_s", "cpu_other_s")
+                              if k in report.counters},
+        "agents": {str(i): {k: c[k] for k in ("wait_s", "compute_s", "send_s", "cpu_main_s", "cpu_other_s")
+                            if k in c}
+                   for i, c in sorted(counters.items())},
+    }
+    events = None
+    if not getattr(scenario, "plain", True):
+        from zenform.runtime import faults
+        flat = [v for i in sorted(counters) for v in counters[i].get("fault_events", [])]
+        events = faults.event_array(faults.crash_events(scenario) + [tuple(flat[r:r + 6])
+                                                                     for r in range(0, len(flat), 6)])
+        traffic["crashed"] = report.counters.get("crashed", [])
+        for c in counters.values():
+            c.pop("fault_events", None)
+    return DistributedRun(
+        run_id=run_id, prefix=Keys(run_id).prefix, endpoint=endpoint, processes=processes,
+        histories={i: r.history for i, r in sorted(report.results.items())},
+        trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
+        traffic=traffic, wall_s=wall_s, timing=timing, fault_events=events)

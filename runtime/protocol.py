@@ -1,0 +1,148 @@
+"""The lock-step protocol's rules: clock modes, admission of messages, named timeouts.
+
+Pure functions and constants only (no transport, no I/O), shared by the agent node
+(``runtime/node.py``) and the coordinator (``runtime/coordinator.py``, ``runtime/clocks.py``).
+
+Clock modes (``check_sync``): under ``COORDINATOR`` every tick k starts on the coordinator's
+``Grant(k, B)``; under ``NEIGHBOURS`` only tick 0 does, and from then on tick k starts once
+every neighbour's message of tick k-1 is in (its ``State`` if it broadcast, else its quiet
+note: an ``Ack`` with ``broadcast`` false on its state key); acknowledgements go to the
+coordinator only for progress (``progress_due``).
+
+Admission: each ``admit_*`` function returns None for a message the receiver takes, or the
+rejection kind (``codec.REJECT_KINDS``) it is counted under; the receiver changes nothing else.
+"""
+
+from __future__ import annotations
+
+from zenform.runtime import codec
+
+#: what starts a tick: the coordinator's Grant every tick, or (after tick 0) the neighbours'
+#: messages of the tick before
+COORDINATOR, NEIGHBOURS = "coordinator", "neighbours"
+SYNCS = (COORDINATOR, NEIGHBOURS)
+
+#: neighbour sync: an acknowledgement to the coordinator every this many ticks (progress)
+PROGRESS_EVERY = 64
+#: neighbour sync: an agent looks for a Stop on the grant key every this many ticks
+STOP_POLL_EVERY = 16
+#: the coordinator reads crashing agents' records that wait on the result keys this often
+RESULT_DRAIN_EVERY = 16
+#: the coordinator looks at the clock for a progress report only every this many ticks
+PROGRESS_CHECK_EVERY = 64
+
+# --- timeouts (s): one definition each ---------------------------------------------------
+#: the bounded wait for any message owed within a tick (``--wait-timeout``)
+WAIT_TIMEOUT = 10.0
+#: start-up: an agent's wait for its listeners and the first grant, the coordinator's wait
+#: for every agent (a process already started elsewhere)
+STARTUP_TIMEOUT = 60.0
+#: start-up on this machine (``run_distributed``): includes spawning N interpreters
+LOCAL_STARTUP_TIMEOUT = 120.0
+#: start-up of a multi-host run (``zenform coordinator`` / ``agent``): agents started by hand
+MULTIHOST_STARTUP_TIMEOUT = 600.0
+#: the shortest wait for what comes after the ticks (results, Stop): they carry histories
+END_WAIT_FLOOR = 30.0
+#: after an abort, how long the coordinator collects the surviving agents' records
+PARTIAL_WAIT = 2.0
+#: after an abort, how long an agent keeps its session open for its record to leave
+ABORT_LINGER = 3.0
+#: after the Stop, how long the coordinator keeps its token for the agents to read it
+STOP_LINGER = 5.0
+
+
+def end_timeout(wait_timeout: float) -> float:
+    """The bounded wait for the end of a run (results, Stop, a crashing agent's record)."""
+    return max(wait_timeout, END_WAIT_FLOOR)
+
+
+def every(k: int, period: int) -> bool:
+    """Whether tick k is one of every ``period``-th ticks (0, period, 2 period, ...)."""
+    return k % period == 0
+
+
+def progress_due(k: int, n_ticks: int) -> bool:
+    """Neighbour sync: whether an agent acknowledges tick k to the coordinator."""
+    return (k + 1) % PROGRESS_EVERY == 0 or k == n_ticks - 1
+
+
+def check_sync(scenario, sync: str) -> str:
+    """``sync`` if the scenario can run under it (ValueError otherwise): neighbour sync has
+    no per-tick grant to carry the fault schedule's crashes and is for plain scenarios."""
+    if sync not in SYNCS:
+        raise ValueError(f"sync {sync!r} is neither {COORDINATOR!r} nor {NEIGHBOURS!r}")
+    if sync == NEIGHBOURS and not getattr(scenario, "plain", True):
+        raise ValueError("sync 'neighbours' runs plain scenarios only (no [faults], no Section 6 "
+                         "extensions); use the coordinator's clock (--sync coordinator)")
+    return sync
+
+
+# --- admission at an agent ---------------------------------------------------------------
+
+def admit_state(st, j: int, *, last_seq: int, pending: bool, k: int, n_ticks: int,
+                length: int) -> str | None:
+    """A message on ``agent/<j>/state`` taken as j's next broadcast: j's, the seq after its
+    last, of a tick not yet past, with the vector length of j's initial broadcast."""
+    if type(st) is not codec.State:
+        return "unexpected"
+    if st.sender != j:
+        return "sender"
+    if st.seq <= last_seq or pending:
+        return "replay"             # a copy of a broadcast already held or already used
+    if st.seq != last_seq + 1 or st.tick >= n_ticks or st.tick < k - 1:
+        return "tick"
+    if len(st.values) != length:
+        return "malformed"
+    return None
+
+
+def admit_quiet(msg, j: int, *, k: int, last_seq: int) -> str | None:
+    """Neighbour sync: j's quiet note of tick k-1 (an Ack, ``broadcast`` false, its last seq)."""
+    if msg.sender != j:
+        return "sender"
+    if msg.tick != k - 1 or msg.broadcast or msg.seq != last_seq:
+        return "replay" if msg.tick < k - 1 else "tick"
+    return None
+
+
+def admit_grant(msg, k: int) -> str | None:
+    """The grant of the tick after k (the agent's last)."""
+    if type(msg) is not codec.Grant:
+        return "unexpected"
+    if msg.tick != k + 1:
+        return "replay" if msg.tick <= k else "tick"
+    return None
+
+
+# --- admission at the coordinator --------------------------------------------------------
+
+def admit_ack(msg, k: int, n: int, seen) -> str | None:
+    """Coordinator clock: agent ``msg.sender``'s first acknowledgement of tick k."""
+    if msg.sender >= n:
+        return "sender"
+    if msg.tick != k:
+        return "replay" if msg.tick < k else "tick"
+    if seen[msg.sender]:
+        return "replay"
+    return None
+
+
+def admit_progress(msg, last: int, n_ticks: int) -> str | None:
+    """Neighbour sync: a progress acknowledgement after the agent's ``last`` one."""
+    k = msg.tick
+    if k <= last:
+        return "replay"
+    if k >= n_ticks or not progress_due(k, n_ticks):
+        return "tick"
+    return None
+
+
+def admit_result(msg, n: int, results) -> str | None:
+    """An agent's one ``Result``."""
+    if type(msg) is not codec.Result:
+        return "unexpected"
+    if msg.sender >= n:
+        return "sender"
+    if msg.sender in results:
+        return "replay"
+    return None
