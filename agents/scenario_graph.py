@@ -75,7 +75,6 @@ def _written(r, leader_required: bool):
 def _check_leader_reach(r, adjacency: np.ndarray, leader: np.ndarray) -> None:
     """Every follower has a neighbour or the leader (d_i + b_i > 0), and the leader reaches
     every follower along the edges j -> i (Assumption 2)."""
-    n = adjacency.shape[0]
     degree = adjacency.sum(axis=1) + leader
     for i in np.flatnonzero(degree <= 0):
         r.bad(f"graph.adjacency[{i}]", adjacency[i].tolist(),

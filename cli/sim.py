@@ -28,18 +28,15 @@ def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: Tol
 
     Writes manifest.json, metrics.json, timeseries.npz, traffic.json and figures/.
     """
-    from zenform.runtime.jobs import simulate
+    from zenform.api import simulate
 
     with errors_to_exit():
         sc = load(scenario, set_)
-        path, metrics = simulate(scenario=sc, out=out, tol=tol, figures=figures, overwrite=overwrite,
-                                 progress=Progress(sc.time.tick, "sim "))
-        if not sc.plain:                  # faults.npz and the fault totals in traffic.json
-            from zenform.runtime.faults import write_record
-            totals = write_record(path, sc)
-    typer.echo(_summary(path, metrics))
-    if not sc.plain:
-        typer.echo(faults_line(totals))
+        run = simulate(sc, engine="sim", out=out, tol=tol, figures=figures, overwrite=overwrite,
+                       progress=Progress(sc.time.tick, "sim "))
+    typer.echo(_summary(run.path, run.metrics))
+    if not sc.plain:                      # the fault totals jobs.simulate merged into traffic.json
+        typer.echo(faults_line(run.traffic or {}))
 
 
 def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: TolOpt = 0.01,

@@ -51,8 +51,9 @@ def neighbours_of(agent, scenario, index: int) -> tuple[int, ...]:
 
 def listeners_of(scenario, i: int) -> tuple[int, ...]:
     """The followers that hear follower ``i`` (``a_ji > 0``)."""
-    a = np.asarray(scenario.adjacency)
-    return tuple(int(j) for j in np.flatnonzero(a[:, int(i)] > 0) if j != int(i))
+    from zenform.agents.graphs import listeners
+
+    return listeners(scenario.adjacency, int(i))
 
 
 def initial_broadcasts(factory: Callable, scenario, indices) -> dict[int, np.ndarray]:

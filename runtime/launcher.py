@@ -260,10 +260,9 @@ def _announce(rundir, on_start, run_id: str, keys: Keys, top: _Topology, mode: s
 
 def _linked(scenario) -> list[set[int]]:
     """For each follower, the followers it hears or that hear it."""
-    import numpy as np
-    a = np.asarray(scenario.adjacency) > 0
-    n = a.shape[0]
-    return [{int(j) for j in range(n) if j != i and (a[i, j] or a[j, i])} for i in range(n)]
+    from zenform.agents.graphs import linked
+
+    return [set(linked(scenario.adjacency, i)) for i in range(scenario.n_followers)]
 
 
 def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None,

@@ -134,17 +134,18 @@ class RunDir:
     def finish(self, result: SimResult, *, traffic: dict | None = None, tol: float = DEFAULT_TOL,
                figures: bool = True, info: dict | None = None) -> dict:
         """Write the arrays, metrics, traffic and figures, then mark the run complete."""
-        tick = self.scenario.time.tick
-        metrics = compute_metrics(result, tick, tol)
-        buf = _npz_bytes(result.arrays())
-        atomic_write_bytes(self.path / "timeseries.npz", buf)
+        pending = None
+        if figures:                 # drawn by the figure workers (if any) while the files are written
+            from zenform.runtime.figures import start_figures
+
+            pending = start_figures(self.path / "figures", self.scenario, result, tol=tol)
+        metrics = compute_metrics(result, self.scenario.time.tick, tol)
+        atomic_write_bytes(self.path / "timeseries.npz", _npz_bytes(result.arrays()))
         atomic_write_json(self.path / "metrics.json", metrics)
         if traffic is not None:
             atomic_write_json(self.path / "traffic.json", traffic)
-        if figures:
-            from zenform.runtime.figures import write_figures
-
-            write_figures(self.path / "figures", self.scenario, result)
+        if pending is not None:
+            pending.wait()
         self.write_manifest(complete=True, wall_time=time.perf_counter() - self._t0,
                             finished=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                             **({"info": info} if info else {}))
@@ -152,10 +153,12 @@ class RunDir:
 
 
 def _npz_bytes(arrays: dict) -> bytes:
+    """An uncompressed npz: float series barely compress (16.0 vs 18.4 MB for the 30 s paper
+    run) and zlib took 0.94 s of it; ``np.load`` reads both forms."""
     import io
 
     bio = io.BytesIO()
-    np.savez_compressed(bio, **arrays)
+    np.savez(bio, **arrays)
     return bio.getvalue()
 
 

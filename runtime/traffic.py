@@ -25,16 +25,8 @@ The periodic baseline (computed, not run): every agent broadcasts at the end of 
 
 from __future__ import annotations
 
-import numpy as np
-
+from zenform.agents.graphs import links
 from zenform.runtime import codec
-
-
-def links(adjacency) -> list[tuple[int, int]]:
-    """Directed links (sender j, receiver i) for every a_ij > 0 (i listens to j), i != j."""
-    a = np.asarray(adjacency)
-    return [(int(j), int(i)) for i in range(a.shape[0]) for j in range(a.shape[1])
-            if i != j and a[i, j] > 0]
 
 
 def build_traffic(scenario, run_id: str, agent_counters: dict[int, dict], coordinator: dict,

@@ -6,14 +6,13 @@ baseline broadcasts every tick; the event-triggered saving is their ratio.
 
 from __future__ import annotations
 
-import numpy as np
-
+from zenform.agents import graphs
 from zenform.agents.scenario import Scenario
 
 
 def listeners(scenario: Scenario, j: int) -> list[int]:
     """Followers that hear follower j."""
-    return [int(i) for i in np.flatnonzero(scenario.adjacency[:, j] > 0)]
+    return list(graphs.listeners(scenario.adjacency, j))
 
 
 def periodic_baseline(scenario: Scenario, trigger_ticks) -> dict:

@@ -37,7 +37,16 @@ class Run:
     manifest: dict
     metrics: dict
     traffic: dict | None
-    result: Any = field(repr=False)
+    _result: Any = field(default=None, repr=False)
+
+    @property
+    def result(self):
+        """The run's ``SimResult``, read from ``timeseries.npz`` when first asked for."""
+        if self._result is None:
+            from zenform.runtime.rundir import load_run as load_dir
+
+            self._result = load_dir(self.path)[1]
+        return self._result
 
     @property
     def timeseries(self) -> dict[str, np.ndarray]:
@@ -54,9 +63,8 @@ def load_run(path: str | Path) -> Run:
 
     path = Path(path)
     manifest, result = load_dir(path)
-    metrics = _json(path / "metrics.json") or {}
-    return Run(path=path, manifest=manifest, metrics=metrics, traffic=_json(path / "traffic.json"),
-               result=result)
+    return Run(path=path, manifest=manifest, metrics=_json(path / "metrics.json") or {},
+               traffic=_json(path / "traffic.json"), _result=result)
 
 
 def simulate(scenario, engine: str = "sim", out: str | Path | None = None,
@@ -93,7 +101,13 @@ def simulate(scenario, engine: str = "sim", out: str | Path | None = None,
 
         checked_agent_class(sc)           # a bad plug-in fails here, before any process starts
         run_distributed(sc, out_dir=path, figures=figures, overwrite=overwrite, tol=tol, **options)
-    return load_run(path)
+    return written_run(path)
+
+
+def written_run(path: Path) -> Run:
+    """A run directory just written: its small files now, the arrays when first asked for."""
+    return Run(path=path, manifest=_json(path / "manifest.json"), metrics=_json(path / "metrics.json") or {},
+               traffic=_json(path / "traffic.json"))
 
 
 def scenario_of(scenario, overrides=None):
