@@ -52,6 +52,19 @@ def _cache_dir() -> str:
     return os.path.join(base, digest.hexdigest()[:16])
 
 
+def warm_marker() -> Path:
+    """A file in the kernel's cache folder saying ``agent_step`` is compiled there, for this
+    numba, this Python and this kernel.py (numba's index checks the file's mtime too), so a
+    launcher can skip compiling it once more before it starts the agents."""
+    import sys
+
+    import numba
+
+    stamp = Path(__file__).stat().st_mtime_ns
+    return Path(_cache_dir()) / (f"warm-agent_step-numba{numba.__version__}"
+                                 f"-py{sys.version_info.major}{sys.version_info.minor}-{stamp}")
+
+
 def compiled(fn):
     """``njit(cache=True, nogil=True)`` with the cache in ``_cache_dir()`` (numba's global
     setting is left as it was)."""

@@ -139,17 +139,30 @@ class Coordinator:
         i = self._token_agent(key)
         if i is None:
             return
+        failure = None
+        if not alive and lost and self.running and i not in self.dead:
+            detail = "its liveliness token disappeared"
+            if self._router_lost():
+                detail += " (this process lost the router too)"
+            failure = AgentLost(i, self.tick, detail)
         with self._cond:
             if alive:
                 members.add(i)
             else:
                 members.discard(i)
-                if lost and self.running and i not in self.dead:
-                    detail = "its liveliness token disappeared"
-                    if not self.bus.connected():
-                        detail += " (this process lost the router too)"
-                    self.wd.fail(AgentLost(i, self.tick, detail))
+                if failure is not None:
+                    self.wd.fail(failure)
             self._cond.notify_all()
+
+    def _router_lost(self) -> bool:
+        """Whether this process lost its router too, watched for ``ROUTER_LOSS_GRACE`` (on
+        the watchdog thread, never in a Zenoh callback)."""
+        deadline = time.monotonic() + protocol.ROUTER_LOSS_GRACE
+        while self.bus.connected():
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+        return True
 
     def _on_liveliness(self, key: str, alive: bool) -> None:
         self._on_token(key, alive, self._present, lost=True)

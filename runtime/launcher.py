@@ -207,8 +207,11 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
     coord = None
     try:
         if warm:
-            say("compiling the kernel (once)")
-            warm_kernel_cache(agent_factory, scenario)
+            warm_kernel_cache(agent_factory, scenario, status=say)
+        if figures and rundir is not None:
+            # the figure workers import matplotlib while the agents start (1 s run: 4.8 -> 4.3 s)
+            from zenform.runtime import figure_pool
+            figure_pool.prewarm()
         top = _Topology(scenario, mode, connect)
         with top.session:
             kernel = _KernelBytes(top.kernel_ports)

@@ -49,6 +49,9 @@ PARTIAL_WAIT = 2.0
 ABORT_LINGER = 3.0
 #: after the Stop, how long the coordinator keeps its token for the agents to read it
 STOP_LINGER = 5.0
+#: an agent's token gone: how long to watch whether this process lost the router as well
+#: (a killed router drops every token a moment before the session notices the lost link)
+ROUTER_LOSS_GRACE = 0.3
 
 
 def end_timeout(wait_timeout: float) -> float:

@@ -102,6 +102,9 @@ def make_config(mode: str, *, listen: str | Sequence[str] | None = None,
     conf.insert_json5("transport/shared_memory/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(_endpoints(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(_endpoints(connect)))
+    if mode == "router" and not connect:
+        # Nothing to scout or connect to: open at once instead of waiting scouting's 500 ms.
+        conf.insert_json5("scouting/delay", "0")
     if mode == "client":
         # A client with an unreachable router keeps retrying rather than failing at open.
         conf.insert_json5("connect/timeout_ms", "-1")

@@ -1,0 +1,73 @@
+"""The first hour's waits, against issue 14's targets (warm numba cache, wall time of the
+whole command as a new process, median of ``--repeat``):
+
+    python bench/bench_startup.py               # median of 3
+    python bench/bench_startup.py --repeat 5
+
+- ``zenform run scenarios/paper.toml --set time.duration=1.0 --no-figures``   target < 3 s
+- the same with figures                                                      target < 4 s
+- ``zenform sim scenarios/paper.toml`` (30 s), figures included              target < 5 s
+- ``zenform sim scenarios/paper.toml --no-figures`` (for reference)
+
+One untimed warm-up run of each engine first (it fills the kernel cache). The load average
+is printed before and after: the figure workers start only when a core is idle, so a busy
+machine measures the in-process drawing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper.toml"
+_SCRIPT = Path(sys.executable).parent / "zenform"     # the console script, as a user types it
+ZENFORM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "zenform"]
+CASES = (  # label, arguments after the scenario, target (s)
+    ("run 1 s, --no-figures", ["run", "--set", "time.duration=1.0", "--no-figures"], 3.0),
+    ("run 1 s, figures", ["run", "--set", "time.duration=1.0"], 4.0),
+    ("sim 30 s, figures", ["sim"], 5.0),
+    ("sim 30 s, --no-figures", ["sim", "--no-figures"], None),
+)
+
+
+def _load() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "?"
+
+
+def wall(args: list[str], out: Path) -> float:
+    """Seconds of one ``zenform COMMAND SCENARIO ARGS --out OUT --overwrite``."""
+    command, rest = args[0], args[1:]
+    t0 = time.perf_counter()
+    subprocess.run([*ZENFORM, command, str(PAPER), *rest, "--out", str(out), "--overwrite"],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    a = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="zenform-bench-startup-") as tmp:
+        tmp = Path(tmp)
+        print(f"load before {_load()}; warm-up runs (untimed)")
+        wall(["run", "--set", "time.duration=0.1", "--no-figures"], tmp / "warm-run")
+        wall(["sim", "--set", "time.duration=0.1", "--no-figures"], tmp / "warm-sim")
+        for label, args, target in CASES:
+            walls = [wall(args, tmp / f"{i}") for i in range(a.repeat)]
+            med = statistics.median(walls)
+            verdict = "" if target is None else f"  target < {target:.0f} s: {'met' if med < target else 'MISSED'} ({med / target:.2f} of it)"
+            print(f"{label:24s} {med:6.2f} s median of {len(walls)} (min {min(walls):.2f}, max {max(walls):.2f}){verdict}")
+    print(f"load after {_load()}")
+
+
+if __name__ == "__main__":
+    main()
