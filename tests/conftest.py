@@ -90,3 +90,17 @@ def assert_same_run(dist, ref, series: list[str] | None = None) -> None:
     for name, arr in ref.series.items():
         assert np.array_equal(dist.series[name], arr, equal_nan=True), name
     assert [list(k) for k in dist.trigger_ticks] == [list(k) for k in ref.trigger_ticks]
+
+
+def short_sim_run(tmp_path_factory, name: str, duration: float) -> Path:
+    """A fresh ``zenform sim`` run directory of the paper scenario, ``duration`` s, no figures
+    (each test module makes its own, so that no module depends on what another writes)."""
+    from typer.testing import CliRunner
+
+    from zenform.cli.main import app
+
+    out = tmp_path_factory.mktemp(name) / "run"
+    r = CliRunner().invoke(app, ["sim", str(PAPER), "--set", f"time.duration={duration}", "--no-figures",
+                                 "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    return out

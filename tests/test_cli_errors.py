@@ -42,12 +42,9 @@ def one_clean_line(r, code: int) -> str:
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    from tests.conftest import PAPER
+    from tests.conftest import short_sim_run
 
-    out = tmp_path_factory.mktemp("cli-errors") / "run"
-    r = invoke("sim", PAPER, "--set", "time.duration=0.05", "--no-figures", "--out", out)
-    assert r.exit_code == 0, r.output
-    return out
+    return short_sim_run(tmp_path_factory, "cli-errors", 0.05)
 
 
 @pytest.fixture

@@ -24,10 +24,9 @@ def invoke(*args):
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rec") / "run"
-    r = invoke("sim", PAPER, "--set", "time.duration=0.3", "--no-figures", "--out", out)
-    assert r.exit_code == 0, r.output
-    return out
+    from tests.conftest import short_sim_run
+
+    return short_sim_run(tmp_path_factory, "rec", 0.3)
 
 
 def read_rrd(path):

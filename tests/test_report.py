@@ -55,11 +55,9 @@ def assert_self_contained(page: str) -> Resources:
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    # no figures: the report must redraw them
-    out = tmp_path_factory.mktemp("report") / "run"
-    r = invoke("sim", PAPER, "--set", "time.duration=0.3", "--no-figures", "--out", out)
-    assert r.exit_code == 0, r.output
-    return out
+    from tests.conftest import short_sim_run
+
+    return short_sim_run(tmp_path_factory, "report", 0.3)     # no figures: the report must redraw them
 
 
 @pytest.fixture(scope="module")
