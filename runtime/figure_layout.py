@@ -174,13 +174,6 @@ def broadcast_rate(trigger_ticks: np.ndarray, n_ticks: int, tick: float,
     return edges_ticks * tick, counts / (np.diff(edges_ticks) * tick)
 
 
-def polygon_order(formation) -> np.ndarray:
-    """Followers in the order of their formation angle, so a formation polygon is unbroken."""
-    if formation.shape == "rotating_polygon":
-        return np.argsort(formation.phases % (2 * np.pi))
-    return np.argsort(np.arctan2(formation.offsets[:, 1], formation.offsets[:, 0]))
-
-
 def thinned_indices(n: int, full_until: int, budget: int) -> np.ndarray:
     """Sample indices: every one before ``full_until``, then evenly strided so that at most
     about ``budget`` follow, the last sample always kept (for smooth trajectories)."""

@@ -32,8 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
+from zenform.agents.formation import polygon_order
 from zenform.runtime import figure_pool
-from zenform.runtime.figure_layout import SeriesSpec, Timing, polygon_order, transient_end
+from zenform.runtime.figure_layout import SeriesSpec, Timing, transient_end
 from zenform.runtime.metrics import DEFAULT_TOL, convergence_index
 
 __all__ = ["write_figures", "start_figures", "prewarm", "fig_comparison", "series_of", "PAPER_SERIES"]
@@ -48,13 +49,15 @@ FIG_SERIES = "zenform.runtime.figure_series:fig_series"
 FIG_TRIGGERS = "zenform.runtime.figure_triggers:fig_triggers"
 
 
-def prewarm(n_samples: int | None = None) -> bool:
+def prewarm(n_samples: int | None = None, *, busy: bool = False) -> bool:
     """Start the figure workers now (their imports overlap the engine), unless the run is
     short (``n_samples`` below PREWARM_SAMPLES) or no core is idle (the workers' own
-    imports would then cost more than they save); True if they were started."""
+    imports would then cost more than they save); True if they were started. ``busy``:
+    start them even so (``zenform run``: they import while the agent processes start,
+    1 s run 4.8 -> 4.3 s)."""
     if n_samples is not None and n_samples < PREWARM_SAMPLES:
         return False
-    if not spare_core(_load_average(), os.cpu_count() or 1):
+    if not busy and not spare_core(_load_average(), os.cpu_count() or 1):
         return False
     figure_pool.prewarm()
     return True
@@ -146,7 +149,7 @@ def _paper_jobs(folder: Path, scenario, t, series: dict, timing: Timing) -> list
                     "m/s²", xyz)),
         ("fig5_control.png", series["u"], SeriesSpec("Control inputs $u_i$", "u", "N", xyz)),
     )
-    jobs = [(FIG_PATHS, (t, np.asarray(series["x"]), x0, _polygon_order(scenario), scenario.name,
+    jobs = [(FIG_PATHS, (t, np.asarray(series["x"]), x0, polygon_order(scenario), scenario.name,
                                 folder / "fig2_trajectories.png", timing.split))]
     jobs += [(FIG_SERIES, (t, np.asarray(y), spec, timing, folder / name)) for name, y, spec in specs]
     return jobs
@@ -169,11 +172,6 @@ def _generic_jobs(folder: Path, t, series: dict, timing: Timing, info: dict) -> 
                           tol=timing.tol if name == "error" else None)
         jobs.append((FIG_SERIES, (t, y, spec, timing, folder / f"series_{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}.png")))
     return jobs
-
-
-def _polygon_order(scenario) -> np.ndarray:
-    """Followers in the order of their formation angle (runtime.recording uses it too)."""
-    return polygon_order(scenario.formation)
 
 
 def fig_comparison(runs: dict, path: str | Path, t_max: float | None = None) -> Path:

@@ -209,9 +209,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
         if warm:
             warm_kernel_cache(agent_factory, scenario, status=say)
         if figures and rundir is not None:
-            # the figure workers import matplotlib while the agents start (1 s run: 4.8 -> 4.3 s)
-            from zenform.runtime import figure_pool
-            figure_pool.prewarm()
+            from zenform.runtime.figures import prewarm
+            prewarm(busy=True)
         top = _Topology(scenario, mode, connect)
         with top.session:
             kernel = _KernelBytes(top.kernel_ports)
