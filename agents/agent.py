@@ -8,6 +8,7 @@ two engines run the same code.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -15,12 +16,13 @@ import numpy as np
 
 from zenform.agents import kernel
 from zenform.agents.errors import DivergenceError
-from zenform.agents.formation import formation_trajectory
-from zenform.agents.leader import leader_trajectory
+from zenform.agents.formation import formation_offset, formation_trajectory
+from zenform.agents.leader import leader_state, leader_trajectory
 from zenform.agents.predictor import agent_thresholds, forced_broadcast
 from zenform.agents.scenario import Scenario
 from zenform.agents.sign import SGN, TANH
 from zenform.agents.trigger import should_trigger
+from zenform.agents.triggers import Trigger, config_from_spec
 
 #: ticks of disturbance drawn at once (the values are the same as drawing tick by tick)
 NOISE_CHUNK = 512
@@ -130,6 +132,11 @@ class FollowerAgent:
         self._eps = agent_thresholds(scenario, index)
         tr = scenario.trigger
         self._forcing = tr.period_ticks > 0 or tr.loss_compensation == "silence"
+        # any other family (agents/triggers.py) is decided here after the step, the kernel
+        # then told infinite thresholds; the paper's (11) stays inside the compiled call
+        self._trigger = None
+        self._kernel_eps = self._eps
+        self._relative = False
         self.disturbance = Disturbance(disturbance_streams(scenario)[index],
                                        scenario.followers.disturbance_std, scenario.time.substeps)
         self._noise = np.empty((0, scenario.time.substeps, 3))
@@ -139,6 +146,12 @@ class FollowerAgent:
         self.state.velocity[:] = scenario.followers.velocities[index]
         self.state.observer[:] = self.state.velocity   # Pi(0) = 0: W_hat(0) = 0
         self._last = self.initial_broadcast()
+        if not tr.paper:
+            cfg = config_from_spec(tr, self._eps, tick=scenario.time.tick,
+                                   horizon=scenario.predictor_horizon)
+            self._trigger = Trigger(cfg, self._last[:3], self._last[3:])
+            self._kernel_eps = (math.inf, math.inf)
+            self._relative = cfg.eps_rel > 0
         n = scenario.n_ticks + 1
         # one (5, n, 3) buffer, rows kernel.RECORD_ROWS, that the compiled step writes
         self._rec_buf = np.full((len(kernel.RECORD_ROWS), n, 3), np.nan)
@@ -205,7 +218,7 @@ class FollowerAgent:
         if self._compiled:          # tick, record rows and trigger (11) in one compiled call
             status, refine, fired = kernel.agent_step(
                 *self._packed, k, buf, held, self._noise_for(k), self._aux_first, self._aux_last,
-                self._rec_buf, self._last, *self._eps)
+                self._rec_buf, self._last, *self._kernel_eps)
         else:
             status, refine = self._tick_fn(self.params, k, buf, held, self._noise_for(k),
                                            self._aux_first, self._aux_last)
@@ -222,19 +235,55 @@ class FollowerAgent:
             rec["v"][k + 1] = buf[kernel.V]
             rec["u"][k + 1], rec["w_hat"][k + 1], rec["w"][k + 1] = self._aux_last[:3]
             x, v = buf[kernel.X], buf[kernel.V]
-            fired = should_trigger(x, v, self._last[:3], self._last[3:], *self._eps)   # (11)
+            fired = should_trigger(x, v, self._last[:3], self._last[3:], *self._kernel_eps)   # (11)
             if fired:
                 self._last[:3] = x
                 self._last[3:] = v
+        if self._trigger is not None:
+            fired = self._family_decides(k, held)
         if not fired and self._forcing and forced_broadcast(
                 self.scenario, k, self.trigger_ticks[-1] if self.trigger_ticks else -1):
             self._last[:3] = buf[kernel.X]      # periodic baseline or silence re-broadcast
             self._last[3:] = buf[kernel.V]
             fired = True
+            if self._trigger is not None:
+                self._trigger.reset(k, buf[kernel.X], buf[kernel.V])
         if fired:
             self.trigger_ticks.append(k)
             return True
         return False
+
+    def _family_decides(self, k: int, held: np.ndarray) -> bool:
+        """A trigger family's decision at the end of tick k (agents/triggers.py)."""
+        x, v = self.state.position, self.state.velocity
+        local = self.local_error(k, held) if self._relative else None
+        fired = self._trigger.decide(k, x, v, local)
+        if fired:
+            self._last[:3] = x
+            self._last[3:] = v
+        return fired
+
+    def local_error(self, k: int, held: np.ndarray) -> tuple[float, float]:
+        """``(||z_x||, ||z_v||)`` at ``t = (k+1) h``, the local formation error the relative
+        thresholds scale with: ``z = sum_j a_ij ((x_i - sigma_i) - (x_hat_j - sigma_j))
+        + b_i (x_i - x_0 - sigma_i)``, with the neighbours' held states (and likewise for
+        the velocities); the signal of Dimarogonas, Frazzoli, Johansson (2012), formation form."""
+        p, f = self.params, self.scenario.formation
+        t = (k + 1) * p.tick
+
+        def offset(j):
+            return np.array(formation_offset(f.code, f.radius, f.omega, f.phases, f.offsets, j, t))
+
+        own = np.concatenate([self.state.position, self.state.velocity]) - offset(self.index)
+        z = np.zeros(6)
+        for r, j in enumerate(self.neighbours):
+            z += p.a[r] * (own - (held[r] - offset(j)))
+        if p.b > 0:
+            lead = self.scenario.leader
+            x0 = np.array(leader_state(lead.code, lead.r, lead.omega, lead.vz, lead.origin,
+                                       lead.velocity, t), dtype=float)
+            z += p.b * (own - x0)
+        return float(np.linalg.norm(z[:3])), float(np.linalg.norm(z[3:]))
 
     def history(self) -> dict[str, np.ndarray]:
         """The recorded rows at tick boundaries t = k*tick, k = 0..n_ticks, each (K, 3)."""

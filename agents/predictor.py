@@ -20,7 +20,9 @@ caps the extrapolation (a crashed or cut-off neighbour is not extrapolated for e
   bridges delays, lost messages and the silence between events. Without faults this is a
   model-based hold between events (first-order hold instead of zero-order hold); the
   sender's trigger (11) still compares against its own last broadcast, so it changes the
-  receivers' view, not the number of broadcasts directly.
+  receivers' view, not the number of broadcasts directly; ``trigger.rule = "model"``
+  (``agents/triggers.py``) makes the sender compare against this same hold
+  (``predict_held``, shared by both sides).
 
 Why it helps: with a delay ``tau`` a zero-order hold is off by ``x_j(t) - x_j^c ~ x_j' tau``
 on top of the trigger's ``eps_x``; extrapolating with the broadcast velocity leaves
@@ -66,6 +68,20 @@ OFF, AGE, DELAY = "off", "age", "delay"
 def predict(xc: np.ndarray, vc: np.ndarray, age: float, horizon: float) -> np.ndarray:
     """``x_hat = x^c + x'^c min(age, H)`` (first-order hold), element-wise; ``age >= 0``."""
     return xc + vc * min(max(age, 0.0), horizon)
+
+
+def held_age(k: int, sent_tick: int, tick: float) -> float:
+    """``t_k - t^c``: the age in tick ``k`` of a broadcast made at the end of tick
+    ``sent_tick`` (``t^c = (sent_tick + 1) h``; ``sent_tick = -1`` for the t = 0 state)."""
+    return (int(k) - (int(sent_tick) + 1)) * tick
+
+
+def predict_held(xc: np.ndarray, vc: np.ndarray, k: int, sent_tick: int, tick: float,
+                 horizon: float) -> np.ndarray:
+    """The ``"age"`` predictor's ``x_hat`` in tick ``k``: the one function the receivers
+    (``runtime/faults.py`` Inbox) and the model-based trigger's sender
+    (``agents/triggers.py``) both call, so they cannot drift apart."""
+    return predict(xc, vc, held_age(k, sent_tick, tick), horizon)
 
 
 def compensated_thresholds(eps_x: float, eps_v: float, p: float, mode: str) -> tuple[float, float]:

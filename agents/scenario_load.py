@@ -23,12 +23,14 @@ from zenform.agents.errors import Problem, ScenarioError
 from zenform.agents.formation import SHAPES
 from zenform.agents.layouts import LAYOUTS
 from zenform.agents.leader import TRAJECTORIES
+from zenform.agents.scenario_deploy import read_deploy
 from zenform.agents.scenario_faults import read_faults
 from zenform.agents.scenario_graph import read_graph
 from zenform.agents.scenario_reader import SCHEMA, _Reader
 from zenform.agents.scenario_spec import (COMPENSATIONS, INTEGRATORS, LAWS, PREDICTORS, SIGNS, AgentSpec,
                                           ControllerSpec, FollowersSpec, FormationSpec, LeaderSpec, Scenario,
                                           TimeSpec, TriggerSpec)
+from zenform.agents.triggers import BASES, BOUNDARIES, RULES
 
 #: the paper's law named explicitly in ``[agent] class``: its tables stay required
 PAPER_AGENT = "zenform.agents.agent:FollowerAgent"
@@ -126,8 +128,10 @@ def build(r: _Reader) -> Scenario:
     controller = _controller(r) if wanted["controller"] else None
     trigger = _trigger(r) if wanted["trigger"] else None
     predictor, horizon = _predictor(r) if wanted["controller"] else ("off", 0.1)
+    _check_model_trigger(r, trigger, predictor, paper)
     faults = read_faults(r, n, adjacency, time.duration)
     agent = _agent(r)
+    read_deploy(r, n)
     if r.problems:
         raise ScenarioError(r.problems, r.source)
     return Scenario(name=name, seed=seed, time=time, adjacency=adjacency, leader_weights=leader_w,
@@ -247,10 +251,45 @@ def _controller(r: _Reader) -> ControllerSpec:
                           tf=r.get("controller", "tf"), a=r.get("controller", "a"), **gains)
 
 
+#: the trigger-family keys (agents/triggers.py), read only when given (``_trigger``)
+FAMILY_KEYS = ("rule", "check_every", "eps_rel", "beta", "sigma", "theta", "eta0", "boundary",
+               "boundary_width", "basis")
+
+
 def _trigger(r: _Reader) -> TriggerSpec:
-    return TriggerSpec(r.get("trigger", "eps_x"), r.get("trigger", "eps_v"),
+    fam = {key: r.get("trigger", key) if r.given("trigger", key) else SCHEMA["trigger"][key][1]
+           for key in FAMILY_KEYS}
+    for key, options in (("rule", RULES), ("boundary", BOUNDARIES), ("basis", BASES)):
+        if fam[key] is not None and fam[key] not in options:
+            r.choice("trigger", key, options)       # records the problem with a did-you-mean
+            fam[key] = SCHEMA["trigger"][key][1]
+    fam = {k: (SCHEMA["trigger"][k][1] if v is None else v) for k, v in fam.items()}
+    spec = TriggerSpec(r.get("trigger", "eps_x"), r.get("trigger", "eps_v"),
                        r.mode("trigger", "loss_compensation", COMPENSATIONS, "linear"),
-                       r.get("trigger", "silence_ticks"), r.get("trigger", "period_ticks"))
+                       r.get("trigger", "silence_ticks"), r.get("trigger", "period_ticks"), **fam)
+    if (spec.period_ticks or 0) > 0 and not spec.paper:     # None: already reported
+        r.bad("trigger.period_ticks", spec.period_ticks,
+              "is the periodic-broadcast baseline and replaces the trigger: not with rule, "
+              "check_every or eps_rel")
+    if spec.boundary == "tanh" and spec.rule != "dynamic":
+        r.bad("trigger.boundary", spec.boundary, "'tanh' acts on the dynamic rule's budget only "
+              "(a monotone layer leaves a threshold crossing unchanged): set rule = \"dynamic\"")
+    if r.given("trigger", "basis") and spec.rule != "dynamic":
+        r.bad("trigger.basis", spec.basis, "is the dynamic rule's error: set rule = \"dynamic\"")
+    for key in ("beta", "sigma", "theta", "eta0", "boundary_width"):
+        if r.given("trigger", key) and spec.rule != "dynamic":
+            r.bad(f"trigger.{key}", getattr(spec, key), "is a dynamic-rule key: set rule = \"dynamic\"")
+    return spec
+
+
+def _check_model_trigger(r: _Reader, trigger: TriggerSpec | None, predictor: str, paper: bool) -> None:
+    """The model-based trigger predicts what the receivers' ``"age"`` predictor holds: the
+    paper's law needs ``controller.predictor = true`` for the two to be the same hold."""
+    uses_model = trigger is not None and (trigger.rule == "model"
+                                          or (trigger.rule == "dynamic" and trigger.basis == "model"))
+    if paper and uses_model and predictor != "age":
+        r.bad("trigger.rule", trigger.rule, "the model-based trigger predicts the receivers' hold: "
+              "it needs controller.predictor = true (\"age\"), got " + repr(predictor))
 
 
 def _predictor(r: _Reader) -> tuple[str, float]:

@@ -16,6 +16,7 @@ import numpy as np
 
 from zenform.agents.errors import Problem
 from zenform.agents.scenario_faults import FAULT_KEYS
+from zenform.agents.scenario_deploy import DEPLOY_KEYS
 
 # section -> key -> (kind, default); default None means required (or shape-dependent).
 SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
@@ -56,11 +57,19 @@ SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
     },
     "trigger": {"eps_x": ("pos", 0.01), "eps_v": ("pos", 0.01),
                 "loss_compensation": ("mode", False), "silence_ticks": ("int>=1", 20),
-                "period_ticks": ("int>=0", 0)},
+                "period_ticks": ("int>=0", 0),
+                # the trigger families (agents/triggers.py); read only when given, so a
+                # scenario without them resolves exactly as before
+                "rule": ("str", "static"), "check_every": ("int>=1", 1),
+                "eps_rel": ("float>=0", 0.0), "beta": ("float>=0", 1.0), "sigma": ("pos", 1.0),
+                "theta": ("pos", 1.0), "eta0": ("float>=0", 0.0), "boundary": ("str", "none"),
+                "boundary_width": ("pos", 1.0), "basis": ("str", "static")},
     # Fault injection (runtime/faults.py): applied at the receiving end of each directed link
     "faults": FAULT_KEYS,
     # A plug-in law (agents/contract.py): class = "module:attr" or a registered name
     "agent": {"class": ("any", None), "params": ("table", {})},
+    # Which host daemons run the followers (agents/scenario_deploy.py)
+    "deploy": DEPLOY_KEYS,
 }
 
 

@@ -107,6 +107,22 @@ class TriggerSpec:
     loss_compensation: str = "off"   # COMPENSATIONS
     silence_ticks: int = 20
     period_ticks: int = 0            # > 0: periodic broadcast every P ticks (baseline)
+    # the trigger families of agents/triggers.py (docs/triggers.md); defaults = eq. (11)
+    rule: str = "static"             # RULES: "static" (11), "model", "dynamic"
+    check_every: int = 1             # c > 1: checked only at ticks k % c == 0 (Heemels et al.)
+    eps_rel: float = 0.0             # eps + eps_rel ||z||, z the local formation error
+    beta: float = 1.0                # dynamic: eta' = -beta eta - sigma psi(g)
+    sigma: float = 1.0
+    theta: float = 1.0               # dynamic: fire when theta g >= eta
+    eta0: float = 0.0
+    boundary: str = "none"           # BOUNDARIES: "tanh" = Remark 5's layer in psi (dynamic)
+    boundary_width: float = 1.0
+    basis: str = "static"            # BASES: the dynamic rule's error (last broadcast or hold)
+
+    @property
+    def paper(self) -> bool:
+        """The paper's eq. (11) exactly (decided inside the compiled kernel)."""
+        return (self.rule == "static" and self.check_every == 1 and self.eps_rel == 0.0)
 
 
 @dataclass(frozen=True)
@@ -144,7 +160,8 @@ class Scenario:
     def plain(self) -> bool:
         """No fault and no extension: the paper's scheme exactly (the grouped fast path)."""
         trigger_plain = self.trigger is None or (self.trigger.loss_compensation == "off"
-                                                 and self.trigger.period_ticks == 0)
+                                                 and self.trigger.period_ticks == 0
+                                                 and self.trigger.paper)
         return not self.faults.active and self.predictor == "off" and trigger_plain
 
     @property

@@ -1,4 +1,8 @@
-"""Event trigger, eqs. (10)-(11), and the no-Zeno bound of Theorem 2."""
+"""Event trigger, eqs. (10)-(11), and the no-Zeno bound of Theorem 2.
+
+The paper's rule as the compiled kernel decides it; the trigger families built on it (model-
+based, dynamic, periodic checking, relative thresholds) are in ``agents/triggers.py``.
+"""
 
 from __future__ import annotations
 

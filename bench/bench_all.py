@@ -186,6 +186,8 @@ def traffic_part(n: int, ticks: int, agent: str, mode: str = "client") -> dict:
         "periodic_state_messages_per_tick": tr["periodic_baseline_messages"] / k if k else None,
         "periodic_deliveries_per_tick": tr["periodic_baseline_delivered"] / k if k else None,
         "event_to_periodic_ratio": tr["event_to_periodic_ratio"],
+        "planes": {p: {"messages": v["messages"], "kernel_bytes": v.get("kernel_bytes")}
+                   for p, v in tr.get("planes", {}).items()},
         "saving_vs_periodic": tr["saving_vs_periodic"],
         "state_payload_bytes": tr["state_payload_bytes"],
         "periodic_baseline_payload_bytes": tr["periodic_baseline_payload_bytes"],
@@ -307,8 +309,10 @@ def table(out: dict, sizes) -> str:
                      f"(periodic {t['periodic_state_messages_per_tick']:.0f}), delivered "
                      f"{t['state_deliveries_per_tick']:.2f} (periodic {t['periodic_deliveries_per_tick']:.0f}), "
                      f"grants + acks {t['sync_messages_per_tick']:.0f}")
-        lines.append(f"  event-triggered / periodic: {t['event_to_periodic_ratio']:.3f} "
-                     f"(saving {100 * t['saving_vs_periodic']:.1f}%)")
+        clock = t.get("planes", {}).get("clock", {})
+        lines.append(f"  control plane: event-triggered / periodic {t['event_to_periodic_ratio']:.3f} "
+                     f"(saving {100 * t['saving_vs_periodic']:.1f}%); clock plane: "
+                     f"{clock.get('messages', t['sync_messages_per_tick'] * t['ticks']):,.0f} messages")
     return "\n".join(lines)
 
 

@@ -95,7 +95,8 @@ def one(scenario, factory, mode: str = "peer", agents_per_process: int | None = 
             "coord_cpu_main_us": coord_cpu.get("cpu_main_s", float("nan")) / n_ticks * 1e6,
             "coord_cpu_other_us": coord_cpu.get("cpu_other_s", float("nan")) / n_ticks * 1e6,
             "state_messages": run.traffic["state_messages_sent"],
-            "ratio_to_periodic": run.traffic["ratio_to_periodic"],
+            "ratio_to_periodic": run.traffic["event_to_periodic_ratio"],   # control plane
+            "clock_messages": run.traffic["planes"]["clock"]["messages"],
             "kernel_bytes_per_tick": (run.traffic["kernel_bytes"] or 0) / n_ticks}
 
 

@@ -12,6 +12,7 @@ import typer
 from zenform.cli.common import (EXIT_INPUT, EXIT_RUNTIME, FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg,
                                 SetOpt, StatusLine, TolOpt, errors_to_exit, fail, faults_line, is_zenoh_error,
                                 load, zenoh_message)
+from zenform.cli.zenoh_opts import ZenohConfigOpt, use_zenoh_config
 from zenform.runtime import protocol
 
 ConnectOpt = Annotated[Optional[list[str]], typer.Option(
@@ -27,7 +28,14 @@ SecretOpt = Annotated[Optional[Path], typer.Option(
                           "The coordinator creates the file if it does not exist; copy it to every agent host.")]
 
 
-def _secret(path: Path | None, *, create: bool) -> bytes | None:
+_NO_SECRET = ("messages are tagged with a key derived from the run id, which rejects garbage but not "
+              "a forger")
+#: without a secret, what the host plane (``zenform host``, ``run --hosts``) falls back to
+NO_HOST_SECRET = ("the host plane and the runs' keys derive from a public constant, which rejects "
+                  "garbage but not a forger; give every host and the launcher the same secret file")
+
+
+def _secret(path: Path | None, *, create: bool, missing: str = _NO_SECRET) -> bytes | None:
     """The run secret from ``--secret-file`` (made here if ``create`` and absent) or
     ``$ZENFORM_SECRET``; None (with a warning) when neither is given."""
     from zenform.runtime import codec
@@ -45,8 +53,7 @@ def _secret(path: Path | None, *, create: bool) -> bytes | None:
     except (OSError, ValueError) as exc:
         fail(f"--secret-file: {exc}", EXIT_INPUT)
     if secret is None:
-        typer.echo("zenform: warning: no --secret-file or $ZENFORM_SECRET: messages are tagged with a key "
-                   "derived from the run id, which rejects garbage but not a forger", err=True)
+        typer.echo(f"zenform: warning: no --secret-file or $ZENFORM_SECRET: {missing}", err=True)
     return secret
 
 
@@ -61,11 +68,11 @@ class Sync(str, Enum):
 
 
 SyncOpt = Annotated[Sync, typer.Option(
-    "--sync", help="coordinator (default): every tick starts on the coordinator's grant. "
-                   "neighbours: after the first grant each follower starts tick k once its "
-                   "neighbours' messages of tick k-1 are in (a state, or a quiet note from one that "
-                   "did not broadcast): one hop per tick instead of two, the same results; plain "
-                   "scenarios only. A multi-host run's coordinator and agents must all use the same.")]
+    "--sync", help="neighbours (default): after the first grant each follower starts tick k once "
+                   "its neighbours' tick notes of tick k-1 (and the states they announce) are in: "
+                   "one hop per tick instead of two. coordinator: every tick starts on the "
+                   "coordinator's grant. The same results either way, faults and Section 6 "
+                   "extensions included. A multi-host run's coordinator and agents must all use the same.")]
 
 
 def _check_sync(sc, sync: Sync) -> None:
@@ -94,13 +101,33 @@ def _check_endpoints(option: str, endpoints: list[str] | None) -> list[str]:
     return list(endpoints or [])
 
 
+def _deploy(sc) -> dict:
+    return dict((getattr(sc, "resolved", None) or {}).get("deploy") or {})
+
+
+def _hosts_of(sc, hosts: str | None, connect: list[str]) -> list[str] | None:
+    """The host daemons of this run: ``--hosts``, else with ``--connect`` the scenario's
+    ``[deploy] hosts``; None for a run on this machine."""
+    from zenform.agents.scenario_deploy import check_hosts
+
+    if hosts is None:
+        return list(_deploy(sc).get("hosts") or []) or None if connect else None
+    names = [h.strip() for h in hosts.split(",") if h.strip()]
+    problems = check_hosts(names, "--hosts")
+    if problems:
+        fail(f"--hosts {hosts!r}: {problems[0].reason}", EXIT_INPUT)
+    if not connect:
+        fail("--hosts: give --connect ROUTER_ENDPOINT, the router the host daemons joined", EXIT_INPUT)
+    return names
+
+
 class _RunProgress(Progress):
     """The shared live line, with the coordinator's own tick rate (start-up excluded)."""
 
     def update(self, d: dict) -> None:
         self.t0 = time.perf_counter() - (d["tick"] / d["ticks_per_s"] if d["ticks_per_s"] else 0.0)
         self(d["tick"], d["n_ticks"], d["state_messages"],
-             f", {d['state_bytes']:,} B payload, {d['sync_messages']:,} sync msgs")
+             f", {d['state_bytes']:,} B payload (control plane), {d['sync_messages']:,} clock-plane msgs")
 
 
 def _progress_line(tick: float, label: str):
@@ -119,9 +146,10 @@ def _summary(path: Path, run, wall_s: float | None = None) -> str:
     n_agents = run.traffic["n_followers"]
     procs = (f"{n_agents} agent processes" if len(hosts) == n_agents
              else f"{n_agents} agents in {len(hosts)} process{'es' if len(hosts) != 1 else ''}")
-    kernel = "" if t["kernel_bytes"] is None else f", {t['kernel_bytes']:,} B on the wire"
-    return (f"{path}: convergence {conv_s}, {t['state_messages_sent']} state messages "
-            f"({t['event_to_periodic_ratio']:.1%} of periodic), {t['sync_messages']} sync messages{kernel}; "
+    from zenform.runtime.traffic_model import kernel_summary, plane_summary
+
+    kernel = kernel_summary(t)
+    return (f"{path}: convergence {conv_s}, {plane_summary(t)}{', ' + kernel if kernel else ''}; "
             f"{procs}, {tps or 0:.0f} ticks/s, {run.wall_s if wall_s is None else wall_s:.1f} s wall")
 
 
@@ -147,12 +175,21 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
                                                "one Zenoh session each; every follower is still its own "
                                                "participant on its own keys). 1 (default): one process each.",
             min=1)] = 1,
-        sync: SyncOpt = Sync.coordinator) -> None:
+        sync: SyncOpt = Sync(protocol.DEFAULT_SYNC),
+        hosts: Annotated[Optional[str], typer.Option(
+            "--hosts", metavar="NAMES",
+            help="Place the followers on these `zenform host` daemons (comma-separated names; round "
+                 "robin, or the scenario's [deploy] place) and coordinate from here; needs --connect. "
+                 "Default with --connect: the scenario's [deploy] hosts, if any.")] = None,
+        secret_file: SecretOpt = None, zenoh_config: ZenohConfigOpt = None) -> None:
     """Run with one OS process per follower over Zenoh.
 
     The followers step in lock-step; the run directory has the layout of zenform sim and,
     for the same scenario, the same numbers to the bit.
     """
+    if hosts is None and not connect:     # agents here: their fork server imports meanwhile
+        from zenform.runtime.agent_server import prestart
+        prestart()
     from zenform.runtime.launcher import run_distributed
     from zenform.runtime.rundir import default_run_dir
 
@@ -170,8 +207,14 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         recording = {"connect": rerun_connect, "stride": rerun_stride}
     elif rerun:
         recording = {"spawn": True, "stride": rerun_stride}
+    use_zenoh_config(zenoh_config)
     with errors_to_exit():
         sc = load(scenario, set_)
+    on_hosts = _hosts_of(sc, hosts, connect)
+    host_secret = _secret(secret_file, create=False, missing=NO_HOST_SECRET) if on_hosts else None
+    if on_hosts and recording is not None:
+        fail("--hosts: a run on host daemons does not record to rerun yet; drop --rerun/--rerun-connect/--rrd",
+             EXIT_INPUT)
     if agents_per_process > 1:
         from zenform.runtime.launcher import check_agents_per_process
         try:
@@ -184,11 +227,20 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         if rrd is not None and path.resolve() in rrd.resolve().parents:
             fail("--rrd: put the recording outside the run directory", EXIT_INPUT)
         t0 = time.perf_counter()
-        result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
-                                 progress=_progress_line(sc.time.tick, "run "), figures=figures,
-                                 overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording,
-                                 agents_per_process=agents_per_process, sync=sync.value,
-                                 status=StatusLine("run: "))
+        if on_hosts:
+            from zenform.runtime.host_launch import run_hosted
+            result = run_hosted(sc, hosts=on_hosts, connect=connect, place=_deploy(sc).get("place"), out_dir=path,
+                                run_id=run_id, secret=host_secret,
+                                progress=_progress_line(sc.time.tick, "run "), figures=figures,
+                                overwrite=overwrite, tol=tol, wait_timeout=wait_timeout,
+                                agents_per_process=agents_per_process, sync=sync.value,
+                                status=StatusLine("run: "))
+        else:
+            result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
+                                     progress=_progress_line(sc.time.tick, "run "), figures=figures,
+                                     overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording,
+                                     agents_per_process=agents_per_process, sync=sync.value,
+                                     status=StatusLine("run: "))
     typer.echo(_summary(path, result, time.perf_counter() - t0))
     if not sc.plain:
         typer.echo(faults_line(result.traffic))
@@ -203,10 +255,12 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
 
 
 def router(listen: Annotated[list[str], typer.Option(
-        "--listen", "-l", help="Endpoint to listen on (repeatable).")] = ["tcp/0.0.0.0:7447"]) -> None:  # noqa: B006
+        "--listen", "-l", help="Endpoint to listen on (repeatable).")] = ["tcp/0.0.0.0:7447"],  # noqa: B006
+        zenoh_config: ZenohConfigOpt = None) -> None:
     """Run a Zenoh router for multi-host runs until Ctrl-C."""
     from zenform.runtime.coordinator import run_router
 
+    use_zenoh_config(zenoh_config)
     listen = _check_endpoints("--listen", listen)
     where = ", ".join(listen)
 
@@ -228,7 +282,8 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
                 overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
                 startup_timeout: Annotated[float, typer.Option(
                     "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = protocol.MULTIHOST_STARTUP_TIMEOUT,
-                secret_file: SecretOpt = None, sync: SyncOpt = Sync.coordinator) -> None:
+                secret_file: SecretOpt = None, sync: SyncOpt = Sync(protocol.DEFAULT_SYNC),
+                zenoh_config: ZenohConfigOpt = None) -> None:
     """The clock of a multi-host run; writes the run directory.
 
     Waits for every agent to join, drives the ticks and writes the run directory.
@@ -241,6 +296,7 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
     if not connect and not listen:
         fail("give --connect ROUTER_ENDPOINT (or --listen ENDPOINT to be the router)", EXIT_INPUT)
     run_id = _check_run_id(run_id) or new_run_id()
+    use_zenoh_config(zenoh_config)
     with errors_to_exit():
         sc = load(scenario, set_)
     _check_sync(sc, sync)
@@ -273,7 +329,8 @@ def agent(scenario: ScenarioArg,
           wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
           startup_timeout: Annotated[float, typer.Option(
               "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)] = protocol.MULTIHOST_STARTUP_TIMEOUT,
-          secret_file: SecretOpt = None, sync: SyncOpt = Sync.coordinator) -> None:
+          secret_file: SecretOpt = None, sync: SyncOpt = Sync(protocol.DEFAULT_SYNC),
+          zenoh_config: ZenohConfigOpt = None) -> None:
     """One follower of a multi-host run.
 
     Joins the router, steps when granted and exits at the end of the run.
@@ -284,6 +341,7 @@ def agent(scenario: ScenarioArg,
     if not connect:
         fail("give --connect ENDPOINT (the router's, or in peer mode the coordinator's and peers')", EXIT_INPUT)
     run_id = _check_run_id(run_id)
+    use_zenoh_config(zenoh_config)
     with errors_to_exit():
         sc = load(scenario, set_)
     if index >= sc.n_followers:

@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from zenform.cli import distributed as distributed_commands
+from zenform.cli import hosts as host_commands
 from zenform.cli import inspect as inspect_commands
 from zenform.cli import sim as sim_commands
 from zenform.cli import view as view_commands
@@ -34,6 +35,7 @@ def _root(version: Annotated[bool, typer.Option(
 for fn in (sim_commands.sim, sim_commands.compare, sim_commands.check, sim_commands.sweep):
     app.command()(fn)
 distributed_commands.register(app)
+host_commands.register(app)
 view_commands.register(app)
 inspect_commands.register(app)
 

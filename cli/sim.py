@@ -14,11 +14,17 @@ from zenform.cli.common import (FiguresOpt, OutOpt, OverwriteOpt, Progress, Scen
 from zenform.runtime.paper_table import PAPER_TABLE4, ROW_NAMES  # Table 4 lives in runtime/
 
 
-def _summary(path: Path, metrics: dict) -> str:
+def _summary(path: Path, metrics: dict, traffic: dict | None = None) -> str:
+    """One line: convergence, both traffic planes (the clock plane's as a distributed run
+    under the default clock would send it), mean interval between broadcasts."""
+    from zenform.runtime.traffic_model import plane_summary
+
     conv = metrics["convergence_time"]
     conv_s = "not reached" if conv is None else f"{conv:.3f} s"
-    return (f"{path}: convergence {conv_s}, {metrics['triggers_total']} broadcasts "
-            f"({metrics['triggers_total'] / max(1, metrics['periodic_broadcasts']):.1%} of periodic), "
+    planes = (plane_summary(traffic) if traffic else
+              f"control plane: {metrics['triggers_total']:,} broadcasts "
+              f"({metrics['triggers_total'] / max(1, metrics['periodic_broadcasts']):.1%} of periodic)")
+    return (f"{path}: convergence {conv_s}, {planes}, "
             f"mean interval {metrics['mean_trigger_interval'] or float('nan'):.4f} s")
 
 
@@ -34,7 +40,7 @@ def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: Tol
         sc = load(scenario, set_)
         run = simulate(sc, engine="sim", out=out, tol=tol, figures=figures, overwrite=overwrite,
                        progress=Progress(sc.time.tick, "sim "))
-    typer.echo(_summary(run.path, run.metrics))
+    typer.echo(_summary(run.path, run.metrics, run.traffic))
     if not sc.plain:                      # the fault totals jobs.simulate merged into traffic.json
         typer.echo(faults_line(run.traffic or {}))
 

@@ -9,6 +9,7 @@ for tests). ``Watchdog`` gives a subscriber's blocking ``recv`` a deadline on ei
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable
@@ -65,6 +66,48 @@ class Transport(Protocol):
     def __enter__(self) -> Transport: ...
 
     def __exit__(self, *exc) -> None: ...
+
+
+#: the two traffic planes (``Planes``; ``traffic.json``'s ``planes``)
+CONTROL, CLOCK = "control", "clock"
+PLANES = (CONTROL, CLOCK)
+
+
+class Planes:
+    """One participant's ``control`` and ``clock`` transports, entered and left together
+    (the same transport twice: one session carries both planes, the old layout)."""
+
+    def __init__(self, control: Transport, clock: Transport):
+        self.control, self.clock = control, clock
+        self.split = control is not clock
+        self._stack: contextlib.ExitStack | None = None
+
+    def distinct(self) -> list[Transport]:
+        return [self.control, self.clock] if self.split else [self.clock]
+
+    def __enter__(self) -> Planes:
+        with contextlib.ExitStack() as stack:
+            for t in self.distinct():
+                stack.enter_context(t)
+            self._stack = stack.pop_all()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._stack is not None:
+            self._stack.close()
+
+    def wake(self, key: str, payload: bytes) -> None:
+        """Wake a wait on ``key``, whichever plane its subscriber is on."""
+        for t in self.distinct():
+            t.wake(key, payload)
+
+    def connected(self) -> bool:
+        return all(t.connected() for t in self.distinct())
+
+
+def as_planes(bus) -> Planes:
+    """``bus`` as ``Planes``: itself, or one transport carrying both planes."""
+    return bus if isinstance(bus, Planes) else Planes(bus, bus)
 
 
 class Watchdog:

@@ -1,8 +1,10 @@
 """The agent processes of a run on this machine: spawned from typed specs, watched, reaped.
 
-Every follower (or, in scale mode, every group of K followers) runs in a fresh process
-(``multiprocessing`` "spawn": a new interpreter, never a fork of a process holding a Zenoh
-session) whose target is ``spawn.agent_main``. A process that exits before the run is over
+Every follower (or, in scale mode, every group of K followers) runs in its own process
+whose target is ``spawn.agent_main``: a fork of the agents' fork server, which imported
+numpy, numba and the kernel once and never Zenoh (``agent_server``; ``prestart()`` starts
+it early), or else a fresh interpreter (``multiprocessing`` "spawn"); never a fork of a
+process holding a Zenoh session. A process that exits before the run is over
 is reported to the coordinator (``AgentLost``); at the end every process is reaped: a grace
 period, then SIGTERM, then SIGKILL.
 """
@@ -16,11 +18,18 @@ import signal
 import threading
 import time
 
+from zenform.runtime import agent_server
 from zenform.runtime.errors import AgentLost
 from zenform.runtime.spawn import NodeSpec, ProcessSpec, agent_main
 
 TERMINATE_GRACE = 2.0   # SIGTERM -> SIGKILL; with the final join this stays within 5 s
 REAP_GRACE = 3.0        # after a clean run, how long the agents get to exit by themselves
+
+
+def prestart() -> bool:
+    """Start the agents' fork server now, so that its imports overlap the caller's own work
+    (loading the scenario, opening the router); True if agents will be forked from it."""
+    return agent_server.prestart()
 
 
 def _reap(procs: list, *, grace: float) -> None:
@@ -68,6 +77,10 @@ class ChildMonitor(threading.Thread):
 class AgentProcesses:
     """The agent processes of one run: spawned from typed specs, watched, killed on a crash."""
 
+    #: fork the agents from the fork server (``agent_server``) when it is current; False:
+    #: spawn them, so that they are this process's own children
+    fork_server = True
+
     def __init__(self, scenario, top, per: int, node: dict, live):
         """``top``: the launcher's topology (``agent_connect``, ``agent_listen``,
         ``processes``); ``node``: the ``NodeSpec`` fields all agents share."""
@@ -83,10 +96,12 @@ class AgentProcesses:
                         recording=rec, **self.node)
 
     def start(self, coord) -> None:
-        ctx = mp.get_context("spawn")
+        ctx = agent_server.context() if self.fork_server else mp.get_context("spawn")
+        env = dict(os.environ)
         for group in self.groups:
             name = f"zenform-agent-{group[0]}" if self.per == 1 else f"zenform-agents-{group[0]}-{group[-1]}"
-            p = ctx.Process(target=agent_main, args=(ProcessSpec(self.scenario, [self.spec(i) for i in group]),),
+            spec = ProcessSpec(self.scenario, [self.spec(i) for i in group])
+            p = ctx.Process(target=agent_server.entry, args=(agent_main, (spec,), env, agent_server.Stdio()),
                             name=name)
             p.start()
             self.procs.append(p)

@@ -4,7 +4,8 @@
 every agent (B' = those that broadcast), crashes handled between ticks; ``Grant(n_ticks, B')``
 lets the receivers drain the last broadcasts. ``NeighbourClock``: ``Grant(0)`` starts the run,
 after which the agents clock each other; it follows their progress acknowledgements (every
-``protocol.PROGRESS_EVERY`` ticks and at the last tick) until every agent is done.
+``protocol.PROGRESS_EVERY`` ticks and at the last tick) and crash notices until every agent
+is done (the crash rule: ``protocol``'s docstring).
 
 Both work on a ``coordinator.Coordinator`` (its subscriptions, watchdog, counters ``c``).
 """
@@ -39,16 +40,20 @@ class _Clock:
 
 
 class GrantClock(_Clock):
-    """Every tick starts on the coordinator's grant."""
+    """Every tick starts on the coordinator's grant; ``finish`` sends ``Grant(n_ticks, B')``
+    (after the launcher's kernel sample, so the Results it releases are not in it)."""
+
+    final: list[int] = []
+
+    def finish(self) -> None:
+        self.grant(self.co.n_ticks, self.final)
 
     def run(self, t_ticks: float) -> None:
         co = self.co
         self.next_progress = t_ticks + co.progress_interval
         broadcasters: list[int] = []
-        for k in range(co.n_ticks + 1):
+        for k in range(co.n_ticks):
             self.grant(k, broadcasters)
-            if k == co.n_ticks:
-                break
             crashing = [a for a, kc in co.crash_at.items() if kc == k]
             broadcasters = self.collect(k, crashing)
             if crashing:
@@ -57,6 +62,7 @@ class GrantClock(_Clock):
                 co.drain_results()
             if protocol.every(k, protocol.PROGRESS_CHECK_EVERY):
                 self.report(k + 1, t_ticks)
+        self.final = broadcasters
 
     def collect(self, k: int, crashing) -> list[int]:
         """Every live agent's acknowledgement of tick k; returns the broadcasters, sorted."""
@@ -96,7 +102,13 @@ class GrantClock(_Clock):
 
 
 class NeighbourClock(_Clock):
-    """After ``Grant(0)`` the agents start each tick on their neighbours' messages."""
+    """After ``Grant(0)`` the agents start each tick on their neighbours' messages.
+
+    A follower scheduled to crash before tick ``k_c`` sends its crash notice (an Ack of tick
+    ``k_c``) instead of further progress; it counts as done, and it is killed
+    (``Coordinator.crash``, its record collected) once every agent that outlives ``k_c``
+    has acknowledged a tick >= ``k_c``, so none can still be waiting for its last message.
+    """
 
     def run(self, t_ticks: float) -> None:
         co, n = self.co, self.co.n
@@ -105,10 +117,11 @@ class NeighbourClock(_Clock):
         self.last = [-1] * n
         self.sent = [0] * n
         self.done = 0
+        self.doomed: dict[int, int] = {}     # crash notice in, not yet killed: agent -> k_c
         window = protocol.end_timeout(co.wait_timeout)
         deadline = time.monotonic() + max(window, co.startup_timeout)
         t0 = time.perf_counter()
-        while self.done < n:
+        while self.done < n or self.doomed:
             msg = co.wd.recv(co.ack_sub, co.wake_ack, deadline)
             match msg:
                 case None:
@@ -118,6 +131,7 @@ class NeighbourClock(_Clock):
                 case codec.Ack() if msg.sender < n:
                     if self.progressed(msg):
                         deadline = time.monotonic() + window
+                        self.settle()
                 case codec.Fault() if msg.sender < n:
                     raise AgentFailed(msg.sender, msg.tick, msg.reason)
                 case codec.Ack():
@@ -128,17 +142,37 @@ class NeighbourClock(_Clock):
         co.c["wait_s"] += time.perf_counter() - t0
         co.tick = co.n_ticks
 
+    def finish(self) -> None:
+        """``Grant(n_ticks)`` releases the agents' Results (after the launcher's kernel
+        sample); counted apart (``collects_sent``), not a tick's grant."""
+        co = self.co
+        co.grant_pub.put(co.codec.encode(codec.Grant(co.run_id, co.n_ticks, ())))
+        co.c["collects_sent"] = co.c.get("collects_sent", 0) + 1
+
     def progressed(self, msg) -> bool:
-        """Take agent ``msg.sender``'s progress acknowledgement (False: rejected)."""
+        """Take agent ``msg.sender``'s progress acknowledgement or crash notice (False:
+        rejected)."""
         co, a, k = self.co, msg.sender, msg.tick
-        kind = protocol.admit_progress(msg, self.last[a], co.n_ticks)
+        k_c = co.crash_at.get(a)
+        kind = protocol.admit_progress(msg, self.last[a], co.n_ticks, k_c)
         if kind is not None:
             co.codec.reject(kind)
             return False
-        if k == co.n_ticks - 1:
+        crashing = k == k_c
+        if crashing or k == co.n_ticks - 1:
             self.done += 1
         co.count_states(a, k, self.sent[a], msg.seq)       # the broadcasts since its last ack
-        self.sent[a], self.last[a] = msg.seq, k
+        self.sent[a], self.last[a] = msg.seq, (co.n_ticks - 1 if crashing else k)
+        if crashing:
+            self.doomed[a] = k
         co.c["acks_received"] += 1
         co.tick = min(self.last) + 1
         return True
+
+    def settle(self) -> None:
+        """Kill every doomed agent no survivor of its crash tick can still be waiting for."""
+        co = self.co
+        for a, k_c in sorted(self.doomed.items()):
+            if all(self.last[b] >= k_c or co.crash_at.get(b, k_c + 1) <= k_c for b in range(co.n) if b != a):
+                del self.doomed[a]
+                co.crash([a], k_c)

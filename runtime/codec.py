@@ -20,7 +20,7 @@ message      type  msgpack array (the body)
 ``Ack``       3    ``[2, 3, run_id, sender, tick, broadcast, seq]``: ``sender`` finished tick
                    ``tick``; ``broadcast`` (bool) says whether it sent a ``State``
                    (with sequence number ``seq``; its last seq otherwise). Under neighbour
-                   sync also the quiet note on the sender's state key (``broadcast`` false)
+                   sync also the tick note, every tick, on the sender's ``tick`` key
 ``Stop``      4    ``[2, 4, run_id, ok, tick, reason]``: the run is over (``ok``) or aborted
 ``Fault``     5    ``[2, 5, run_id, sender, tick, reason]``: agent ``sender`` failed
 ``Result``    6    ``[2, 6, run_id, sender, {name: [dtype, [shape...], bytes]},

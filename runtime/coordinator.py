@@ -67,8 +67,8 @@ def _bus(session) -> Transport:
 
 
 class Coordinator:
-    """The clock of one run on an open transport or Zenoh session (``run()`` drives it to
-    the end). ``broadcast_length``: the law's B, for the state byte counts it reports;
+    """The clock of one run on an open transport or Zenoh session, its clock-plane session
+    (``bus.Planes``: it never sends or reads a State; ``run()`` drives it to the end). ``broadcast_length``: the law's B, for the state byte counts it reports;
     ``status(text)`` hears the start-up ("waiting for agents k/N", "tick 0").
 
     ``fail(exc)`` may be called from any thread (the launcher reports dead child processes
@@ -196,7 +196,8 @@ class Coordinator:
         keys, bus = self.keys, self.bus
         t_start = time.monotonic()
         self.c = {"grants_sent": 0, "grant_bytes": 0, "grant_deliveries": 0, "acks_received": 0,
-                  "ack_bytes": 0, "state_messages": 0, "state_bytes": 0,
+                  "ack_bytes": 0, "state_messages": 0, "state_bytes": 0, "stops_sent": 0,
+                  "sync": protocol.NEIGHBOURS if self.by_neighbours else protocol.COORDINATOR,
                   "wait_s": 0.0, "startup_s": 0.0, "ticks_s": 0.0}
         self.ack_sub = bus.subscriber(keys.all_acks)
         self.result_sub = bus.subscriber(keys.all_results)
@@ -232,11 +233,13 @@ class Coordinator:
         c = self.c
         t_ticks = time.monotonic()
         cpu_start = cpu.thread_split()
-        (NeighbourClock if self.by_neighbours else GrantClock)(self).run(t_ticks)
+        clock = (NeighbourClock if self.by_neighbours else GrantClock)(self)
+        clock.run(t_ticks)
         c["ticks_s"] = time.monotonic() - t_ticks
         c.update(cpu.since(cpu_start))
         if self.after_ticks is not None:
-            self.after_ticks()
+            self.after_ticks()      # the kernel's sample: before the Results are released
+        clock.finish()
         c["grant_deliveries"] = self.n * c["grants_sent"]
 
     def _collect_results(self) -> None:
@@ -265,6 +268,7 @@ class Coordinator:
         self.running = False
         kernel = self.before_stop() if self.before_stop is not None else None
         self.grant_pub.put(self.codec.encode(codec.Stop(self.run_id, True, self.n_ticks, "complete")))
+        c["stops_sent"] += 1
         # Keep our token until the agents have read the Stop and left: Zenoh may
         # deliver the token's removal (control priority) before the Stop (data).
         linger = time.monotonic() + protocol.STOP_LINGER

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from zenform.agents.predictor import predict
+from zenform.agents.predictor import predict_held
 from zenform.runtime.delivery import INITIAL_SENT_TICK, held_from
 
 #: the SeedSequence tag of the fault streams (the disturbance streams use the bare seed)
@@ -192,8 +192,9 @@ class Inbox:
         out = self._out
         for r in range(len(self.nbrs)):
             ref = k if self.mode == "age" else self.delivered[r]
-            age = (int(ref) - held_from(int(self.sent[r]))) * self.tick   # t - t_sent, t_sent = (k_s + 1) h
-            out[r, :3] = predict(self.raw[r, :3], self.raw[r, 3:], age, self.horizon)
+            # age = t - t_sent, t_sent = (k_s + 1) h: the function the model-based trigger shares
+            out[r, :3] = predict_held(self.raw[r, :3], self.raw[r, 3:], int(ref), int(self.sent[r]),
+                                      self.tick, self.horizon)
             out[r, 3:] = self.raw[r, 3:]
         return out
 

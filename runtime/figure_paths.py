@@ -10,16 +10,20 @@ from pathlib import Path
 import numpy as np
 
 from zenform.runtime.figure_layout import thinned_indices
-from zenform.runtime.figure_style import DPI, colours, plt
+from zenform.runtime.figure_style import colours, plt, save
 
 #: each path keeps every sample of the transient and about this many after it
 PATH_SAMPLES = 3000
+#: the margins ``tight_layout`` chose for this figure (the 3-D box has a fixed aspect, so
+#: they do not depend on the data); fixed here, which skips its text-measuring pass
+MARGINS = dict(left=0.02, right=0.98, bottom=0.023, top=0.944)
 
 
 def fig_trajectories(t: np.ndarray, x: np.ndarray, x0: np.ndarray, order: np.ndarray, name: str, path: Path,
                      split: float) -> Path:
     """``x`` (K, N, 3) followers, ``x0`` (K, 3) the leader; ``order`` closes the polygon."""
     fig = plt.figure(figsize=(7.5, 6.5))
+    fig.subplots_adjust(**MARGINS)
     ax = fig.add_subplot(projection="3d")
     keep = thinned_indices(len(t), int(np.searchsorted(t, split)), PATH_SAMPLES)
     ax.plot(*x0[keep].T, "k--", lw=1.2, label="leader")
@@ -36,7 +40,4 @@ def fig_trajectories(t: np.ndarray, x: np.ndarray, x0: np.ndarray, order: np.nda
     ax.set_zlabel("z (m)")
     ax.set_title(f"Trajectories ({name})")
     ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)

@@ -1,15 +1,17 @@
 """Figures drawn in worker processes, started early so their imports overlap the engine.
 
-``prewarm()`` starts up to MAX_WORKERS fresh interpreters (``python -m
-zenform.runtime.figure_worker``: a new process, never a fork of one that may hold a Zenoh
-session or numba's threads, and unlike multiprocessing's spawn it never re-imports the
-caller's ``__main__``). They import matplotlib and the figure modules while the engine
-runs. ``submit`` then feeds them the figure jobs, one at a time to whichever is free, from
-one thread per worker, and returns; ``collect`` waits for the paths. A job is
-``("module:function", args)``, a figure function of plain arrays named by a string, so
-this process imports matplotlib only if it draws a job itself (the job is pickled over the
-worker's stdin; the answer comes back on its stdout). Without workers, or for any job a
-worker could not finish, the job runs in this process, so a real error surfaces here.
+``prewarm()`` starts one fresh interpreter (``python -m zenform.runtime.figure_worker``: a
+new process, never a fork of one that may hold a Zenoh session or numba's threads, and
+unlike multiprocessing's spawn it never re-imports the caller's ``__main__``) that imports
+matplotlib and the figure modules while the engine runs, then forks itself into up to
+MAX_WORKERS drawing loops: one import for all of them (each fresh worker used to import
+matplotlib itself, 0.5 s of CPU each). ``submit`` then feeds the loops the figure jobs, one
+at a time to whichever is free, from one thread per loop, and returns; ``collect`` waits
+for the paths. A job is ``("module:function", args)``, a figure function of plain arrays
+named by a string, so this process imports matplotlib only if it draws a job itself (the
+job is pickled over the loop's own pipe; the answer comes back on another). Without
+workers, or for any job a worker could not finish, the job runs in this process, so a real
+error surfaces here.
 """
 
 from __future__ import annotations
@@ -32,8 +34,25 @@ MAX_WORKERS = 2
 #: seconds a worker may take to exit once its stdin is closed
 EXIT_TIMEOUT = 5.0
 
-_workers: list[subprocess.Popen] = []
 _owner = 0          # the pid that started them: a forked child must not use or end them
+
+
+class Worker:
+    """One drawing loop of the worker process ``proc``: the pipe its jobs go down
+    (``stdin``) and the one its answers come back on (``stdout``)."""
+
+    def __init__(self, stdin, stdout, proc: subprocess.Popen, siblings: list):
+        self.stdin, self.stdout, self.proc = stdin, stdout, proc
+        self.siblings = siblings            # every loop of ``proc``, this one included
+        self.closed = False
+
+    def poll(self):
+        """The worker process's exit code, None while it runs (it exits once every one of
+        its loops was closed)."""
+        return self.proc.poll()
+
+
+_workers: list[Worker] = []
 
 
 def resolve(name: str) -> Callable:
@@ -55,27 +74,42 @@ def prewarm(workers: int | None = None) -> None:
     _workers.clear()
     _owner = os.getpid()
     n = max(1, min(MAX_WORKERS, workers or os.cpu_count() or 1))
-    cmd = [sys.executable, "-m", "zenform.runtime.figure_worker"]
-    for _ in range(n):
-        _workers.append(subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                         stderr=subprocess.DEVNULL))
+    pipes = [(os.pipe(), os.pipe()) for _ in range(n)]        # (jobs r, w), (answers r, w)
+    theirs = [fd for (jr, _), (_, aw) in pipes for fd in (jr, aw)]
+    cmd = [sys.executable, "-m", "zenform.runtime.figure_worker",
+           *[f"{jr},{aw}" for (jr, _), (_, aw) in pipes]]
+    try:
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, pass_fds=theirs)
+    finally:
+        for fd in theirs:
+            os.close(fd)
+    siblings: list[Worker] = []
+    for (_, jw), (ar, _) in pipes:
+        siblings.append(Worker(os.fdopen(jw, "wb"), os.fdopen(ar, "rb"), proc, siblings))
+    _workers.extend(siblings)
 
 
 def started() -> bool:
     return bool(_workers) and _owner == os.getpid()
 
 
-def _close(proc: subprocess.Popen) -> None:
-    for stream in (proc.stdin, proc.stdout):
+def _close(worker: Worker) -> None:
+    """Close the loop's pipes (it then exits); once every loop of its process is closed,
+    wait for the process (which waits for its forks), killing it after EXIT_TIMEOUT."""
+    worker.closed = True
+    for stream in (worker.stdin, worker.stdout):
         try:
             stream.close()
         except OSError:
             pass
+    if not all(w.closed for w in worker.siblings):
+        return
     try:
-        proc.wait(timeout=EXIT_TIMEOUT)
+        worker.proc.wait(timeout=EXIT_TIMEOUT)
     except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+        worker.proc.kill()
+        worker.proc.wait()
 
 
 def shutdown() -> None:
@@ -94,16 +128,16 @@ class Batch:
     """Jobs being drawn by the workers: ``results[i]`` is job i's path, or None if no
     worker finished it."""
 
-    def __init__(self, jobs: list[Job], procs: list[subprocess.Popen]):
+    def __init__(self, jobs: list[Job], procs: list[Worker], order: list[int] | None = None):
         self.results: list[Path | None] = [None] * len(jobs)
         self._todo: queue.SimpleQueue = queue.SimpleQueue()
-        for i, job in enumerate(jobs):
-            self._todo.put((i, job))
+        for i in (range(len(jobs)) if order is None else order):
+            self._todo.put((i, jobs[i]))
         self._threads = [threading.Thread(target=self._feed, args=(p,), daemon=True) for p in procs]
         for th in self._threads:
             th.start()
 
-    def _feed(self, proc: subprocess.Popen) -> None:
+    def _feed(self, proc: Worker) -> None:
         try:
             while True:
                 try:
@@ -126,13 +160,14 @@ class Batch:
             th.join()
 
 
-def submit(jobs: list[Job]) -> Batch | None:
-    """Hand the jobs to the prewarmed workers (which then exit); None without workers."""
+def submit(jobs: list[Job], order: list[int] | None = None) -> Batch | None:
+    """Hand the jobs to the prewarmed workers (which then exit), in ``order`` (job indices;
+    the longest first keeps the workers busy to the end); None without workers."""
     if not started() or not jobs:
         return None
     procs = list(_workers)
     _workers.clear()
-    return Batch(jobs, procs)
+    return Batch(jobs, procs, order)
 
 
 def collect(jobs: list[Job], batch: Batch | None) -> list[Path]:

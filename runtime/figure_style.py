@@ -11,6 +11,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 DPI = 110
+#: zlib level of the PNGs: 3 encodes in about 60% of the time of PIL's default 6, for files
+#: 2-5% larger (measured on the paper's figures)
+PNG_COMPRESS = 3
 #: cycled with the colours, so followers differ in grey-scale print too
 LINESTYLES = ("-", (0, (5, 2)), (0, (5, 1.5, 1, 1.5)), (0, (1.2, 1.2)), (0, (8, 2, 1, 2, 1, 2)))
 HATCHES = ("", "////", "....", "xxxx", "\\\\\\\\")
@@ -51,7 +54,7 @@ def grid(fig, rows: int, cols: int, *, top: float, bottom: float, left: float = 
 
 def save(fig, path: Path) -> Path:
     path = Path(path)
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS})
     plt.close(fig)
     return path
 

@@ -112,6 +112,6 @@ def fig_triggers(trigger_ticks: list[np.ndarray], tick: float, duration: float, 
     _rate(fig.add_subplot(gs[1, 0:4]), trigger_ticks, duration, tick, styles, convergence)
     _intervals(fig.add_subplot(gs[1, 4:6]), trigger_ticks, tick, styles)
     title(fig, f"Event-triggered broadcasts: {sum(counts):,} in {duration:g} s "
-               f"({sum(counts) / max(1, n * round(duration / tick)):.1%} of periodic)")
+               f"(control plane: {sum(counts) / max(1, n * round(duration / tick)):.1%} of periodic)")
     legend_below(fig, groups, LEGEND_NCOL)
     return save(fig, path)

@@ -5,8 +5,8 @@
 follower, and the broadcast figure. Units: positions and errors in m, the lumped
 disturbance W (v' = W + M u, eq. (3)) in m/s^2, the input u in N (M = 1/mass).
 
-Speed (the 30 s paper run is 30,001 samples x 4 followers: 4.1 s of CPU before, 1.9 s
-now; ``bench/bench_figures.py`` measures it):
+Speed (the 30 s paper run is 30,001 samples x 4 followers: 4.1 s of CPU before the
+rework, about 1.7 s now; ``bench/bench_figures.py`` measures it):
 - no line is drawn from more samples than it has pixels for: the transient panel (two
   convergence times) from every sample, the settled panel from per-pixel-column min/max
   bands (``figure_layout.envelope``: every sample lies inside its column's band, so the
@@ -14,10 +14,12 @@ now; ``bench/bench_figures.py`` measures it):
   the transient and about 3,000 after it; Figure 6 from rasters of two 200-tick windows,
   rates and a histogram instead of 58,000 stems;
 - fixed margins instead of a layout engine (its text-measuring pass was a third of the
-  time), and no minor ticks on log axes;
-- in parallel, when asked and a core is idle: ``prewarm()`` starts two fresh worker processes (``figure_pool``;
-  not forks, which could inherit a Zenoh session) that import matplotlib while the engine
-  runs, and each figure is then one job for them; this process then never imports
+  time; Figure 2 keeps the margins ``tight_layout`` chose), no minor ticks on log axes,
+  and PNGs at zlib level 3 (``figure_style.PNG_COMPRESS``);
+- in parallel, when asked and a core is idle: ``prewarm()`` starts one fresh worker process
+  (``figure_pool``; not a fork of this one, which could hold a Zenoh session) that imports
+  matplotlib while the engine runs and then forks into two drawing loops; each figure is
+  one job for them, the longest first (``job_cost``); this process then never imports
   matplotlib. ``start_figures`` hands the jobs over and returns, so the caller can write
   the npz while they draw; ``wait()`` collects the paths. Without ``prewarm`` (or for runs
   under PREWARM_SAMPLES, where a worker's start costs more than it saves) everything draws
@@ -53,8 +55,8 @@ def prewarm(n_samples: int | None = None, *, busy: bool = False) -> bool:
     """Start the figure workers now (their imports overlap the engine), unless the run is
     short (``n_samples`` below PREWARM_SAMPLES) or no core is idle (the workers' own
     imports would then cost more than they save); True if they were started. ``busy``:
-    start them even so (``zenform run``: they import while the agent processes start,
-    1 s run 4.8 -> 4.3 s)."""
+    start them even so (``zenform run``, once its agents are forked: the worker imports
+    while they open their sessions and tick, on the CPU the lock-step leaves idle)."""
     if n_samples is not None and n_samples < PREWARM_SAMPLES:
         return False
     if not busy and not spare_core(_load_average(), os.cpu_count() or 1):
@@ -64,17 +66,45 @@ def prewarm(n_samples: int | None = None, *, busy: bool = False) -> bool:
 
 
 def spare_core(load: float | None, cpus: int) -> bool:
-    """Whether at least one core is idle: the 1-minute load average at most ``cpus - 1``
-    (unknown load: assume so). Measured on 2 shared cores at load 3-5, the workers made
-    ``zenform sim`` slower, not faster; on an idle machine they hide most of the drawing."""
+    """Whether at least one core is idle: ``load`` (the machine's, see ``_load_average``)
+    at most ``cpus - 1`` (unknown load: assume so). Measured on 2 shared cores at load 3-5,
+    the workers made ``zenform sim`` slower, not faster; on an idle machine they hide most
+    of the drawing."""
     return load is None or load <= cpus - 1
 
 
+#: samples of the run queue (``/proc/loadavg``'s running count), this far apart (s)
+RUN_QUEUE_SAMPLES, RUN_QUEUE_GAP = 5, 0.002
+
+
 def _load_average() -> float | None:
+    """The lesser of the 1-minute load average and the processes running right now besides
+    this one (median of RUN_QUEUE_SAMPLES): the average lags by a minute, so a command run
+    just after another (a benchmark, a script) would see the other's load on a now idle
+    machine; the run queue alone is a noisy snapshot, so a machine busy now and for the
+    last minute counts as busy."""
     try:
-        return os.getloadavg()[0]
+        average = os.getloadavg()[0]
     except (AttributeError, OSError):
         return None
+    now = _running_now()
+    return average if now is None else min(average, now)
+
+
+def _running_now() -> float | None:
+    import time
+
+    counts = []
+    for k in range(RUN_QUEUE_SAMPLES):
+        try:
+            with open("/proc/loadavg") as f:
+                counts.append(int(f.read().split()[3].split("/")[0]) - 1)   # minus this process
+        except (OSError, ValueError, IndexError):
+            return None
+        if k + 1 < RUN_QUEUE_SAMPLES:
+            time.sleep(RUN_QUEUE_GAP)
+    counts.sort()
+    return float(counts[len(counts) // 2])
 
 
 def series_of(result) -> dict[str, np.ndarray]:
@@ -98,10 +128,20 @@ class PendingFigures:
 
     def __init__(self, jobs: list):
         self._jobs = jobs
-        self._batch = figure_pool.submit(jobs)
+        self._batch = figure_pool.submit(jobs, sorted(range(len(jobs)), key=lambda i: -job_cost(jobs[i])))
 
     def wait(self) -> list[Path]:
         return figure_pool.collect(self._jobs, self._batch)
+
+
+def job_cost(job) -> float:
+    """A figure's drawing time, roughly, in rows of panels (measured: about 0.1 s of CPU
+    per row of two panels; Figure 6 as three rows, Figure 2 as two)."""
+    name, args = job
+    if name == FIG_SERIES:
+        y, spec = args[1], args[2]
+        return float(np.shape(y)[2] + (spec.tol is not None))
+    return 3.0 if name == FIG_TRIGGERS else 2.0
 
 
 def start_figures(folder: str | Path, scenario, r, *, tol: float = DEFAULT_TOL) -> PendingFigures:

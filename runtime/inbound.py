@@ -4,7 +4,11 @@ A neighbour j's message on ``agent/<j>/state`` is admitted by ``protocol.admit_s
 next seq, of a tick not yet past, with the vector length of j's initial broadcast) and kept
 in ``pending[j]`` until the tick it is owed for (``delivery.held_from``); then it becomes j's
 held row, through the fault ``Inbox`` when there is a schedule. Under neighbour sync
-``round`` also takes j's quiet notes (``protocol.admit_quiet``).
+``round`` first takes j's tick note of the tick before on the clock plane
+(``protocol.admit_note``: did j broadcast, with which seq) and stops waiting for j once
+j's scheduled crash tick is past (``protocol.waits_for``); a broadcast the fault schedule
+delays is still taken off the wire in the tick after it was sent, and the ``Inbox`` keeps it
+until it falls due, so the receiver never waits for it.
 """
 
 from __future__ import annotations
@@ -20,25 +24,31 @@ class Inbound:
 
     ``held``: the (K, B) initial broadcasts, updated in place; ``inbox``: a
     ``faults.Inbox`` or None; ``c``: the node's counters (deliveries are counted here);
-    ``rec``: an ``AgentRecorder`` or None.
+    ``rec``: an ``AgentRecorder`` or None; ``crash``: follower -> scheduled crash tick
+    (``faults.crash_ticks``).
     """
 
     def __init__(self, me: str, run_id: str, cod: codec.Codec, nbrs, held, lengths: dict[int, int], *,
-                 inbox, counters: dict, rec, n_ticks: int, wait_timeout: float):
+                 inbox, counters: dict, rec, n_ticks: int, wait_timeout: float,
+                 crash: dict[int, int] | None = None):
         self.me, self.run_id, self.cod, self.reject = me, run_id, cod, cod.reject
         self.nbrs, self.held, self.length = tuple(nbrs), held, lengths
         self.row = {j: r for r, j in enumerate(self.nbrs)}
         self.limit = {j: codec.max_state(b) for j, b in lengths.items()}
         self.inbox, self.c, self.rec = inbox, counters, rec
         self.n_ticks, self.wait_timeout = n_ticks, wait_timeout
+        self.crash = dict(crash or {})
         self.last_seq = {j: 0 for j in self.nbrs}
         self.pending: dict[int, codec.State | None] = {j: None for j in self.nbrs}   # j's next state
-        self.quiet_at = {j: -1 for j in self.nbrs}                                  # j's last quiet note
+        self.noted_at = {j: -1 for j in self.nbrs}                                  # j's last tick note
 
-    def bind(self, bus, keys, wd) -> None:
-        """Subscribe every neighbour's state key on ``bus``; waits go through ``wd``."""
+    def bind(self, planes, keys, wd, notes: bool = False) -> None:
+        """Subscribe every neighbour's state key on the control plane and (``notes``:
+        neighbour sync) its tick-note key on the clock plane; waits go through ``wd``."""
         self.keys = {j: keys.state(j) for j in self.nbrs}
-        self.subs = {j: bus.subscriber(self.keys[j]) for j in self.nbrs}
+        self.subs = {j: planes.control.subscriber(self.keys[j]) for j in self.nbrs}
+        self.note_keys = {j: keys.note(j) for j in self.nbrs} if notes else {}
+        self.note_subs = {j: planes.clock.subscriber(self.note_keys[j]) for j in self.note_keys}
         self.wd = wd
 
     def held_for(self, k: int):
@@ -63,25 +73,25 @@ class Inbound:
                     self.offer(j, msg, k)
 
     def round(self, k: int, deadline: float) -> list[int]:
-        """Neighbour sync: every neighbour's message of tick k-1, its State (kept) or its
-        quiet note; returns those that broadcast."""
+        """Neighbour sync: every neighbour's tick note of tick k-1 (clock plane; none from a
+        neighbour crashed before tick k-1); returns those that broadcast, whose States
+        ``take`` then waits for on the control plane (nothing is ordered across planes)."""
         owed = []
         for j in self.nbrs:
-            while self.pending[j] is None and self.quiet_at[j] != k - 1:
-                msg = self.wd.recv(self.subs[j], self.keys[j], deadline, self.limit[j])
+            if not protocol.waits_for(self.crash, j, k):
+                continue
+            while self.noted_at[j] != k - 1:
+                msg = self.wd.recv(self.note_subs[j], self.note_keys[j], deadline)
                 if msg is None:
                     raise LockstepTimeout(sender=f"agent {j}", receiver=self.me, tick=k - 1,
-                                          waited=self.wait_timeout, what="state broadcast or quiet note")
-                if type(msg) is codec.Ack:
-                    kind = protocol.admit_quiet(msg, j, k=k, last_seq=self.last_seq[j])
-                    if kind is None:
-                        self.quiet_at[j] = k - 1
-                    else:
-                        self.reject(kind)
+                                          waited=self.wait_timeout, what="tick note")
+                kind = protocol.admit_note(msg, j, k=k, last_seq=self.last_seq[j])
+                if kind is None:
+                    self.noted_at[j] = k - 1
+                    if msg.broadcast:
+                        owed.append(j)
                 else:
-                    self.offer(j, msg, k)
-            if self.pending[j] is not None:
-                owed.append(j)
+                    self.reject(kind)
         return owed
 
     def take(self, owed, k: int, deadline: float) -> None:

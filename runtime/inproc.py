@@ -6,6 +6,11 @@ standing for one chunk, as in Zenoh; each subscriber is a FIFO queue, so the mes
 one publisher arrive in the order they were put. Liveliness tokens are announced to presence
 subscribers (present tokens first, as Zenoh's ``history=True``) and withdrawn when undeclared
 or when their participant closes.
+
+Planes: ``run_in_process`` uses one ``Hub`` per traffic plane (``bus.Planes``), as a
+distributed run uses one Zenoh session per plane; each hub counts what is put on it
+(``sent``: messages and payload bytes, process-local wake-ups excluded) and, with
+``tap=True``, keeps every ``(key, payload)`` for a test to read.
 """
 
 from __future__ import annotations
@@ -61,10 +66,12 @@ class _Token:
 class Hub:
     """The shared medium of one in-process run."""
 
-    def __init__(self):
+    def __init__(self, tap: bool = False):
         self._lock = threading.Lock()
         self._queues: list[_Queue] = []
         self._tokens: list[_Token] = []
+        self.sent = {"messages": 0, "payload_bytes": 0}
+        self.tapped: list[tuple[str, bytes]] | None = [] if tap else None
 
     def transport(self) -> InProcTransport:
         return InProcTransport(self)
@@ -85,6 +92,11 @@ class Hub:
 
     def put(self, key: str, payload: bytes, only: InProcTransport | None = None) -> None:
         with self._lock:
+            if only is None:
+                self.sent["messages"] += 1
+                self.sent["payload_bytes"] += len(payload)
+                if self.tapped is not None:
+                    self.tapped.append((key, payload))
             for q in self._queues:
                 if q.kind == "data" and (only is None or q.owner is only) and matches(q.pattern, key):
                     q.q.put(payload)
@@ -146,27 +158,34 @@ class InProcTransport:
 
 
 def run_in_process(scenario, *, run_id: str = "inproc", agent_factory=None, sync: str = "coordinator",
-                   wait_timeout: float = 30.0, startup_timeout: float = 60.0, threads: int = 1):
-    """The real node and coordinator code on one ``Hub``: the agents in ``threads`` threads
-    (each driving its share round-robin, as scale mode does), the coordinator here. Returns
-    the coordinator's report (``outcome.assemble_run`` makes it a run)."""
+                   wait_timeout: float = 30.0, startup_timeout: float = 60.0, threads: int = 1,
+                   hubs: dict | None = None):
+    """The real node and coordinator code on two ``Hub``s (``hubs``: ``{"control": Hub,
+    "clock": Hub}``, made here if not given): the agents in ``threads`` threads (each driving
+    its share round-robin, as scale mode does), the coordinator here on the clock hub.
+    Returns the coordinator's report (``outcome.assemble_run`` makes it a run)."""
     from zenform.runtime.coordinator import Coordinator
     from zenform.runtime.factory import agent_factory_for, broadcast_length
     from zenform.runtime.spawn import NodeSpec, run_nodes
 
-    hub = Hub()
+    from zenform.runtime.bus import CLOCK, CONTROL, Planes
+
+    hubs = {CONTROL: Hub(), CLOCK: Hub()} if hubs is None else hubs
     n = int(scenario.n_followers)
     specs = [NodeSpec(i, run_id, agent_factory=agent_factory, wait_timeout=wait_timeout,
                       startup_timeout=startup_timeout, sync=sync) for i in range(n)]
     errors: list[BaseException] = []
     b = broadcast_length(agent_factory_for(agent_factory, scenario), scenario)
-    with hub.transport() as bus:
+    def open_planes():
+        return Planes(hubs[CONTROL].transport(), hubs[CLOCK].transport())
+
+    with hubs[CLOCK].transport() as bus:
         coord = Coordinator(bus, scenario, run_id=run_id, wait_timeout=wait_timeout,
                             startup_timeout=startup_timeout, sync=sync, broadcast_length=b)
 
         def drive(share):
             try:
-                run_nodes(scenario, [s.node(scenario, hub.transport) for s in share])
+                run_nodes(scenario, [s.node(scenario, open_planes) for s in share])
             except BaseException as exc:  # noqa: BLE001 - re-raised below
                 errors.append(exc)
                 coord.fail(exc)

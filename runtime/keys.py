@@ -12,6 +12,9 @@ key expression                         publisher -> subscribers    payload (``ru
 ``zenform/<run_id>/agent/<i>/ack``     agent i -> coordinator      ``Ack`` once per tick (did i
                                                                    broadcast, with which seq);
                                                                    ``Fault`` if agent i fails
+``zenform/<run_id>/agent/<i>/tick``    agent i -> agents that      neighbour sync: ``Ack`` (the
+                                       listen to i                 tick note) every tick: did i
+                                                                   broadcast, with which seq
 ``zenform/<run_id>/agent/<i>/result``  agent i -> coordinator      ``Result``: history, trigger
                                                                    ticks and traffic counters,
                                                                    once, after the last tick
@@ -19,12 +22,18 @@ key expression                         publisher -> subscribers    payload (``ru
                                                                    everyone at once) and
                                                                    ``Stop`` (end or abort)
 ``zenform/<run_id>/alive/coordinator`` liveliness token            -
+``zenform/<run_id>/alive/control/<i>`` liveliness token            - (control plane: after agent
+                                                                   i's state subscribers)
 ``zenform/<run_id>/alive/agent/<i>``   liveliness token            - (declared after all of
                                                                    agent i's subscribers)
 ``zenform/<run_id>/ready/agent/<i>``   liveliness token            - (declared once agent i has
                                                                    seen the ``alive`` token of
                                                                    every agent listening to it)
 =====================================  =========================  ===========================
+
+Planes (``bus.Planes``): ``agent/<i>/state`` and the token ``alive/control/<i>`` (declared
+after agent i's control-plane subscribers) are the control plane's keys; every other key and
+token is on the clock plane (``alive/agent/<i>`` is declared last, after both).
 
 Subscriptions: agent i subscribes ``clock/grant`` and ``agent/<j>/state`` for each j it listens
 to; it watches ``alive/coordinator``. The coordinator subscribes ``agent/*/ack`` and
@@ -70,6 +79,9 @@ class Keys:
     def ack(self, i: int) -> str:
         return f"{self.prefix}/agent/{int(i)}/ack"
 
+    def note(self, i: int) -> str:
+        return f"{self.prefix}/agent/{int(i)}/tick"
+
     def result(self, i: int) -> str:
         return f"{self.prefix}/agent/{int(i)}/result"
 
@@ -96,6 +108,14 @@ class Keys:
     def alive_agent(self, i: int) -> str:
         return f"{self.prefix}/alive/agent/{int(i)}"
 
+    def alive_control(self, i: int) -> str:
+        """Agent i's control-plane token (declared after its control-plane subscribers)."""
+        return f"{self.prefix}/alive/control/{int(i)}"
+
+    @property
+    def all_alive_control(self) -> str:
+        return f"{self.prefix}/alive/control/*"
+
     @property
     def all_alive_agents(self) -> str:
         return f"{self.prefix}/alive/agent/*"
@@ -116,6 +136,6 @@ class Keys:
         rest = parts[len(head):]
         if len(rest) >= 2 and rest[0] == "agent":
             return int(rest[1])
-        if len(rest) == 3 and rest[0] in ("alive", "ready") and rest[1] == "agent":
+        if len(rest) == 3 and rest[0] in ("alive", "ready") and rest[1] in ("agent", "control"):
             return int(rest[2])
         raise ValueError(f"key {key!r} does not name an agent")

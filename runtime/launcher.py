@@ -7,9 +7,17 @@ agents it exchanges states with, so grants, states and acknowledgements all take
 the mesh's extra sockets and threads cost more CPU than the saved hop): the launcher process hosts the Zenoh router (a session in router mode listening
 on ``tcp/127.0.0.1:<free port>``) and the coordinator, which uses that router session
 directly; states take two hops (agent -> router -> agent). With ``connect`` it instead joins
-an existing router as a client. Every follower runs in a fresh process (``multiprocessing``
-"spawn" context: a new interpreter, never a fork of a process holding a Zenoh session) that
-opens its own client session.
+an existing router as a client. Every follower runs in its own process, forked from the
+agents' fork server (``agent_server``: a fresh interpreter that imported numpy, numba and the
+kernel and never Zenoh; else ``multiprocessing`` "spawn"), never a fork of a process holding
+a Zenoh session; it opens its own client sessions.
+
+Planes (``bus.Planes``): every participant has one session per traffic plane, the control
+plane (States) and the clock plane (everything else). Client mode hosts two routers here,
+one per plane (``manifest.plane_endpoints``); peer mode gives every agent one listening
+endpoint per plane (a clock endpoint only under neighbour sync, whose tick notes go agent to
+agent). The kernel's byte counts are taken per plane on those ports (``traffic.json``'s
+``planes``).
 
 Authenticity: the launcher makes a per-run secret (``secrets.token_bytes(32)``) and hands it
 to each agent inside the spawn ``spec`` dict, which ``multiprocessing`` pickles through the
@@ -35,7 +43,8 @@ import time
 from collections.abc import Callable
 
 from zenform.runtime import codec, protocol, transport
-from zenform.runtime.children import AgentProcesses
+from zenform.runtime.bus import CLOCK, CONTROL
+from zenform.runtime.children import AgentProcesses, prestart
 from zenform.runtime.coordinator import Coordinator
 from zenform.runtime.errors import RunAborted
 from zenform.runtime.factory import agent_factory_for, broadcast_length, warm_kernel_cache
@@ -66,49 +75,91 @@ def new_run_id() -> str:
 
 
 class _Topology:
-    """The coordinator's session and where every agent listens and connects: a peer mesh
-    on loopback, a router hosted here, or (``connect``) an existing router."""
+    """Every session of this process and where every agent listens and connects, per
+    traffic plane (``bus.Planes``): a peer mesh on loopback, two routers hosted here (one
+    per plane), or (``connect``) an existing router that both planes' sessions join. The
+    coordinator's session is its clock-plane session (``session``); used as a ``with`` block."""
 
-    def __init__(self, scenario, mode: str, connect):
+    def __init__(self, scenario, mode: str, connect, sync: str = protocol.COORDINATOR):
         n = int(scenario.n_followers)
         self.processes: list[dict] = []
         self.agent_listen: list = [None] * n
+        self.extra: list = []        # sessions besides ``session`` (the control router)
         if mode == "peer":
-            self.session, self.endpoint = transport.open_listening("peer")
-            self.agent_listen = [transport.loopback_endpoint() for _ in range(n)]
-            linked = _linked(scenario)
-            self.agent_connect = [[self.endpoint] + [self.agent_listen[j] for j in sorted(linked[i]) if j < i]
-                                  for i in range(n)]
-            self.kernel_ports = [transport.port_of(e) for e in [self.endpoint] + self.agent_listen]
-            self.processes.append({"role": "coordinator", "pid": os.getpid(), "endpoint": self.endpoint})
-            return
-        if connect is None:
-            self.session, self.endpoint = transport.open_listening("router")
-            self.processes.append({"role": "router", "pid": os.getpid(), "endpoint": self.endpoint})
-            endpoints, self.kernel_ports = [self.endpoint], [transport.port_of(self.endpoint)]
+            self._mesh(scenario, n, sync)
+        elif connect is None:
+            self._routers(n)
         else:
             endpoints = [connect] if isinstance(connect, str) else list(connect)
-            self.endpoint, self.kernel_ports = endpoints[0], []
+            self.endpoint, self.endpoints, self.kernel_ports = endpoints[0], None, {}
             self.session = transport.open_client(connect)
-        self.agent_connect = [endpoints] * n
-        self.processes.append({"role": "coordinator", "pid": os.getpid()})
+            self.agent_connect = [endpoints] * n
+        self.processes.append({"role": "coordinator", "pid": os.getpid(),
+                               **({"endpoint": self.endpoint} if mode == "peer" else {})})
+
+    def _mesh(self, scenario, n: int, sync: str) -> None:
+        """Peer mode: the clock plane links every agent to the coordinator (and, under
+        neighbour sync, to its neighbours, for the tick notes); the control plane links
+        every agent to the agents it exchanges States with."""
+        self.session, self.endpoint = transport.open_listening("peer")
+        self.endpoints = {CLOCK: self.endpoint}
+        notes = sync == protocol.NEIGHBOURS
+        control = [transport.loopback_endpoint() for _ in range(n)]
+        clock = [transport.loopback_endpoint() if notes else None for _ in range(n)]
+        linked = _linked(scenario)
+        lower = [sorted(j for j in linked[i] if j < i) for i in range(n)]
+        self.agent_listen = [{CONTROL: control[i], CLOCK: clock[i]} for i in range(n)]
+        self.agent_connect = [{CONTROL: [control[j] for j in lower[i]],
+                               CLOCK: [self.endpoint] + ([clock[j] for j in lower[i]] if notes else [])}
+                              for i in range(n)]
+        self.kernel_ports = {CONTROL: [transport.port_of(e) for e in control],
+                             CLOCK: [transport.port_of(e) for e in [self.endpoint] + clock if e]}
+
+    def _routers(self, n: int) -> None:
+        """Client mode: a router per plane, both hosted here; the clock router is the
+        coordinator's session."""
+        self.session, self.endpoint = transport.open_listening("router")
+        try:
+            control, control_endpoint = transport.open_listening("router")
+        except BaseException:
+            self.session.close()
+            raise
+        self.extra.append(control)
+        self.endpoints = {CONTROL: control_endpoint, CLOCK: self.endpoint}
+        self.processes.append({"role": "router", "pid": os.getpid(), "endpoint": self.endpoint,
+                               "endpoints": dict(self.endpoints)})
+        self.kernel_ports = {p: [transport.port_of(e)] for p, e in self.endpoints.items()}
+        self.agent_connect = [{p: [e] for p, e in self.endpoints.items()}] * n
+
+    def __enter__(self) -> _Topology:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s in self.extra:
+            s.close()
+        self.session.close()
 
 
 class _KernelBytes:
-    """The kernel's byte counts on the hosted ports: after the last tick, and at the end."""
+    """The kernel's byte counts on the hosted ports, per plane: after the last tick, and at
+    the end (``total_with_results``)."""
 
-    def __init__(self, ports):
+    def __init__(self, ports: dict):
         self.ports, self.after = ports, None
 
     def after_ticks(self) -> None:
         if self.ports:
-            self.after = transport.tcp_bytes_on_ports(self.ports)
+            self.after = transport.tcp_bytes_by_plane(self.ports)
 
     def before_stop(self) -> dict | None:
         if not self.ports or self.after is None:
             return None
-        end = transport.tcp_bytes_on_ports(self.ports)
-        return None if end is None else {**self.after, "total_with_results": end["total"]}
+        end = transport.tcp_bytes_by_plane(self.ports)
+        if end is None:
+            return None
+        planes = {p: {**v, "total_with_results": end["planes"][p]["total"]}
+                  for p, v in self.after["planes"].items()}
+        return {**self.after, "total_with_results": end["total"], "planes": planes}
 
 
 def _on_sigterm():
@@ -173,9 +224,12 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
     ``overwrite`` go to it); a failed run leaves the manifest incomplete with the error.
     ``mode``: ``"client"`` (the default: a star through the router this process hosts; the
     fastest at N = 16 and as fast at N = 4 on the 2-core machine, bench/results/runtime.json)
-    or ``"peer"`` (without ``connect``: this process and every agent
-    listen on their own free loopback port; each agent connects to the coordinator and to
-    the lower-numbered agents it exchanges states with, so states take one hop). Raises ``TransportError`` subclasses naming agent and tick; ``KeyboardInterrupt`` /
+    or ``"peer"`` (without ``connect``: this process and every agent listen on their own
+    free loopback ports, one per plane; each agent connects to the coordinator (clock plane)
+    and to the lower-numbered agents it exchanges states with (control plane; under neighbour
+    sync the clock plane too, for the tick notes), so states take one hop). Every process
+    opens one session per traffic plane (``bus.Planes``; two routers here in client mode).
+    Raises ``TransportError`` subclasses naming agent and tick; ``KeyboardInterrupt`` /
     ``RunAborted`` on Ctrl-C / SIGTERM. No child outlives it. ``secret``: the run's key
     (default: a fresh ``secrets.token_bytes(32)``), passed to the agents through the spawn
     pipe. ``warm``: compile the agent's kernel into the on-disk cache here first.
@@ -191,6 +245,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
     """
     run_id = check_run_id(run_id or new_run_id())
     per = _check_options(scenario, mode, connect, agents_per_process, sync)
+    prestart()          # the agents' fork server imports while this process goes on
     keys = Keys(run_id)
     t_start = time.monotonic()
     rundir = None
@@ -208,11 +263,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
     try:
         if warm:
             warm_kernel_cache(agent_factory, scenario, status=say)
-        if figures and rundir is not None:
-            from zenform.runtime.figures import prewarm
-            prewarm(busy=True)
-        top = _Topology(scenario, mode, connect)
-        with top.session:
+        top = _Topology(scenario, mode, connect, sync)
+        with top:
             kernel = _KernelBytes(top.kernel_ports)
             agents = AgentProcesses(scenario, top, per, node, live)
             coord = Coordinator(top.session, scenario, run_id=run_id, startup_timeout=startup_timeout,
@@ -226,6 +278,9 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
             try:
                 say(f"starting {len(agents.groups)} processes")
                 agents.start(coord)
+                if figures and rundir is not None:   # after the agents' fork server, not beside it
+                    from zenform.runtime.figures import prewarm
+                    prewarm(busy=True)
                 _announce(rundir, on_start, run_id, keys, top, mode, sync)
                 report = coord.run()
                 ok = True
@@ -253,10 +308,11 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
 def _announce(rundir, on_start, run_id: str, keys: Keys, top: _Topology, mode: str, sync: str) -> None:
     """Every process is started: the manifest (still incomplete) and ``on_start``."""
     if rundir is not None:
-        rundir.write_manifest(router_endpoint=top.endpoint, transport_mode=mode, sync=sync,
-                              processes=top.processes)
+        rundir.write_manifest(router_endpoint=top.endpoint, plane_endpoints=top.endpoints,
+                              transport_mode=mode, sync=sync, processes=top.processes)
     if on_start is not None:
         on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": top.endpoint,
+                  "endpoints": None if top.endpoints is None else dict(top.endpoints),
                   "processes": [dict(p) for p in top.processes]})
 
 

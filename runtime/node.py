@@ -1,8 +1,11 @@
-"""One follower of a distributed run: the agent node, on any ``bus.Transport``.
+"""One follower of a distributed run: the agent node, on ``bus.Planes`` (or one transport).
+
+Two planes (``bus.Planes``): its States go out on the control plane, everything else (acks,
+tick notes, its Result, tokens) on the clock plane; grants come in on the clock plane.
 
 Per tick k the node (1) waits for ``Grant(k, B)`` where B is the set of agents that
 broadcast at the end of tick k-1 (under neighbour sync, after tick 0, for each neighbour's
-message of tick k-1 instead: ``protocol``); (2) for every neighbour j in B waits for j's
+tick note of tick k-1 instead: ``protocol``); (2) for every neighbour j in B waits for j's
 ``State`` of tick k-1 and holds it (``inbound.Inbound``, ``delivery.held_from``); (3) runs ``agent.step(k, held)``;
 (4) if it triggered, publishes its ``State`` (tick k) and then (5) its ``Ack(k, broadcast,
 seq)``. ``Grant(n_ticks, B)`` ends the run: the node drains the last broadcasts, publishes
@@ -12,7 +15,9 @@ Under a fault schedule (``runtime/faults.py``) every owed ``State`` is still rec
 the wire, then handed to the node's ``Inbox``, which drops it, holds it back until its due
 tick, or holds it (with the predictor applied), exactly as in the in-process engine. A node
 scheduled to crash before tick ``k_c`` publishes its ``Result`` (its record up to the crash)
-when it gets ``Grant(k_c)`` and then waits: the launcher SIGKILLs it.
+when it gets ``Grant(k_c)`` (under neighbour sync: when it reaches tick ``k_c``, then its
+crash notice; its listeners stop waiting for it, ``protocol``) and then waits: the
+launcher SIGKILLs it.
 
 ``AgentNode.phases()`` runs the node as a generator that pauses where another node of the
 same thread may have to act first (``DECLARED``, ``READY``, ``TICK``, ``PUBLISHED``), so one
@@ -27,7 +32,7 @@ import time
 from collections.abc import Callable
 
 from zenform.runtime import codec, cpu, faults, protocol
-from zenform.runtime.bus import Transport, Watchdog, find_stop
+from zenform.runtime.bus import Planes, Transport, Watchdog, as_planes, find_stop
 from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, NeighbourLost
 from zenform.runtime.factory import (agent_factory_for, held_rows, initial_broadcasts, listeners_of,
                                      neighbours_of, warm_up)
@@ -65,7 +70,10 @@ class AgentNode:
         self.k = -1
         self.published = self.crashed = False
         self.coordinator_seen = self.coordinator_gone = False
-        self.seen: set[int] = set()          # agents whose alive token was seen
+        self.seen: set[int] = set()          # agents whose alive token was seen (control plane)
+        self.seen_clock: set[int] = set()    # ... and on the clock plane
+        self.tokens: list = []
+        self.live = self.nbr_live = self.clock_live = None
         self.ready = None
         self.triggers: list[int] = []
 
@@ -81,7 +89,8 @@ class AgentNode:
         held = held_rows(nbrs, init)
         warm_up(factory, sc, i, held)
         self.rec = self.recorder() if self.recorder is not None else None
-        self.c = {"state_sent": 0, "state_bytes": 0, "ack_sent": 0, "ack_bytes": 0, "grants_received": 0,
+        self.c = {"state_sent": 0, "state_bytes": 0, "ack_sent": 0, "ack_bytes": 0, "note_sent": 0,
+                  "grants_received": 0,
                   "delivered_from": {j: 0 for j in nbrs}, "delivered_bytes_from": {j: 0 for j in nbrs},
                   "wait_s": 0.0, "compute_s": 0.0, "send_s": 0.0, "pid": os.getpid(),
                   "host": socket.gethostname()}
@@ -93,23 +102,32 @@ class AgentNode:
         self.cpu_start = None
         self.inbound = Inbound(self.me, self.run_id, self.cod, nbrs, held,
                                {j: len(v) for j, v in init.items()}, inbox=self.inbox, counters=self.c,
-                               rec=self.rec, n_ticks=self.n_ticks, wait_timeout=self.wait_timeout)
+                               rec=self.rec, n_ticks=self.n_ticks, wait_timeout=self.wait_timeout,
+                               crash=self.crash)
 
-    def _declare(self, bus: Transport, wd: Watchdog) -> None:
-        """Subscribers and publishers, the presence watches, then the ``alive`` token."""
+    def _declare(self, planes: Planes, wd: Watchdog) -> None:
+        """Subscribers and publishers of both planes (``bus.Planes``: the State on the
+        control plane, all else on the clock plane), the presence watches, then the
+        tokens: ``alive/control/<i>`` (after the control subscribers), then ``alive/agent/<i>``
+        on the clock plane (last of all: what the coordinator and membership watch)."""
         keys, i = self.keys, self.i
-        self.bus, self.wd = bus, wd
+        control, clock = planes.control, planes.clock
+        self.bus, self.wd = planes, wd
         self.grant_key = keys.grant
-        self.grant_sub = bus.subscriber(self.grant_key)
-        self.inbound.bind(bus, keys, wd)
-        self.state_pub = bus.publisher(keys.state(i))
-        self.ack_pub = bus.publisher(keys.ack(i))
-        self.result_pub = bus.publisher(keys.result(i))
-        self.live = bus.presence(keys.alive_coordinator)
+        self.grant_sub = clock.subscriber(self.grant_key)
+        self.inbound.bind(planes, keys, wd, notes=self.by_neighbours)
+        self.state_pub = control.publisher(keys.state(i))
+        self.note_pub = clock.publisher(keys.note(i)) if self.by_neighbours else None
+        self.ack_pub = clock.publisher(keys.ack(i))
+        self.result_pub = clock.publisher(keys.result(i))
+        self.live = clock.presence(keys.alive_coordinator)
         wd.watch(self.live, self._on_coordinator)
-        self.nbr_live = bus.presence(keys.all_alive_agents)
+        self.nbr_live = control.presence(keys.all_alive_control)
         wd.watch(self.nbr_live, self._on_agent)
-        self.token = bus.token(keys.alive_agent(i))
+        if self.by_neighbours:      # the listeners' tick-note subscribers, on the clock plane
+            self.clock_live = clock.presence(keys.all_alive_agents)
+            wd.watch(self.clock_live, self._on_agent_clock)
+        self.tokens = [control.token(keys.alive_control(i)), clock.token(keys.alive_agent(i))]
 
     def _on_coordinator(self, key: str, alive: bool) -> None:
         if alive:
@@ -132,18 +150,28 @@ class AgentNode:
         elif j in self.inbound.row and j in self.seen and j not in self.crash and 0 <= self.k < self.n_ticks:
             self.wd.fail(NeighbourLost(f"{self.me}: neighbour agent {j} disappeared at tick {self.k}"))
 
+    def _on_agent_clock(self, key: str, alive: bool) -> None:
+        """An agent's clock-plane token (neighbour sync: its tick-note subscribers)."""
+        try:
+            j = self.keys.agent_of(key)
+        except ValueError:
+            return
+        if alive:
+            self.seen_clock.add(j)
+
     def _await_listeners(self) -> None:
         """Block until the ``alive`` token of every listener is seen (bounded), then ready."""
         want = set(listeners_of(self.scenario, self.i))
         deadline = time.monotonic() + self.startup_timeout
-        while not want <= self.seen:
+        seen_clock = self.seen_clock if self.by_neighbours else want
+        while not (want <= self.seen and want <= seen_clock):
             self.wd.check()
             if time.monotonic() >= deadline:
-                missing = ", ".join(f"agent {j}" for j in sorted(want - self.seen))
+                missing = ", ".join(f"agent {j}" for j in sorted(want - (self.seen & seen_clock)))
                 raise LockstepTimeout(sender=missing, receiver=self.me, tick=0, waited=self.startup_timeout,
                                       what="start-up: the liveliness token of listener(s)")
             time.sleep(0.005)
-        self.ready = self.bus.token(self.keys.ready_agent(self.i))
+        self.ready = self.bus.clock.token(self.keys.ready_agent(self.i))
 
     def _start_ticks(self) -> None:
         """The first grant is owed within the start-up wait; CPU time counts from here."""
@@ -194,28 +222,40 @@ class AgentNode:
         self.k = k = msg.tick
         self.c["grants_received"] += 1
         if self.crash_at is not None and k >= self.crash_at:
-            self.published = self.crashed = True
-            if self.rec is not None:
-                self.rec.finish(self.agent, k)     # before the launcher's SIGKILL
-            record = self._record(k)
-            self.result_pub.put(self.cod.encode(record))
-            self.crash_counters = record.counters
-            return None
+            return self._crash_out(k)
         self.deadline = time.monotonic() + self.wait_timeout
         return msg.broadcasters
 
-    def _neighbour_round(self) -> list[int]:
-        """Neighbour sync: tick k starts once every neighbour's message of tick k-1 is in,
-        its State (kept in ``pending``) or its quiet note; returns those that broadcast."""
+    def _neighbour_round(self) -> list[int] | None:
+        """Neighbour sync: tick k starts once every neighbour's tick note of tick k-1 is in;
+        returns those that broadcast (None at a scheduled crash, the record published)."""
         self.k = k = self.k + 1
-        if protocol.every(k, protocol.STOP_POLL_EVERY) and (stop := find_stop(self.grant_sub, self.cod)):
+        if self.crash_at is not None and k >= self.crash_at:
+            return self._crash_out(k)
+        # (not in the last round: the Grant(n_ticks) releasing the Result may wait there already)
+        if k < self.n_ticks and protocol.every(k, protocol.STOP_POLL_EVERY) and \
+                (stop := find_stop(self.grant_sub, self.cod)):
             raise CoordinatorLost(f"{self.me}: the coordinator stopped the run at tick {stop.tick}: {stop.reason}")
         self.deadline = time.monotonic() + self.wait_timeout
         return self.inbound.round(k, self.deadline)
 
+    def _crash_out(self, k: int) -> None:
+        """The scheduled crash before tick k: publish the record (before the launcher's
+        SIGKILL); under neighbour sync then the crash notice (``protocol``: an Ack of tick k)."""
+        self.published = self.crashed = True
+        if self.rec is not None:
+            self.rec.finish(self.agent, k)
+        record = self._record(k)
+        self.result_pub.put(self.cod.encode(record))
+        if self.by_neighbours:
+            self.ack_pub.put(self.cod.encode(codec.Ack(self.run_id, self.i, k, False, self.seq)))
+        self.crash_counters = record.counters
+        return None
+
     def _send(self, k: int, triggered: bool) -> None:
-        """The State (if triggered), then the Ack: to the coordinator every tick, or under
-        neighbour sync as the quiet note to the listeners and for progress."""
+        """The State (if triggered, control plane), then the Ack (clock plane): to the
+        coordinator every tick, or under neighbour sync as the tick note to the listeners
+        (every tick: it tells them whether to wait for a State) and for progress."""
         c = self.c
         if triggered:
             self.triggers.append(k)
@@ -230,14 +270,14 @@ class AgentNode:
         if not self.by_neighbours:
             ack_to = (self.ack_pub,)
         else:
-            ack_to = ((() if triggered else (self.state_pub,))
-                      + ((self.ack_pub,) if protocol.progress_due(k, self.n_ticks) else ()))
-        if ack_to:
-            payload = self.cod.encode(codec.Ack(self.run_id, self.i, k, triggered, self.seq))
-            for pub in ack_to:
-                pub.put(payload)
-            c["ack_sent"] += len(ack_to)
-            c["ack_bytes"] += len(payload) * len(ack_to)
+            ack_to = ((self.note_pub, self.ack_pub) if protocol.progress_due(k, self.n_ticks)
+                      else (self.note_pub,))
+            c["note_sent"] += 1
+        payload = self.cod.encode(codec.Ack(self.run_id, self.i, k, triggered, self.seq))
+        for pub in ack_to:
+            pub.put(payload)
+        c["ack_sent"] += len(ack_to)
+        c["ack_bytes"] += len(payload) * len(ack_to)
 
     # --- the end ----------------------------------------------------------------------------
 
@@ -257,7 +297,25 @@ class AgentNode:
         counters["last_tick"] = int(self.k)
         return codec.Result(self.run_id, self.i, dict(self.agent.history()), tuple(self.triggers), counters)
 
+    def _await_collect(self) -> None:
+        """Neighbour sync: the coordinator's ``Grant(n_ticks)`` releases the Result (it comes
+        after the launcher's kernel sample, which the Results would otherwise swell)."""
+        wait = protocol.end_timeout(self.wait_timeout)
+        deadline = time.monotonic() + wait
+        while True:
+            msg = self.wd.recv(self.grant_sub, self.grant_key, deadline)
+            if msg is None:
+                raise LockstepTimeout(sender="coordinator", receiver=self.me, tick=self.n_ticks,
+                                      waited=wait, what="the last grant")
+            if type(msg) is codec.Stop:
+                raise CoordinatorLost(f"{self.me}: the coordinator stopped the run at tick {msg.tick}: {msg.reason}")
+            if type(msg) is codec.Grant and msg.tick == self.n_ticks:
+                return
+            self.reject("replay" if type(msg) is codec.Grant else "unexpected")
+
     def _publish_result(self) -> dict:
+        if self.by_neighbours:
+            self._await_collect()
         if self.rec is not None:
             self.rec.finish(self.agent, self.n_ticks)
         result = self._record()
@@ -317,14 +375,14 @@ class AgentNode:
     def _close(self) -> None:
         if self.rec is not None:
             self.rec.finish(self.agent, self.k)        # what an aborted run got to (no-op when done)
-        for t in (self.ready, self.token, self.live, self.nbr_live):
+        for t in (self.ready, *self.tokens, self.live, self.nbr_live, self.clock_live):
             if t is not None:
                 t.undeclare()
 
     def phases(self):
         """The node as a generator (see the module docstring); its value is the counters."""
         self._build()
-        with self.open_bus() as bus, Watchdog(bus, self.cod) as wd:
+        with as_planes(self.open_bus()) as bus, Watchdog(bus, self.cod) as wd:
             self._declare(bus, wd)
             try:
                 yield DECLARED

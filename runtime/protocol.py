@@ -5,9 +5,22 @@ Pure functions and constants only (no transport, no I/O), shared by the agent no
 
 Clock modes (``check_sync``): under ``COORDINATOR`` every tick k starts on the coordinator's
 ``Grant(k, B)``; under ``NEIGHBOURS`` only tick 0 does, and from then on tick k starts once
-every neighbour's message of tick k-1 is in (its ``State`` if it broadcast, else its quiet
-note: an ``Ack`` with ``broadcast`` false on its state key); acknowledgements go to the
-coordinator only for progress (``progress_due``).
+every neighbour's tick note of tick k-1 is in (an ``Ack`` on its ``tick`` key, on the clock
+plane: whether it broadcast, so the receiver then waits for that ``State`` on the control
+plane, never assuming an order across the two); acknowledgements go to the
+coordinator only for progress (``progress_due``). Both run every scenario, faults and the
+Section 6 extensions included: drops and delays are decided at the receiving end
+(``faults.Inbox``), after the message came off the wire, so the clock never sees them.
+
+Crashes under ``NEIGHBOURS`` (the schedule is part of the scenario, so every process knows
+it): a follower j scheduled to crash before tick ``k_c`` computes and sends its messages of
+ticks ``0 .. k_c - 1``, then publishes its record and a crash notice (an ``Ack`` of tick
+``k_c``, which it never computes, with its last seq) to the coordinator. A receiver waits for
+j's message of tick k-1 only while j computes tick k-1 (``waits_for``: ``k - 1 < k_c``). The
+coordinator counts j done at its notice and has it killed (``on_crash(j, k_c)``) once every
+agent that outlives ``k_c`` has acknowledged a tick >= ``k_c`` (so every listener has taken
+j's last message off the wire): the record, the crash entry and the fault events are those
+of the grant clock.
 
 Admission: each ``admit_*`` function returns None for a message the receiver takes, or the
 rejection kind (``codec.REJECT_KINDS``) it is counted under; the receiver changes nothing else.
@@ -21,6 +34,8 @@ from zenform.runtime import codec
 #: messages of the tick before
 COORDINATOR, NEIGHBOURS = "coordinator", "neighbours"
 SYNCS = (COORDINATOR, NEIGHBOURS)
+#: the clock of ``zenform run`` and the multi-host commands when ``--sync`` is not given
+DEFAULT_SYNC = NEIGHBOURS
 
 #: neighbour sync: an acknowledgement to the coordinator every this many ticks (progress)
 PROGRESS_EVERY = 64
@@ -70,14 +85,17 @@ def progress_due(k: int, n_ticks: int) -> bool:
 
 
 def check_sync(scenario, sync: str) -> str:
-    """``sync`` if the scenario can run under it (ValueError otherwise): neighbour sync has
-    no per-tick grant to carry the fault schedule's crashes and is for plain scenarios."""
+    """``sync`` if it names a clock (ValueError otherwise). Both clocks run every scenario:
+    faults, crashes and the Section 6 extensions included (see the module docstring)."""
     if sync not in SYNCS:
         raise ValueError(f"sync {sync!r} is neither {COORDINATOR!r} nor {NEIGHBOURS!r}")
-    if sync == NEIGHBOURS and not getattr(scenario, "plain", True):
-        raise ValueError("sync 'neighbours' runs plain scenarios only (no [faults], no Section 6 "
-                         "extensions); use the coordinator's clock (--sync coordinator)")
     return sync
+
+
+def waits_for(crash: dict[int, int], j: int, k: int) -> bool:
+    """Neighbour sync: whether a receiver starting tick k waits for neighbour j's message of
+    tick k-1 (j computes ticks below its crash tick ``crash[j]`` only)."""
+    return k - 1 < crash.get(j, k)
 
 
 # --- admission at an agent ---------------------------------------------------------------
@@ -99,11 +117,14 @@ def admit_state(st, j: int, *, last_seq: int, pending: bool, k: int, n_ticks: in
     return None
 
 
-def admit_quiet(msg, j: int, *, k: int, last_seq: int) -> str | None:
-    """Neighbour sync: j's quiet note of tick k-1 (an Ack, ``broadcast`` false, its last seq)."""
+def admit_note(msg, j: int, *, k: int, last_seq: int) -> str | None:
+    """Neighbour sync: j's tick note of tick k-1 on ``agent/<j>/tick`` (an Ack: whether j
+    broadcast at the end of tick k-1, and its seq: ``last_seq + 1`` if it did, else ``last_seq``)."""
+    if type(msg) is not codec.Ack:
+        return "unexpected"
     if msg.sender != j:
         return "sender"
-    if msg.tick != k - 1 or msg.broadcast or msg.seq != last_seq:
+    if msg.tick != k - 1 or msg.seq != last_seq + (1 if msg.broadcast else 0):
         return "replay" if msg.tick < k - 1 else "tick"
     return None
 
@@ -130,12 +151,15 @@ def admit_ack(msg, k: int, n: int, seen) -> str | None:
     return None
 
 
-def admit_progress(msg, last: int, n_ticks: int) -> str | None:
-    """Neighbour sync: a progress acknowledgement after the agent's ``last`` one."""
+def admit_progress(msg, last: int, n_ticks: int, crash_tick: int | None = None) -> str | None:
+    """Neighbour sync: a progress acknowledgement after the agent's ``last`` one, or its
+    crash notice (tick ``crash_tick``, the scheduled crash tick it never computes)."""
     k = msg.tick
     if k <= last:
         return "replay"
-    if k >= n_ticks or not progress_due(k, n_ticks):
+    if k == crash_tick and not msg.broadcast:
+        return None
+    if k >= n_ticks or not progress_due(k, n_ticks) or (crash_tick is not None and k > crash_tick):
         return "tick"
     return None
 

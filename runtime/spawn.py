@@ -39,10 +39,10 @@ class NodeSpec:
     def node(self, scenario, open_bus: Callable | None = None) -> AgentNode:
         """The node on ``open_bus()`` (default: a Zenoh session of ``mode``)."""
         if open_bus is None:
-            from zenform.runtime.transport import ZenohTransport
+            from zenform.runtime.transport import open_planes
 
-            def open_bus():
-                return ZenohTransport.open(self.mode, listen=self.listen, connect=self.connect)
+            def open_bus():      # one Zenoh session per traffic plane (``bus.Planes``)
+                return open_planes(self.mode, listen=self.listen, connect=self.connect)
 
         def recorder():
             return open_recorder(self.recording, scenario, self.index, self.run_id)

@@ -39,7 +39,8 @@ from zenform.runtime.rundir import RunDirError
 METRIC_COLUMNS = ("convergence_time", "mean_abs_error_post", "max_abs_error_post",
                   "control_variance_post", "mean_trigger_interval", "min_trigger_interval",
                   "triggers_total", "broadcasts_per_second", "broadcasts_per_tick_post",
-                  "mean_abs_error_late", "state_messages_dropped", "state_messages_delayed")
+                  "mean_abs_error_late", "state_messages_dropped", "state_messages_delayed",
+                  "clock_messages_per_second")
 #: what a sweep writes into its folder (``prepare_folder`` clears exactly these)
 OUTPUTS = ("sweep.csv", "sweep.md", "sweep.json", "sweep.png", "report.html")
 RUNS = "runs"
@@ -147,6 +148,18 @@ def _reference_point(scenario, tol: float, run_dir: Path | None):
     return result, metrics
 
 
+def _clock_rate(scenario, traffic: dict | None) -> float:
+    """The clock plane's messages per simulated second: measured (a distributed point) or
+    what the default clock would send (``traffic_model.clock_plane``, a sim point)."""
+    from zenform.runtime.traffic_model import clock_plane, default_sync
+
+    if traffic is not None and isinstance(traffic.get("planes"), dict):
+        messages = traffic["planes"]["clock"]["messages"]
+    else:
+        messages = clock_plane(scenario, default_sync())["messages"]
+    return messages / (scenario.n_ticks * float(scenario.time.tick))
+
+
 def status(row: dict) -> str:
     """``failed`` (the run raised), ``did not converge`` (it ended above the tolerance) or
     ``converged``."""
@@ -178,7 +191,8 @@ def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
         if "mean_abs_error_late" not in metrics:          # a metrics.json of before late_window
             metrics = dict(metrics, mean_abs_error_late=late_error(result), late_window=late_window(result))
         metrics = dict(metrics, state_messages_dropped=fault_totals.get("state_messages_dropped", 0),
-                       state_messages_delayed=fault_totals.get("state_messages_delayed", 0))
+                       state_messages_delayed=fault_totals.get("state_messages_delayed", 0),
+                       clock_messages_per_second=_clock_rate(scenario, run.traffic if distributed else None))
         row.update({m: metrics.get(m) for m in METRIC_COLUMNS})
         row["late_window"] = list(metrics["late_window"])
         row["max_refine"] = result.info.get("max_refine")
@@ -266,14 +280,16 @@ def write_table(out: Path, rows: list[dict], keys: list[str]) -> None:
     late, per_row = late_header(summary)
     names = keys + ["runs", "convergence time (s)", "mean abs error post (m)", late]
     names += ["late window"] if per_row else []
-    names += ["broadcasts per s", "dropped", "delayed", NOT_CONVERGED, FAILED]
+    names += ["control plane: broadcasts per s", "clock plane: msgs per s", "dropped", "delayed",
+              NOT_CONVERGED, FAILED]
     lines = ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
     for s in summary:
         cells = [str(s[k]) for k in keys] + [
             str(s["runs"]), _pm(s["convergence_time"]), _pm(s["mean_abs_error_post"], "{:.2e}"),
             _pm(s["mean_abs_error_late"], "{:.2e}")]
         cells += [_window_text(s["late_window"])] if per_row else []
-        cells += [_pm(s["broadcasts_per_second"], "{:.0f}"), _pm(s["state_messages_dropped"], "{:.0f}"),
+        cells += [_pm(s["broadcasts_per_second"], "{:.0f}"), _pm(s["clock_messages_per_second"], "{:.0f}"),
+                  _pm(s["state_messages_dropped"], "{:.0f}"),
                   _pm(s["state_messages_delayed"], "{:.0f}"), str(s[NOT_CONVERGED]), str(s[FAILED])]
         lines.append("| " + " | ".join(cells) + " |")
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
@@ -348,7 +364,7 @@ def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
     late, _ = late_header(summary)
     axes[1].set_ylabel(late.replace("mean abs error", "mean |error|").replace(" late", ", last half of the run"))
     axes[1].set_yscale("log")
-    axes[2].set_ylabel("broadcasts per simulated second")
+    axes[2].set_ylabel("control plane: broadcasts per simulated s")
     for ax in axes:
         ax.set_xlabel(xkey)
         if numeric:

@@ -1,9 +1,13 @@
 """The Zenoh transport (the only module that imports ``zenoh``): configurations, the
 router, ``ZenohTransport`` (``bus.Transport`` on a session) and TCP byte counters.
 
-Every process of a run opens exactly one Zenoh session in a ``with`` block. Two
-topologies: a star (``client`` mode: one router listening on a TCP endpoint, every other
-process a client connected to it) and a peer mesh (``peer`` mode: every process listens on
+Every participant of a run opens two Zenoh sessions, one per traffic plane
+(``bus.Planes``: ``control`` for the States, ``clock`` for everything else; ``open_planes``),
+each in a ``with`` block; the launcher hosts one router per plane (client mode) or every
+process listens on one endpoint per plane (peer mode), so the kernel's TCP byte count
+(``tcp_bytes_by_plane``) is taken per plane. Two topologies: a star (``client`` mode: a
+router listening on a TCP endpoint, every other process a client connected to it) and a
+peer mesh (``peer`` mode: every process listens on
 its own endpoint and connects to the processes it exchanges messages with, so a state
 message takes one hop instead of two). Multicast scouting is off, so a run only ever talks
 to the endpoints it is given; so is Zenoh's shared-memory transport (nothing in /dev/shm).
@@ -25,6 +29,8 @@ import subprocess
 from collections.abc import Sequence
 
 import zenoh
+
+from zenform.runtime import zenoh_config
 
 CHANNEL_CAPACITY = 1 << 16
 
@@ -94,7 +100,7 @@ def make_config(mode: str, *, listen: str | Sequence[str] | None = None,
     """A Zenoh configuration: ``mode`` is ``router``, ``client`` or ``peer``; explicit endpoints only."""
     if mode not in ("router", "client", "peer"):
         raise ValueError(f"Zenoh mode {mode!r} is not router, client or peer")
-    conf = zenoh.Config()
+    conf = zenoh.Config.from_json5(zenoh_config.user_json5())   # --zenoh-config: ours win
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     # No shared-memory transport: our payloads are small, runs span hosts, and a process
@@ -137,6 +143,32 @@ def open_session(mode: str, *, listen=None, connect=None) -> zenoh.Session:
     if mode == "router":
         return open_router(listen)
     raise ValueError(f"Zenoh mode {mode!r} is not client, peer or router")
+
+
+def open_planes(mode: str, *, listen=None, connect=None):
+    """A participant's ``bus.Planes``: one ``ZenohTransport`` per plane, entered together.
+
+    ``listen`` / ``connect``: a ``{"control": endpoints, "clock": endpoints}`` dict (what
+    the launcher gives), or endpoints both planes share: in client mode two sessions to the
+    same router(s); in peer mode (one endpoint cannot be listened on twice) one session
+    carries both planes."""
+    from zenform.runtime.bus import CLOCK, CONTROL, Planes
+
+    per_plane = isinstance(listen, dict) or isinstance(connect, dict)
+    if not per_plane and mode == "peer" and listen:
+        one = ZenohTransport.open(mode, listen=listen, connect=connect)
+        return Planes(one, one)
+
+    def plane(value, name):
+        return value.get(name) if isinstance(value, dict) else value
+
+    control = ZenohTransport.open(mode, listen=plane(listen, CONTROL), connect=plane(connect, CONTROL))
+    try:
+        clock = ZenohTransport.open(mode, listen=plane(listen, CLOCK), connect=plane(connect, CLOCK))
+    except BaseException:
+        control.session.close()
+        raise
+    return Planes(control, clock)
 
 
 def port_of(endpoint: str) -> int | None:
@@ -237,6 +269,19 @@ class ZenohTransport:
 def as_transport(session) -> ZenohTransport:
     """A ``bus.Transport`` for ``session``: itself if it is one, else a Zenoh session wrapped."""
     return session if hasattr(session, "presence") else ZenohTransport(session)
+
+
+def tcp_bytes_by_plane(ports: dict) -> dict | None:
+    """``tcp_bytes_on_ports`` for each plane's ports (``{plane: [port, ...]}``) and their sum
+    (the combined counts, as one dict, plus ``planes``); None if any count is unavailable."""
+    planes = {name: tcp_bytes_on_ports(p) for name, p in ports.items()}
+    if not planes or any(v is None for v in planes.values()):
+        return None
+    out = {"ports": [p for v in planes.values() for p in v["ports"]]}
+    for k in ("sockets", "listener_sent", "listener_received", "total"):
+        out[k] = sum(v[k] for v in planes.values())
+    out["planes"] = planes
+    return out
 
 
 def tcp_bytes_on_ports(ports) -> dict | None:

@@ -88,7 +88,7 @@ def test_workers_draw_the_same_figures_and_end(paper_run, tmp_path):
     here = write_figures(tmp_path / "here", scenario, result)
     figure_pool.prewarm(workers=2)
     procs = list(figure_pool._workers)
-    assert len(procs) == 2
+    assert len(procs) == 2 and len({p.proc.pid for p in procs}) == 1   # two loops, one import of matplotlib
     there = write_figures(tmp_path / "there", scenario, result)
     assert not figure_pool.started()                       # the workers were used up and ended
     assert all(p.poll() is not None for p in procs)
@@ -149,3 +149,46 @@ def test_drawing_by_workers_keeps_matplotlib_out_of_this_process(tmp_path):
 def test_workers_only_when_a_core_is_idle():
     assert spare_core(0.2, 2) and spare_core(1.0, 2) and spare_core(None, 2)
     assert not spare_core(1.5, 2) and not spare_core(4.0, 2) and not spare_core(0.1, 1)
+
+
+def test_the_load_is_the_lesser_of_the_average_and_the_run_queue(monkeypatch):
+    """A machine idle now after a busy minute (a command right after another) has a spare
+    core; one busy now and for the last minute has none."""
+    from zenform.runtime import figures
+
+    monkeypatch.setattr(figures.os, "getloadavg", lambda: (3.0, 2.0, 1.0))
+    monkeypatch.setattr(figures, "_running_now", lambda: 0.0)
+    assert figures._load_average() == 0.0
+    monkeypatch.setattr(figures, "_running_now", lambda: 5.0)
+    assert figures._load_average() == 3.0
+    monkeypatch.setattr(figures, "_running_now", lambda: None)
+    assert figures._load_average() == 3.0
+
+
+def test_the_run_queue_counts_the_others(monkeypatch, tmp_path):
+    from zenform.runtime import figures
+
+    runs = iter(["0.1 0.1 0.1 3/100 1\n", "0.1 0.1 0.1 1/100 1\n", "0.1 0.1 0.1 2/100 1\n",
+                 "0.1 0.1 0.1 2/100 1\n", "0.1 0.1 0.1 9/100 1\n"])
+    real_open = open
+
+    def fake_open(path, *a, **k):
+        if path == "/proc/loadavg":
+            f = tmp_path / "loadavg"
+            f.write_text(next(runs))
+            return real_open(f, *a, **k)
+        return real_open(path, *a, **k)
+
+    monkeypatch.setattr("builtins.open", fake_open)
+    monkeypatch.setattr(figures, "RUN_QUEUE_GAP", 0.0)
+    assert figures._running_now() == 1.0          # median of 2, 0, 1, 1, 8 (this process not counted)
+
+
+def test_the_longest_figures_go_to_the_workers_first(paper_run, tmp_path):
+    from zenform.runtime.figures import job_cost
+
+    scenario, result = paper_run
+    jobs = figure_jobs(tmp_path, scenario, result)
+    order = sorted(range(len(jobs)), key=lambda i: -job_cost(jobs[i]))
+    assert Path(jobs[order[0]][1][-1]).name == "fig3_errors.png"      # four rows of panels
+    assert jobs[order[-1]][0].endswith("fig_trajectories")

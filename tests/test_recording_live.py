@@ -70,7 +70,8 @@ def test_recording_does_not_change_the_run_directory(runs):
     for name in ("timeseries.npz", "metrics.json"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     ta, tb = (json.loads((d / "traffic.json").read_text()) for d in (a, b))
-    for t in (ta, tb, ta["rates_per_simulated_second"], tb["rates_per_simulated_second"]):
+    planes = [t["planes"][p] for t in (ta, tb) for p in ("control", "clock")]
+    for t in (ta, tb, ta["rates_per_simulated_second"], tb["rates_per_simulated_second"], *planes):
         for key in [k for k in t if k.startswith("kernel")]:   # loopback socket bytes vary
             t.pop(key)
     assert ta == tb

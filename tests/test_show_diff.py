@@ -255,8 +255,9 @@ def test_report_of_a_distributed_run_gives_the_traffic_as_tables(distributed, tm
     assert "{" not in text and "}" not in text and "[" not in text
     assert "per link" in text and "1-&gt;0" in section and "event_to_periodic_ratio" in text
     traffic = json.loads((distributed / "traffic.json").read_text())
-    assert traffic["ratio_to_periodic"] == traffic["event_to_periodic_ratio"]
-    assert "ratio_to_periodic" not in text.replace("event_to_periodic_ratio", "")    # one of the two
+    assert "ratio_to_periodic" not in traffic           # traffic_version 2 keeps one of the two
+    assert "ratio_to_periodic" not in text.replace("event_to_periodic_ratio", "")
+    assert "control" in text and "clock" in text and "tick_notes" in text     # the planes, first
 
 
 def test_traffic_by_plane_comes_first_and_nothing_is_a_dict_string():

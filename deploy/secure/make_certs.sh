@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # A private CA and one certificate per process of a run, for mutual TLS:
-#   make_certs.sh DIR N_AGENTS [ROUTER_HOST]
+#   make_certs.sh DIR N_AGENTS [ROUTER_HOST [HOST_NAMES]]
 # writes DIR/ca.pem, DIR/router.{pem,key} (SAN: ROUTER_HOST, localhost, 127.0.0.1),
-# DIR/coordinator.{pem,key} (CN=coordinator) and DIR/agent-<i>.{pem,key} (CN=agent-<i>).
+# DIR/coordinator.{pem,key} (CN=coordinator), DIR/agent-<i>.{pem,key} (CN=agent-<i>) and,
+# for each name of the comma-separated HOST_NAMES (the `zenform host --name`s), DIR/host-<name>.{pem,key}
+# (CN=host-<name>: the daemon and the agents it starts). N_AGENTS may be 0 for a run on daemons only.
 # The common names are what the router's access control matches (runtime/security.py).
 set -euo pipefail
-dir=$1; n=$2; host=${3:-localhost}
+dir=$1; n=$2; host=${3:-localhost}; hosts=${4:-}
 mkdir -p "$dir"; cd "$dir"
 umask 077
 openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -keyout ca.key -out ca.pem \
@@ -23,4 +25,9 @@ issue() {  # name common-name
 issue router "$host"
 issue coordinator coordinator
 for ((i = 0; i < n; i++)); do issue "agent-$i" "agent-$i"; done
-echo "certificates for a router, a coordinator and $n agents in $dir"
+IFS=, read -ra names <<< "$hosts"
+for name in "${names[@]}"; do
+  [[ $name =~ ^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$ ]] || { echo "make_certs.sh: bad host name '$name'" >&2; exit 2; }
+  issue "host-$name" "host-$name"
+done
+echo "certificates for a router, a coordinator, $n agents and ${#names[@]} hosts in $dir"

@@ -1,6 +1,6 @@
 """Neighbour synchronisation (``sync="neighbours"``): after the coordinator's first grant,
-each follower starts tick k on its neighbours' messages of tick k-1 (a state or a quiet
-note). The run equals the reference engine and the coordinator-clocked run bit for bit,
+each follower starts tick k on its neighbours' tick notes of tick k-1 (and the states they
+announce). The run equals the reference engine and the coordinator-clocked run bit for bit,
 with the same state traffic, in both transport modes and in scale mode."""
 
 from __future__ import annotations
@@ -52,33 +52,35 @@ def test_neighbour_sync_equals_reference_and_the_coordinator_clock(path, sets, m
     for key in ("state_messages_sent", "state_messages_delivered", "state_payload_bytes"):
         assert run.traffic[key] == clocked.traffic[key], key
     n, k = scenario.n_followers, scenario.n_ticks
-    # one grant; per follower a quiet note each tick it did not broadcast, and its progress
-    # acknowledgements (every PROGRESS_EVERY ticks and the last tick)
-    quiet = n * k - run.traffic["state_messages_sent"]
+    # one grant; per follower a tick note every tick (on the clock plane: did it broadcast),
+    # and its progress acknowledgements (every PROGRESS_EVERY ticks and the last tick)
     progress = n * (k // PROGRESS_EVERY + (1 if k % PROGRESS_EVERY else 0))
     assert run.traffic["sync"]["grants_sent"] == 1
-    assert run.traffic["sync"]["acks_sent"] == quiet + progress
+    assert run.traffic["sync"]["acks_sent"] == n * k + progress
     assert run.traffic["sync_messages"] < clocked.traffic["sync_messages"]
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["complete"] is True and manifest["sync"] == "neighbours"
 
 
-def test_neighbour_sync_refuses_faulted_scenarios():
-    faulted = load_scenario(RING6, ["time.duration=0.2", "faults.loss=0.1"])
-    with pytest.raises(ValueError, match="plain scenarios"):
-        check_sync(faulted, "neighbours")
+def test_neighbour_sync_takes_every_scenario():
+    """Faults and the Section 6 extensions run under either clock (the receiving end
+    decides drops and delays; ``tests/runtime/test_neighbour_faults.py``); an unknown clock
+    is refused."""
+    faulted = load_scenario(RING6, ["time.duration=0.2", "faults.loss=0.1", "faults.crash=[{agent=1, time=0.1}]",
+                                    "controller.predictor=true"])
+    assert check_sync(faulted, "neighbours") == "neighbours"
     assert check_sync(faulted, "coordinator") == "coordinator"
     with pytest.raises(ValueError, match="neither"):
         check_sync(load_scenario(RING6), "gossip")
 
 
-def test_cli_refuses_neighbour_sync_with_faults():
+def test_cli_refuses_an_unknown_clock():
     import subprocess
     r = subprocess.run([sys.executable, "-c", "from zenform.cli.main import main; main()", "run", str(RING6),
-                        "--set", "faults.loss=0.1", "--sync", "neighbours"],
+                        "--set", "faults.loss=0.1", "--sync", "gossip"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2, r.stderr
-    assert "--sync" in r.stderr and "plain" in r.stderr
+    assert "--sync" in r.stderr
 
 
 @pytest.mark.zenoh

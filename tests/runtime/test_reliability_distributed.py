@@ -43,21 +43,25 @@ def reap(*procs) -> None:
 def test_rogue_session_changes_nothing_and_is_counted(tmp_path, sync):
     scenario = ring(4, 2500)
     secret = codec.new_secret()
-    stop, sent = CTX.Event(), CTX.Value("q", 0)
-    box = {}
+    stop = CTX.Event()
+    box, counts = {}, {}
 
     def on_start(info):
-        # the rogue holds the key too, to show that even sealed protocol violations are refused
-        box["p"] = CTX.Process(target=rogue_main, args=(info["endpoint"], info["run_id"], 4, stop, sent),
-                               kwargs={"insider_secret": secret}, daemon=True)
-        box["p"].start()
+        # the rogue holds the key too, to show that even sealed protocol violations are refused;
+        # one on each plane's router (the States travel on the control plane's only)
+        for plane, endpoint in info["endpoints"].items():
+            counts[plane] = CTX.Value("q", 0)
+            box[plane] = CTX.Process(target=rogue_main, args=(endpoint, info["run_id"], 4, stop, counts[plane]),
+                                     kwargs={"insider_secret": secret}, daemon=True)
+            box[plane].start()
 
     try:
         run = run_distributed(scenario, agent_factory=DummyAgent, on_start=on_start, secret=secret,
                               sync=sync)
     finally:
         stop.set()
-        reap(box.get("p"))
+        reap(*box.values())
+    sent = type("Sent", (), {"value": sum(c.value for c in counts.values())})
     check_equal_to_reference(scenario, run, sync)    # bit-identical, trigger ticks and traffic
     traffic = run.traffic
     rejected = traffic["rejected"]

@@ -61,7 +61,7 @@ def test_signal_to_zenform_run_leaves_nothing_behind(tmp_path, sig, reaped):
     key, _, value = marker.partition("=")
     out = tmp_path / "run"
     proc = reaped(subprocess.Popen([sys.executable, "-m", "zenform", "run", str(PAPER), "--set", "time.duration=300",
-                                    "--out", str(out), "--no-figures"], env={**os.environ, key: value},
+                                    "--out", str(out), "--no-figures", "--sync", "coordinator"], env={**os.environ, key: value},
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
 
     def manifest():

@@ -86,11 +86,12 @@ def check_equal_to_reference(scenario, run, sync: str = "coordinator"):
     assert t["periodic_baseline_messages"] == n * n_ticks
     if sync == "coordinator":
         assert t["sync"]["acks_sent"] == n * n_ticks and t["sync"]["grants_sent"] == n_ticks + 1
-    else:   # neighbour sync: one grant; quiet notes where no state went out, progress acks
+    else:   # neighbour sync: one grant; a tick note per agent-tick (clock plane), progress acks
         from zenform.runtime.protocol import PROGRESS_EVERY
         progress = n * (n_ticks // PROGRESS_EVERY + (1 if n_ticks % PROGRESS_EVERY else 0))
         assert t["sync"]["grants_sent"] == 1
-        assert t["sync"]["acks_sent"] == n * n_ticks - t["state_messages_sent"] + progress
+        assert t["sync"]["acks_sent"] == n * n_ticks + progress
+        assert t["sync"]["tick_notes_sent"] == n * n_ticks
     assert 0 < t["state_messages_sent"] < t["periodic_baseline_messages"]
 
 
@@ -149,6 +150,7 @@ def test_missing_owed_state_is_an_error_naming_sender_receiver_and_tick():
             with transport.open_client(endpoint) as s:
                 grants = transport.subscriber(s, keys.grant)
                 ack = transport.publisher(s, keys.ack(1))
+                control = s.liveliness().declare_token(keys.alive_control(1))   # both planes' tokens
                 token = s.liveliness().declare_token(keys.alive_agent(1))
                 ready = s.liveliness().declare_token(keys.ready_agent(1))
                 while True:
@@ -158,6 +160,7 @@ def test_missing_owed_state_is_an_error_naming_sender_receiver_and_tick():
                     ack.put(cod.encode(codec.Ack(keys.run_id, 1, m.tick, True, m.tick + 1)))
                 ready.undeclare()
                 token.undeclare()
+                control.undeclare()
 
         t = threading.Thread(target=fake)
         t.start()

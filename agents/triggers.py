@@ -1,0 +1,195 @@
+"""Trigger families: eq. (11) and its extensions, as parts any law can reuse.
+
+Every rule decides, at the end of tick k (state ``x, x'`` at ``t = (k+1) h``), whether the
+agent broadcasts; a broadcast sets ``x^c, x'^c, k^c`` (eq. (10)). The error is
+
+- ``"static"`` (eq. (11), the paper's): ``e_x = x - x^c``, ``e_v = x' - x'^c``;
+- ``"model"``: ``e_x = x - x_hat``, ``x_hat = x^c + x'^c min(age, H)``, the first-order hold
+  the receivers' ``"age"`` predictor computes for the tick the value is used in
+  (``predictor.predict_held``, one function for both sides), ``e_v = x' - x'^c``;
+
+and the thresholds ``eps_x' = eps_x + eps_rel ||z_x||``, ``eps_v' = eps_v + eps_rel ||z_v||``
+mix the absolute term with a relative one (``z`` a local signal the law supplies, e.g. its
+local formation error; Dimarogonas, Frazzoli, Johansson, IEEE TAC 57(5):1291-1297, 2012,
+use ``||e_i|| <= sigma ||z_i||``; the absolute ``eps > 0`` keeps an inter-event bound).
+``g = max(||e_x|| / eps_x', ||e_v|| / eps_v') - 1`` is the normalised excess: (11) fires iff
+``g >= 0``.
+
+- ``"dynamic"`` (Girard, "Dynamic triggering mechanisms for event-triggered control", IEEE
+  TAC 60(7):1992-1997, 2015; multi-agent form Yi, Liu, Dimarogonas, Johansson, IEEE TAC
+  64(8):3300-3307, 2019). Girard: ``eta' = -beta eta + (sigma a(|x|) - |e|)``, trigger when
+  ``theta (|e| - sigma a(|x|)) >= eta``. Adapted here: the static slack ``sigma a - |e|`` is
+  our ``-g`` (dimensionless, both thresholds at once), weighted by ``sigma``, integrated by
+  explicit Euler over the tick ``h`` and clamped at 0 (Girard's ``eta >= 0`` holds in
+  continuous time; the clamp keeps it under Euler)::
+
+      eta_{k+1} = max(0, (1 - beta h) eta_k - h sigma psi(g_k^+)),  eta_0 = eta0
+      fire at tick k  iff  g_k >= 0  and  theta g_k >= eta_k
+
+  ``g_k^+`` is the excess after the decision (``-1`` after a broadcast). ``psi(g) = g``, or
+  with ``boundary = "tanh"`` Remark 5's boundary layer ``psi(g) = w tanh(g / w)``: a
+  noise spike drains the budget at most at rate ``sigma w``. (A monotone layer leaves a
+  pure threshold crossing unchanged, so the loader allows ``"tanh"`` with ``"dynamic"`` only.)
+- periodic checking (Heemels, Donkers, Teel, "Periodic event-triggered control for linear
+  systems", IEEE TAC 58(4):847-861, 2013): with ``check_every = c > 1`` the rule is evaluated
+  only at ticks ``k % c == 0`` (``eta`` is integrated every tick); composes with every rule.
+
+Inter-event times (no Zeno behaviour; in sampled time at most one broadcast per tick anyway):
+
+- static: Theorem 2, ``min(eps_x / (2 L_x), eps_v / (2 L_v))``; with ``eps_rel > 0`` the
+  thresholds are never below ``eps``, so the same bound holds.
+- model: ``e_x' = e_v`` while the hold extrapolates (``age < H``) and ``||e_v'|| <= 2 L_v``,
+  so ``||e_x|| <= L_v tau^2`` and ``tau >= min(eps_v / (2 L_v), sqrt(eps_x / L_v))`` while
+  that is below ``H``; after ``H`` the hold is frozen and ``e_x`` grows at most at ``L_x``
+  (not a closed bound here).
+- dynamic: ``eta >= 0`` so it fires only where the static rule would (``g >= 0``): the
+  static (or model) bound holds.
+- periodic checking: at least ``c`` ticks between broadcasts by design.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from zenform.agents.predictor import predict_held
+
+RULES = ("static", "model", "dynamic")
+#: the error a dynamic rule measures: against the last broadcast, or against the hold
+BASES = ("static", "model")
+BOUNDARIES = ("none", "tanh")
+
+
+@dataclass(frozen=True)
+class TriggerConfig:
+    """One agent's trigger. ``basis`` is the error of ``"dynamic"`` (``"static"`` or
+    ``"model"``); ``horizon`` and ``tick`` feed the model rule's hold."""
+
+    rule: str = "static"
+    eps_x: float = 0.01
+    eps_v: float = 0.01
+    eps_rel: float = 0.0
+    check_every: int = 1
+    beta: float = 1.0
+    sigma: float = 1.0
+    theta: float = 1.0
+    eta0: float = 0.0
+    boundary: str = "none"
+    boundary_width: float = 1.0
+    basis: str = "static"
+    horizon: float = math.inf
+    tick: float = 0.001
+
+    @property
+    def uses_model(self) -> bool:
+        return self.rule == "model" or (self.rule == "dynamic" and self.basis == "model")
+
+
+def excess(ex, ev, eps_x: float, eps_v: float) -> float:
+    """``g = max(||e_x|| / eps_x, ||e_v|| / eps_v) - 1``: (11) fires iff ``g >= 0``."""
+    gx = float(np.linalg.norm(ex)) / eps_x
+    gv = float(np.linalg.norm(ev)) / eps_v if ev is not None else 0.0
+    return max(gx, gv) - 1.0
+
+
+def boundary_layer(g: float, mode: str, width: float) -> float:
+    """Remark 5 in the trigger's signal: ``psi(g) = w tanh(g / w)`` or ``g``."""
+    return width * math.tanh(g / width) if mode == "tanh" else g
+
+
+def eta_step(eta: float, g_after: float, cfg: TriggerConfig) -> float:
+    """Girard's internal variable over one tick (module docstring), clamped at 0."""
+    h = cfg.tick
+    psi = boundary_layer(g_after, cfg.boundary, cfg.boundary_width)
+    return max(0.0, (1.0 - cfg.beta * h) * eta - h * cfg.sigma * psi)
+
+
+def dynamic_fires(g: float, eta: float, theta: float) -> bool:
+    """Girard's rule in excess form: ``g >= 0`` and ``theta g >= eta``."""
+    return g >= 0.0 and theta * g >= eta
+
+
+class Trigger:
+    """One agent's trigger state: the last broadcast ``(x^c, x'^c)``, its tick ``k^c``
+    (``-1`` for the t = 0 state every neighbour knows) and ``eta``.
+
+    ``decide(k, x, v, local)`` is called once per tick, in order, after the agent has
+    integrated tick k; True means "broadcast now", and the trigger has then recorded
+    ``(x, v)`` as the new last broadcast. ``reset(k, x, v)`` records a broadcast made for
+    another reason (a forced re-broadcast). ``v`` may be None for a law that broadcasts no
+    velocity (the hold is then zero-order). Deterministic: equal inputs, equal decisions,
+    which is what makes every engine agree.
+    """
+
+    def __init__(self, cfg: TriggerConfig, x0, v0=None):
+        self.cfg = cfg
+        self.xc = np.array(x0, dtype=float)
+        self.vc = None if v0 is None else np.array(v0, dtype=float)
+        self.kc = -1
+        self.eta = float(cfg.eta0)
+
+    @property
+    def last(self) -> tuple:
+        """``(x^c, x'^c, k^c)``: the last broadcast and the tick it was made at (copies)."""
+        return self.xc.copy(), None if self.vc is None else self.vc.copy(), self.kc
+
+    def reset(self, k: int, x, v=None) -> None:
+        """Record a broadcast of ``(x, v)`` at the end of tick ``k``."""
+        self.xc = np.array(x, dtype=float)
+        self.vc = None if v is None else np.array(v, dtype=float)
+        self.kc = int(k)
+
+    def reference(self, k: int) -> np.ndarray:
+        """What the neighbours will use for ``x`` in tick ``k + 1`` if nothing is sent now:
+        the hold of the model rule, else the last broadcast."""
+        if not self.cfg.uses_model or self.vc is None:
+            return self.xc
+        return predict_held(self.xc, self.vc, k + 1, self.kc, self.cfg.tick, self.cfg.horizon)
+
+    def _excess(self, k: int, x, v, local) -> float:
+        cfg = self.cfg
+        zx, zv = local if local is not None else (0.0, 0.0)
+        ex = np.asarray(x, dtype=float) - self.reference(k)
+        ev = None if v is None or self.vc is None else np.asarray(v, dtype=float) - self.vc
+        return excess(ex, ev, cfg.eps_x + cfg.eps_rel * zx, cfg.eps_v + cfg.eps_rel * zv)
+
+    def decide(self, k: int, x, v=None, local=None) -> bool:
+        """Broadcast at the end of tick k? ``local = (||z_x||, ||z_v||)`` feeds the relative
+        thresholds (ignored when ``eps_rel = 0``)."""
+        cfg = self.cfg
+        on_grid = k % cfg.check_every == 0
+        if cfg.rule != "dynamic" and not on_grid:
+            return False
+        g = self._excess(k, x, v, local)
+        if cfg.rule == "dynamic":
+            fired = on_grid and dynamic_fires(g, self.eta, cfg.theta)
+            self.eta = eta_step(self.eta, -1.0 if fired else g, cfg)
+        else:
+            fired = g >= 0.0
+        if fired:
+            self.reset(k, x, v)
+        return fired
+
+
+def config_from_spec(spec, eps: tuple[float, float], *, tick: float, horizon: float) -> TriggerConfig:
+    """A ``TriggerConfig`` from a scenario's ``TriggerSpec`` and the thresholds the agent
+    really uses (``predictor.agent_thresholds``: loss-compensated)."""
+    return TriggerConfig(rule=spec.rule, eps_x=float(eps[0]), eps_v=float(eps[1]),
+                         eps_rel=spec.eps_rel, check_every=spec.check_every, beta=spec.beta,
+                         sigma=spec.sigma, theta=spec.theta, eta0=spec.eta0,
+                         boundary=spec.boundary, boundary_width=spec.boundary_width,
+                         basis=spec.basis, horizon=float(horizon), tick=float(tick))
+
+
+def scenario_trigger(scenario, index: int, x0, v0=None) -> Trigger:
+    """Follower ``index``'s trigger from the scenario's ``[trigger]`` table (a plug-in law's
+    entry point; the hold uses ``controller.predictor_horizon``). Without a ``[trigger]``
+    table: the defaults, eq. (11) with ``eps_x = eps_v = 0.01``."""
+    from zenform.agents.predictor import agent_thresholds
+    if scenario.trigger is None:
+        return Trigger(TriggerConfig(tick=scenario.time.tick, horizon=scenario.predictor_horizon), x0, v0)
+    cfg = config_from_spec(scenario.trigger, agent_thresholds(scenario, index),
+                           tick=scenario.time.tick, horizon=scenario.predictor_horizon)
+    return Trigger(cfg, x0, v0)
