@@ -13,7 +13,8 @@ after convergence at most 0.0012 m; judged on the scenario's seed 0, the other s
 
 Each point is one ``zenform sweep`` point (``runtime.sweep.run_point``, the reference
 engine in a spawned worker process) and is cached as a JSON row under
-``runs/trigger_front/points/``: a rerun computes only what is missing.
+``runs/trigger_front/points/`` of the repository: a rerun computes only what is missing, and
+prints progress as points land.
 
     python bench/trigger_front.py                                  # nominal, 2 workers
     python bench/trigger_front.py --conditions nominal,loss20,delay10 --fig-faults docs/figures/trigger_front_faults.png
@@ -34,8 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-SCENARIO = "scenarios/paper.toml"
-CACHE = Path("runs/trigger_front/points")
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = str(ROOT / "scenarios" / "paper.toml")
+CACHE = ROOT / "runs" / "trigger_front" / "points"
 N_AGENTS = 4
 CONDITIONS = {"nominal": {}, "loss20": {"faults.loss": 0.2}, "delay10": {"faults.tau_max": 0.01}}
 #: the configuration shipped as scenarios/paper-economical.toml
@@ -86,7 +88,8 @@ def _configs() -> list[tuple[str, str, dict]]:
     # toward the budget (seed 0 first)
     out += [event("dynamic (model basis)", ex, rel, sigma=sg, beta=b) for ex, rel, sg, b in
             ((0.002, 0.05, 20.0, None), (0.002, 0.05, 10.0, 0.2), (0.0015, 0.05, 20.0, None),
-             (0.003, 0.05, 10.0, None))]
+             (0.003, 0.05, 10.0, None), (0.002, 0.05, 10.0, 0.05), (0.002, 0.05, 20.0, 0.2),
+             (0.0015, 0.05, 20.0, 0.2), (0.0025, 0.05, 10.0, 0.2))]
     out += [event("model", 0.004, 0.2, horizon=0.05), event("model", 0.005, 0.1), event("model", 0.006, 0.2)]
     out.append(event("model", 0.003, 0.0))                           # no relative term
     for w in (0.1, 1.0):                                              # the tanh boundary layer
@@ -251,7 +254,26 @@ def report(condition: str, summary: list[dict]) -> str:
                               for r in s["seed_rows"])
             lines.append(f"- {'IN' if in_budget(s['seed0']) else 'out'} ({sum(ok)}/{len(ok)} seeds) "
                          f"{s['family']} {s['label']}: {cells}")
+    close = closest(event)
+    if close:
+        lines += ["", f"Closest to the budget (fewest broadcasts on seed 0 among the event-triggered settings "
+                  f"that converge within 1.5 s with post error <= 0.0012 m on every seed): {close['family']} "
+                  f"{close['label']}, {close['seed0']['triggers_total']} broadcasts on seed 0"]
     return "\n".join(lines) + "\n"
+
+
+def accurate(row: dict) -> bool:
+    """The accuracy half of the budget: convergence and post-convergence error."""
+    return bool(not row["error"] and row["convergence_time"] is not None
+                and row["convergence_time"] <= BUDGET["convergence_s"]
+                and row["mean_abs_error_post"] <= BUDGET["post_error_m"])
+
+
+def closest(event: list[dict]) -> dict | None:
+    """The setting with the fewest broadcasts on seed 0 among those accurate on every seed
+    (the rule that picked scenarios/paper-economical.toml; no seed alone decides)."""
+    ok = [e for e in event if e["seed0"] and not e.get("failed") and all(accurate(r) for r in e["seed_rows"])]
+    return min(ok, key=lambda e: e["seed0"]["triggers_total"], default=None)
 
 
 def main(argv=None) -> None:
@@ -262,7 +284,7 @@ def main(argv=None) -> None:
     ap.add_argument("--only", default="", help="run only families whose name contains this")
     ap.add_argument("--duration", type=float, default=None, help="override time.duration (quick looks only)")
     ap.add_argument("--report-only", action="store_true", help="no new runs: tables and figures from the cache")
-    ap.add_argument("--fig", default="docs/figures/trigger_front.png")
+    ap.add_argument("--fig", default=str(ROOT / "docs" / "figures" / "trigger_front.png"))
     ap.add_argument("--fig-faults", default="", help="second figure: the front under loss and delay")
     a = ap.parse_args(argv)
     conds = [c for c in a.conditions.split(",") if c]

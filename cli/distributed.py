@@ -75,6 +75,35 @@ SyncOpt = Annotated[Sync, typer.Option(
                    "extensions included. A multi-host run's coordinator and agents must all use the same.")]
 
 
+PaceOpt = Annotated[Optional[float], typer.Option(
+    "--pace", metavar="R",
+    help="Real-time pacing: simulated time advances at R times wall-clock time (1 = real time); "
+         "no tick starts before its time, and every tick that ends past its deadline is counted "
+         "(traffic.json 'pacing'). Never changes the results. Default: as fast as it goes.")]
+PaceTolOpt = Annotated[Optional[float], typer.Option(
+    "--pace-tolerance", metavar="S", help="With --pace: seconds past its deadline a tick may end and "
+                                          "still be on time (default 0.001).")]
+
+
+def _check_pace(pace: float | None, tolerance: float | None) -> None:
+    from zenform.runtime.pacing import check_rate, check_tolerance
+
+    try:
+        check_rate(pace)
+        check_tolerance(tolerance)
+    except ValueError as exc:
+        fail(str(exc), EXIT_INPUT)
+    if tolerance is not None and pace is None:
+        fail("--pace-tolerance: give --pace R too", EXIT_INPUT)
+
+
+def _pacing_line(run) -> str | None:
+    from zenform.runtime.pacing import describe
+
+    p = run.traffic.get("pacing")
+    return None if p is None else describe(p)
+
+
 def _check_sync(sc, sync: Sync) -> None:
     from zenform.runtime.protocol import check_sync
     try:
@@ -181,7 +210,8 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
             help="Place the followers on these `zenform host` daemons (comma-separated names; round "
                  "robin, or the scenario's [deploy] place) and coordinate from here; needs --connect. "
                  "Default with --connect: the scenario's [deploy] hosts, if any.")] = None,
-        secret_file: SecretOpt = None, zenoh_config: ZenohConfigOpt = None) -> None:
+        secret_file: SecretOpt = None, zenoh_config: ZenohConfigOpt = None,
+        pace: PaceOpt = None, pace_tolerance: PaceTolOpt = None) -> None:
     """Run with one OS process per follower over Zenoh.
 
     The followers step in lock-step; the run directory has the layout of zenform sim and,
@@ -198,6 +228,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         fail("--mode peer starts its own mesh on this machine; with --connect use --mode client", EXIT_INPUT)
     connect = _check_endpoints("--connect", connect)
     run_id = _check_run_id(run_id)
+    _check_pace(pace, pace_tolerance)
     if sum([bool(rerun), rerun_connect is not None, rrd is not None]) > 1:
         fail("give one of --rerun, --rerun-connect URL and --rrd FILE", EXIT_INPUT)
     recording = None
@@ -234,14 +265,16 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
                                 progress=_progress_line(sc.time.tick, "run "), figures=figures,
                                 overwrite=overwrite, tol=tol, wait_timeout=wait_timeout,
                                 agents_per_process=agents_per_process, sync=sync.value,
-                                status=StatusLine("run: "))
+                                status=StatusLine("run: "), pace=pace, pace_tolerance=pace_tolerance)
         else:
             result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
                                      progress=_progress_line(sc.time.tick, "run "), figures=figures,
                                      overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording,
                                      agents_per_process=agents_per_process, sync=sync.value,
-                                     status=StatusLine("run: "))
+                                     status=StatusLine("run: "), pace=pace, pace_tolerance=pace_tolerance)
     typer.echo(_summary(path, result, time.perf_counter() - t0))
+    if (line := _pacing_line(result)) is not None:
+        typer.echo(line)
     if not sc.plain:
         typer.echo(faults_line(result.traffic))
     if result.recording:
@@ -283,7 +316,8 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
                 startup_timeout: Annotated[float, typer.Option(
                     "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = protocol.MULTIHOST_STARTUP_TIMEOUT,
                 secret_file: SecretOpt = None, sync: SyncOpt = Sync(protocol.DEFAULT_SYNC),
-                zenoh_config: ZenohConfigOpt = None) -> None:
+                zenoh_config: ZenohConfigOpt = None, pace: PaceOpt = None,
+                pace_tolerance: PaceTolOpt = None) -> None:
     """The clock of a multi-host run; writes the run directory.
 
     Waits for every agent to join, drives the ticks and writes the run directory.
@@ -296,6 +330,7 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
     if not connect and not listen:
         fail("give --connect ROUTER_ENDPOINT (or --listen ENDPOINT to be the router)", EXIT_INPUT)
     run_id = _check_run_id(run_id) or new_run_id()
+    _check_pace(pace, pace_tolerance)
     use_zenoh_config(zenoh_config)
     with errors_to_exit():
         sc = load(scenario, set_)
@@ -313,8 +348,10 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
                             progress=_progress_line(sc.time.tick, "coordinator "), figures=figures,
                             overwrite=overwrite, tol=tol, wait_timeout=wait_timeout,
                             startup_timeout=startup_timeout, on_start=started, secret=secret,
-                            sync=sync.value)
+                            sync=sync.value, pace=pace, pace_tolerance=pace_tolerance)
     typer.echo(_summary(path, result))
+    if (line := _pacing_line(result)) is not None:
+        typer.echo(line)
     if not sc.plain:
         typer.echo(faults_line(result.traffic))
 

@@ -68,6 +68,13 @@ def host(connect: ConnectOpt = None,
             raise
         fail(f"host {name}: {zenoh_message(exc)}", EXIT_RUNTIME)
     log("stopped")
+    # Every agent is reaped and the session closed (serve_host's with-block). Leave without
+    # interpreter finalisation: a Zenoh runtime thread that touches a Python object while the
+    # interpreter finalises aborts the process (SIGABRT, "exception not rethrown"; seen once
+    # in ~10 runs of the netns daemon test).
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def register(app: typer.Typer) -> None:

@@ -7,6 +7,11 @@ after which the agents clock each other; it follows their progress acknowledgeme
 ``protocol.PROGRESS_EVERY`` ticks and at the last tick) and crash notices until every agent
 is done (the crash rule: ``protocol``'s docstring).
 
+Paced (``co.pace``, a ``pacing.Pace``): the grant clock grants no tick k before its start
+``t0 + k * tick / R`` and notes when each tick's last Ack came in, and from whom
+(``co.late``, a ``pacing.LateTicks``); under neighbour sync ``Grant(0)`` carries the pace to
+the agents, which wait and measure themselves (``node.AgentNode``).
+
 Both work on a ``coordinator.Coordinator`` (its subscriptions, watchdog, counters ``c``).
 """
 
@@ -14,7 +19,7 @@ from __future__ import annotations
 
 import time
 
-from zenform.runtime import codec, protocol
+from zenform.runtime import codec, pacing, protocol
 from zenform.runtime.errors import AgentFailed, LockstepTimeout
 
 
@@ -23,10 +28,10 @@ class _Clock:
         self.co = co
         self.next_progress = 0.0
 
-    def grant(self, k: int, broadcasters) -> None:
+    def grant(self, k: int, broadcasters, pace=None) -> None:
         co, c = self.co, self.co.c
         co.tick = k
-        payload = co.codec.encode(codec.Grant(co.run_id, k, tuple(broadcasters)))
+        payload = co.codec.encode(codec.Grant(co.run_id, k, tuple(broadcasters), pace))
         co.grant_pub.put(payload)
         c["grants_sent"] += 1
         c["grant_bytes"] += len(payload)
@@ -52,10 +57,15 @@ class GrantClock(_Clock):
         co = self.co
         self.next_progress = t_ticks + co.progress_interval
         broadcasters: list[int] = []
+        pace = co.pace
         for k in range(co.n_ticks):
+            if pace is not None:
+                pacing.wait_until(pace.start(k))
             self.grant(k, broadcasters)
             crashing = [a for a, kc in co.crash_at.items() if kc == k]
             broadcasters = self.collect(k, crashing)
+            if pace is not None:
+                co.late.note(k, time.monotonic_ns(), self.last_acker)
             if crashing:
                 co.crash(crashing, k)
             if protocol.every(k, protocol.RESULT_DRAIN_EVERY):
@@ -72,6 +82,7 @@ class GrantClock(_Clock):
         wait = co.wait_timeout if k else max(co.wait_timeout, co.startup_timeout)
         deadline = time.monotonic() + wait
         broadcasters = []
+        self.last_acker = -1
         t0 = time.perf_counter()
         while got < n:
             msg = co.wd.recv(co.ack_sub, co.wake_ack, deadline)
@@ -87,6 +98,7 @@ class GrantClock(_Clock):
                         continue
                     seen[msg.sender] = 1
                     got += 1
+                    self.last_acker = msg.sender
                     if msg.broadcast:
                         broadcasters.append(msg.sender)
                         co.count_states(msg.sender, k, msg.seq - 1, msg.seq)
@@ -113,7 +125,8 @@ class NeighbourClock(_Clock):
     def run(self, t_ticks: float) -> None:
         co, n = self.co, self.co.n
         self.next_progress = t_ticks + co.progress_interval
-        self.grant(0, ())
+        pace = co.pace
+        self.grant(0, (), None if pace is None else (pace.t0_ns, pace.period_ns, pace.tolerance_ns))
         self.last = [-1] * n
         self.sent = [0] * n
         self.done = 0

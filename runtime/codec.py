@@ -26,6 +26,9 @@ message      type  msgpack array (the body)
 ``Result``    6    ``[2, 6, run_id, sender, {name: [dtype, [shape...], bytes]},
                    [trigger ticks...], {counter: value}]``
 ``Wake``      7    ``[2, 7]``: a process-local wake-up of a blocked receive; never on the wire
+``Hello``     8    ``[2, 8, run_id, sender]``: agent ``sender`` is ready (its subscribers and
+                   tokens declared, its listeners seen); the coordinator admits it on this,
+                   never on a liveliness token alone
 ===========  ====  ==========================================================================
 
 ``Codec(run_id, secret).decode`` checks, in this order, and raises ``Rejected`` (a
@@ -63,7 +66,7 @@ MAX_RESULT = 1 << 31       # a Result carries the whole history (300,000 ticks: 
 REJECT_KINDS = ("oversized", "truncated", "garbage", "version", "mac", "malformed", "nonfinite",
                 "run_id", "sender", "tick", "replay", "unexpected")
 
-T_STATE, T_GRANT, T_ACK, T_STOP, T_FAULT, T_RESULT, T_WAKE = 1, 2, 3, 4, 5, 6, 7
+T_STATE, T_GRANT, T_ACK, T_STOP, T_FAULT, T_RESULT, T_WAKE, T_HELLO = 1, 2, 3, 4, 5, 6, 7, 8
 
 
 def max_state(b: int) -> int:
@@ -92,6 +95,9 @@ class Grant:
     run_id: str
     tick: int
     broadcasters: tuple[int, ...]
+    #: Grant(0) of a paced neighbour-sync run only: (t0_ns, period_ns, tolerance_ns),
+    #: ``runtime/pacing.py``; absent from the wire when None (the pinned bytes stand)
+    pace: tuple[int, int, int] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,6 +139,14 @@ class Wake:
     pass
 
 
+@dataclass(frozen=True, slots=True)
+class Hello:
+    """Agent ``sender`` is ready: what admits it to the run (a token is only a hint)."""
+
+    run_id: str
+    sender: int
+
+
 WAKE = Wake()
 _pack = msgpack.Packer(use_bin_type=True, use_single_float=False).pack
 
@@ -155,7 +169,8 @@ def encode_body(msg) -> bytes:
         return _pack([SCHEMA_VERSION, T_ACK, msg.run_id, msg.sender, msg.tick, bool(msg.broadcast),
                       msg.seq])
     if t is Grant:
-        return _pack([SCHEMA_VERSION, T_GRANT, msg.run_id, msg.tick, list(msg.broadcasters)])
+        pace = () if msg.pace is None else (list(msg.pace),)
+        return _pack([SCHEMA_VERSION, T_GRANT, msg.run_id, msg.tick, list(msg.broadcasters), *pace])
     if t is Stop:
         return _pack([SCHEMA_VERSION, T_STOP, msg.run_id, bool(msg.ok), msg.tick, msg.reason])
     if t is Fault:
@@ -171,6 +186,8 @@ def encode_body(msg) -> bytes:
                       [int(k) for k in msg.trigger_ticks], dict(msg.counters)])
     if t is Wake:
         return _pack([SCHEMA_VERSION, T_WAKE])
+    if t is Hello:
+        return _pack([SCHEMA_VERSION, T_HELLO, msg.run_id, msg.sender])
     raise CodecError(f"cannot encode {t.__name__}")
 
 
@@ -247,11 +264,17 @@ def decode_body(m):
         return Ack(_str(m[2], "run_id"), _int(m[3], "sender"), _int(m[4], "tick"),
                    _bool(m[5], "broadcast"), _int(m[6], "seq"))
     if t == T_GRANT and type(t) is int:
-        _len(m, 5, "Grant")
+        if len(m) not in (5, 6):
+            _len(m, 5, "Grant")
         if type(m[4]) is not list:
             raise CodecError("Grant broadcasters must be an array")
+        pace = None
+        if len(m) == 6:
+            if type(m[5]) is not list or len(m[5]) != 3:
+                raise CodecError("a Grant's pace is [t0_ns, period_ns, tolerance_ns]")
+            pace = tuple(_int(v, "pace") for v in m[5])
         return Grant(_str(m[2], "run_id"), _int(m[3], "tick"),
-                     tuple(_int(j, "broadcaster") for j in m[4]))
+                     tuple(_int(j, "broadcaster") for j in m[4]), pace)
     if t == T_STOP and type(t) is int:
         _len(m, 6, "Stop")
         return Stop(_str(m[2], "run_id"), _bool(m[3], "ok"), _int(m[4], "tick"), _str(m[5], "reason"))
@@ -276,6 +299,9 @@ def decode_body(m):
     if t == T_WAKE and type(t) is int:
         _len(m, 2, "Wake")
         return WAKE
+    if t == T_HELLO and type(t) is int:
+        _len(m, 4, "Hello")
+        return Hello(_str(m[2], "run_id"), _int(m[3], "sender"))
     raise CodecError(f"unknown message type {t!r}")
 
 

@@ -2,10 +2,12 @@
 
 Protocol, one round trip per tick:
 
-1. Start-up: wait (bounded) until the ``ready`` liveliness token of every agent is present.
-   An agent declares its ``alive`` token after all its subscribers, and its ``ready`` token
-   once it has seen the ``alive`` tokens of all the agents that listen to it (so it knows
-   their subscribers), so present means ready to receive and to be heard.
+1. Start-up: wait (bounded) until every agent is admitted by a valid ``Hello``. An agent
+   declares its ``alive`` token after all its subscribers, and its ``ready`` token and
+   ``Hello`` once it has seen the ``alive`` tokens of all the agents that listen to it (so
+   it knows their subscribers). The tokens are hints only (anyone may declare one): the
+   sealed ``Hello`` admits (``protocol`` "Membership"), and only an admitted agent's
+   token loss ends the run.
 2. Tick k: publish one ``Grant(k, B)`` to all agents, B = the agents that broadcast at the
    end of tick k-1 (empty at k = 0: the t = 0 states are known to all without messages).
 3. Collect one ``Ack(k, broadcast, seq)`` from every agent (bounded wait; a missing ack is a
@@ -34,16 +36,21 @@ is followed by a bounded wait (2 s) for the surviving agents' records (``partial
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from zenform.runtime import codec, cpu, protocol
+from zenform.runtime import codec, cpu, pacing, protocol
 from zenform.runtime.bus import Transport, Watchdog, drain
 from zenform.runtime.clocks import GrantClock, NeighbourClock
 from zenform.runtime.errors import AgentFailed, AgentLost, LockstepTimeout, StartupTimeout
 from zenform.runtime.keys import Keys
+
+
+#: start-up: the most Hellos (or foreign payloads on their key) read between deadline checks
+HELLO_BATCH = 4096
 
 
 @dataclass
@@ -83,7 +90,8 @@ class Coordinator:
                  before_stop: Callable[[], dict | None] | None = None,
                  on_crash: Callable[[int, int], dict | None] | None = None,
                  sync: str = protocol.COORDINATOR, broadcast_length: int = 6,
-                 status: Callable[[str], None] | None = None):
+                 status: Callable[[str], None] | None = None, pace: float | None = None,
+                 pace_tolerance: float | None = None):
         self.by_neighbours = protocol.check_sync(scenario, sync) == protocol.NEIGHBOURS
         self.bus = _bus(session)
         self.keys = Keys(run_id)
@@ -102,6 +110,9 @@ class Coordinator:
         self.before_stop = before_stop
         self.on_crash = on_crash
         self.status = status
+        self.pace_rate = pacing.check_rate(pace)            # --pace R (None: as fast as it goes)
+        self.pace_tolerance = pacing.check_tolerance(pace_tolerance)
+        self.pace = self.late = None
         from zenform.runtime.faults import crash_ticks
         self.crash_at = crash_ticks(scenario) if hasattr(scenario, "faults") else {}
         self.crashed: dict[int, dict] = {}    # agent -> what on_crash reported
@@ -110,6 +121,8 @@ class Coordinator:
         self.running = False
         self._present: set[int] = set()
         self._ready: set[int] = set()
+        self.admitted: set[int] = set()   # agents whose valid Hello came (membership)
+        self.hello_sub = None
         self._cond = threading.Condition()
         self._pending: list[BaseException] = []
         self.wd: Watchdog | None = None
@@ -140,7 +153,7 @@ class Coordinator:
         if i is None:
             return
         failure = None
-        if not alive and lost and self.running and i not in self.dead:
+        if not alive and lost and self.running and i in self.admitted and i not in self.dead:
             detail = "its liveliness token disappeared"
             if self._router_lost():
                 detail += " (this process lost the router too)"
@@ -170,23 +183,44 @@ class Coordinator:
     def _on_ready(self, key: str, alive: bool) -> None:
         self._on_token(key, alive, self._ready, lost=False)
 
+    def _admit_hellos(self) -> None:
+        """Admit the agents whose valid ``Hello`` waits (foreign traffic counted; at most
+        ``HELLO_BATCH`` a pass, so that a flood on the key cannot hide the start-up deadline)."""
+        for msg in itertools.islice(drain(self.hello_sub, self.codec), HELLO_BATCH):
+            kind = protocol.admit_hello(msg, self.n, self.admitted)
+            if kind is None:
+                self.admitted.add(msg.sender)
+            else:
+                self.codec.reject(kind)
+
+    def _drop_hellos(self) -> None:
+        """Admission is over: later (repeated or foreign) Hellos are not read."""
+        if self.hello_sub is not None:
+            self.hello_sub.undeclare()
+            self.hello_sub = None
+
     def _wait_for_agents(self) -> None:
-        """Until every agent is present and ready (bounded); ``status`` hears the count."""
+        """Until every agent is admitted by its ``Hello`` (bounded; tokens alone never
+        start the run); ``status`` hears the count."""
         deadline = time.monotonic() + self.startup_timeout
         told = -1
         with self._cond:
-            while (joined := len(self._ready & self._present)) < self.n:
+            while True:
+                self._admit_hellos()
+                if (joined := len(self.admitted)) >= self.n:
+                    break
                 if self.status is not None and joined != told:
                     told = joined
                     self.status(f"waiting for agents {joined}/{self.n}")
                 self.wd.check()
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    missing = [f"agent {i}" for i in range(self.n)
-                               if i not in self._ready or i not in self._present]
-                    raise StartupTimeout(missing, self.startup_timeout)
+                    missing = [f"agent {i}" for i in range(self.n) if i not in self.admitted]
+                    hinted = sorted(set(missing) & {f"agent {i}" for i in self._present | self._ready})
+                    raise StartupTimeout(missing, self.startup_timeout, hinted)
                 self._cond.wait(min(left, 0.05))
             self.running = True
+        self._drop_hellos()
         if self.status is not None:
             self.status("tick 0")
 
@@ -199,6 +233,7 @@ class Coordinator:
                   "ack_bytes": 0, "state_messages": 0, "state_bytes": 0, "stops_sent": 0,
                   "sync": protocol.NEIGHBOURS if self.by_neighbours else protocol.COORDINATOR,
                   "wait_s": 0.0, "startup_s": 0.0, "ticks_s": 0.0}
+        self.hello_sub = bus.subscriber(keys.all_hellos)
         self.ack_sub = bus.subscriber(keys.all_acks)
         self.result_sub = bus.subscriber(keys.all_results)
         self.grant_pub = bus.publisher(keys.grant)
@@ -223,6 +258,7 @@ class Coordinator:
                 raise
             finally:
                 self.running = False
+                self._drop_hellos()
                 token.undeclare()
                 live.undeclare()
                 ready.undeclare()
@@ -234,13 +270,25 @@ class Coordinator:
         t_ticks = time.monotonic()
         cpu_start = cpu.thread_split()
         clock = (NeighbourClock if self.by_neighbours else GrantClock)(self)
+        if self.pace_rate is not None:
+            self._start_pace()
         clock.run(t_ticks)
+        if self.late is not None:
+            c["pace_late"] = self.late.counters()
         c["ticks_s"] = time.monotonic() - t_ticks
         c.update(cpu.since(cpu_start))
         if self.after_ticks is not None:
             self.after_ticks()      # the kernel's sample: before the Results are released
         clock.finish()
         c["grant_deliveries"] = self.n * c["grants_sent"]
+
+    def _start_pace(self) -> None:
+        """The run's ``pacing.Pace`` (t0 = now + ``pacing.LEAD_S``), recorded in the counters."""
+        self.pace = p = pacing.new_pace(self.tick_s, self.pace_rate, self.pace_tolerance)
+        self.late = None if self.by_neighbours else pacing.LateTicks(p)
+        self.c["pace"] = {"rate": self.pace_rate, "period_s": p.period_ns / 1e9,
+                          "tolerance_s": p.tolerance_ns / 1e9, "t0_ns": p.t0_ns,
+                          "measured_by": "agents" if self.by_neighbours else "coordinator"}
 
     def _collect_results(self) -> None:
         """Every agent's ``Result`` (bounded), then any late ``Fault`` after the last ack."""
@@ -358,12 +406,14 @@ class Coordinator:
                 "sync_messages": c["grants_sent"] + ticks_done * self.n}
 
 
-def run_coordinator(scenario, *, run_id: str, connect=None, listen=None, **options) -> CoordinatorReport:
+def run_coordinator(scenario, *, run_id: str, connect=None, listen=None,
+                    created: Callable[[Coordinator], None] | None = None, **options) -> CoordinatorReport:
     # ``options`` include ``secret`` (the run's key; None: the insecure run-id key)
     """The coordinator as a process of its own (``zenform coordinator``).
 
     With ``connect``: a client of that router. With ``listen`` (and no ``connect``): it is
-    the router itself, and agents connect to it. ``options`` go to ``Coordinator``.
+    the router itself, and agents connect to it. ``options`` go to ``Coordinator``;
+    ``created(coordinator)`` hears it before it runs (its ``partial`` outlives an abort).
     """
     from zenform.runtime import transport
 
@@ -374,7 +424,10 @@ def run_coordinator(scenario, *, run_id: str, connect=None, listen=None, **optio
     else:
         raise ValueError("the coordinator needs a router to connect to or an endpoint to listen on")
     with opener() as session:
-        return Coordinator(session, scenario, run_id=run_id, **options).run()
+        coord = Coordinator(session, scenario, run_id=run_id, **options)
+        if created is not None:
+            created(coord)      # e.g. to keep its ``partial`` records after an abort
+        return coord.run()
 
 
 def run_router(listen, *, stop: threading.Event | None = None,

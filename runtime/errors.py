@@ -26,10 +26,13 @@ class LockstepTimeout(TransportError):
 class StartupTimeout(TransportError):
     """Not every process of the run was present within the start-up wait."""
 
-    def __init__(self, missing: list[str], waited: float):
+    def __init__(self, missing: list[str], waited: float, hinted: list[str] = ()):
         self.missing = list(missing)
+        self.hinted = list(hinted)   # of those, the ones with a liveliness token but no Hello
+        note = (f" ({', '.join(self.hinted)}: a liveliness token but no valid Hello; a token"
+                " alone does not admit an agent)") if self.hinted else ""
         super().__init__(
-            f"start-up: {', '.join(self.missing)} not present after {waited:.3g} s")
+            f"start-up: {', '.join(self.missing)} not present after {waited:.3g} s{note}")
 
 
 class AgentLost(TransportError):

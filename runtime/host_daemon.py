@@ -250,7 +250,7 @@ class HostDaemon:
             node = {"run_id": msg.run_id, "mode": "client", "secret": run_secret(self.key, msg.run_id, msg.nonce),
                     "agent_factory": None, "wait_timeout": float(opts.get("wait_timeout", protocol.WAIT_TIMEOUT)),
                     "startup_timeout": float(opts.get("startup_timeout", protocol.MULTIHOST_STARTUP_TIMEOUT)),
-                    "sync": protocol.check_sync(scenario, str(opts.get("sync", protocol.COORDINATOR)))}
+                    "sync": protocol.check_sync(scenario, str(opts.get("sync", protocol.DEFAULT_SYNC)))}
             warm_kernel_cache(None, scenario)
             self._spawn_q.put((run, HostedProcesses(scenario, self.connect, per, node, run.indices)))
         except Exception as exc:  # noqa: BLE001 - a bad assignment is refused, the daemon goes on

@@ -233,7 +233,8 @@ def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None
                startup_timeout: float = protocol.LOCAL_STARTUP_TIMEOUT, host_timeout: float = HOST_TIMEOUT,
                agents_per_process: int | None = None, sync: str = protocol.COORDINATOR,
                status: Callable[[str], None] | None = None,
-               identity: host_identity.Identity | None = None) -> DistributedRun:
+               identity: host_identity.Identity | None = None, pace: float | None = None,
+               pace_tolerance: float | None = None) -> DistributedRun:
     """Run ``scenario`` with its followers on the daemons ``hosts`` (see the module docstring).
 
     ``connect``: the router's endpoint(s), shared with the daemons. ``secret``: the host key
@@ -243,7 +244,8 @@ def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None
     placement that does not fit; ``KeyboardInterrupt`` / ``RunAborted`` as a local run.
     ``identity``: the version and code hash this side states (default: the installed ones). The
     run directory (``out_dir``) is written as for ``run_distributed``, a failed run's with
-    the error and the survivors' records (``partial.npz``)."""
+    the error and the survivors' records (``partial.npz``). ``pace``, ``pace_tolerance``: as
+    in ``run_distributed``; the daemons' agents learn the pace from the first grant."""
     from zenform.runtime.launcher import _on_sigterm, check_agents_per_process, new_run_id
     from zenform.runtime.placement import place as place_followers
 
@@ -280,8 +282,8 @@ def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None
                 try:
                     coord = Coordinator(session, scenario, run_id=run_id, secret=run_secret(key, run_id, nonce),
                                         startup_timeout=startup_timeout, wait_timeout=wait_timeout,
-                                        progress=progress, sync=sync, status=status,
-                                        on_crash=lambda a, k: plane.kill(holder[a], run_id, a, k),
+                                        progress=progress, sync=sync, status=status, pace=pace,
+                                        pace_tolerance=pace_tolerance, on_crash=lambda a, k: plane.kill(holder[a], run_id, a, k),
                                         broadcast_length=broadcast_length(agent_factory_for(None, scenario),
                                                                           scenario))
                     _watch(plane, coord, placement)

@@ -18,6 +18,9 @@ key expression                         publisher -> subscribers    payload (``ru
 ``zenform/<run_id>/agent/<i>/result``  agent i -> coordinator      ``Result``: history, trigger
                                                                    ticks and traffic counters,
                                                                    once, after the last tick
+``zenform/<run_id>/agent/<i>/hello``   agent i -> coordinator      ``Hello``: agent i is ready;
+                                                                   repeated until the first
+                                                                   ``Grant`` (admission)
 ``zenform/<run_id>/clock/grant``       coordinator -> all agents   ``Grant`` (one per tick, to
                                                                    everyone at once) and
                                                                    ``Stop`` (end or abort)
@@ -36,13 +39,14 @@ after agent i's control-plane subscribers) are the control plane's keys; every o
 token is on the clock plane (``alive/agent/<i>`` is declared last, after both).
 
 Subscriptions: agent i subscribes ``clock/grant`` and ``agent/<j>/state`` for each j it listens
-to; it watches ``alive/coordinator``. The coordinator subscribes ``agent/*/ack`` and
-``agent/*/result`` and watches ``alive/agent/*``. A process's token is declared only after all
+to; it watches ``alive/coordinator``. The coordinator subscribes ``agent/*/ack``,
+``agent/*/result`` and (until tick 0) ``agent/*/hello``, and watches ``alive/agent/*``. A process's token is declared only after all
 its subscribers, so "token present" means "ready to receive". Because a token and the
 subscribers declared before it travel the same link in order, an agent that holds the
 ``alive`` tokens of all its listeners knows their subscribers; it then declares its ``ready``
-token, and the coordinator grants tick 0 only when every ``ready`` token is present (this
-matters in peer mode, where the agents' links to each other come up in any order).
+token and starts sending its ``Hello``, and the coordinator grants tick 0 only when every
+agent's valid ``Hello`` is in (this matters in peer mode, where the agents' links to each
+other come up in any order; tokens alone are hints: ``protocol`` "Membership").
 
 A third-party tool can follow a live run by subscribing ``zenform/<run_id>/agent/*/state``
 (or ``zenform/**`` for all runs). The only other puts are process-local wake-ups
@@ -81,6 +85,14 @@ class Keys:
 
     def note(self, i: int) -> str:
         return f"{self.prefix}/agent/{int(i)}/tick"
+
+    def hello(self, i: int) -> str:
+        """Agent i's ``Hello`` (admission at start-up, ``protocol.admit_hello``)."""
+        return f"{self.prefix}/agent/{int(i)}/hello"
+
+    @property
+    def all_hellos(self) -> str:
+        return f"{self.prefix}/agent/*/hello"
 
     def result(self, i: int) -> str:
         return f"{self.prefix}/agent/{int(i)}/result"

@@ -195,7 +195,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
                     secret: bytes | None = None, warm: bool = True,
                     recording: dict | None = None, agents_per_process: int | None = None,
                     sync: str = protocol.COORDINATOR,
-                    status: Callable[[str], None] | None = None) -> DistributedRun:
+                    status: Callable[[str], None] | None = None, pace: float | None = None,
+                    pace_tolerance: float | None = None) -> DistributedRun:
     """Run ``scenario`` with one OS process per follower, in lock-step over Zenoh.
 
     ``agents_per_process`` K (scale mode, K > 1): each process hosts K followers (the last
@@ -205,11 +206,12 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
     manifest lists each such process as ``{"role": "agents", "indices": [...], "pid": ...}``.
     Crash faults (a SIGKILL of the agent's process) are refused in scale mode (ValueError).
 
-    ``sync``: ``"coordinator"`` (the default: every tick starts on the coordinator's grant)
-    or ``"neighbours"`` (after the coordinator's first grant every agent starts tick k once
-    its neighbours' messages of tick k-1 are in: a state, or a quiet note from a neighbour
-    that did not broadcast; one hop per tick instead of two; plain scenarios only,
-    ``protocol.check_sync``). Results are bit-identical either way.
+    ``sync``: ``"coordinator"`` (this function's default: every tick starts on the
+    coordinator's grant) or ``"neighbours"`` (the CLI's default, ``protocol.DEFAULT_SYNC``:
+    after the coordinator's first grant every agent starts tick k once its neighbours' tick
+    notes of tick k-1, and the states they announce, are in; one hop per tick instead of
+    two). Every fault schedule runs under both (``protocol.check_sync``); results are
+    bit-identical either way.
 
     ``agent_factory(scenario, index)`` builds a follower (a picklable callable or
     ``"module:attr"``). ``connect``: an existing router's endpoint; otherwise this process
@@ -240,6 +242,9 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
     a part, merged into FILE at the end), ``{"spawn": True}`` (a viewer started here) or
     ``{"connect": URL}``; optional ``"stride"``, ``"trail"``. Non-strict: it never changes or
     stops the run. None: rerun is not imported.
+    ``pace``: simulated seconds per wall-clock second (None: unpaced; ``runtime/pacing.py``),
+    the late ticks in ``traffic["pacing"]``; ``pace_tolerance``: seconds past a tick's
+    deadline still on time (default ``pacing.TOLERANCE_S``).
     ``status(text)``: told each start-up phase ("compiling the kernel (once)", "starting P
     processes", "waiting for agents k/N", "tick 0"), e.g. for the CLI to print.
     """
@@ -271,7 +276,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
                                 wait_timeout=wait_timeout, progress=progress,
                                 progress_interval=progress_interval, after_ticks=kernel.after_ticks,
                                 before_stop=kernel.before_stop, on_crash=agents.kill_crashed,
-                                secret=node["secret"], sync=sync, status=status,
+                                secret=node["secret"], sync=sync, status=status, pace=pace,
+                                pace_tolerance=pace_tolerance,
                                 broadcast_length=broadcast_length(agent_factory_for(agent_factory, scenario),
                                                                   scenario))
             ok = False
@@ -328,7 +334,8 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
                startup_timeout: float = protocol.MULTIHOST_STARTUP_TIMEOUT,
                wait_timeout: float = protocol.WAIT_TIMEOUT, figures: bool = True, overwrite: bool = False,
                tol: float | None = None, on_start: Callable[[dict], None] | None = None,
-               secret: bytes | None = None, sync: str = "coordinator") -> DistributedRun:
+               secret: bytes | None = None, sync: str = "coordinator", pace: float | None = None,
+               pace_tolerance: float | None = None, agent_factory=None) -> DistributedRun:
     """The coordinator of a multi-host run (``zenform coordinator``), into a run directory.
 
     The agents are started elsewhere (``zenform agent --id I --run-id RUN_ID``); this waits
@@ -338,6 +345,9 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
     shared with the agents out of band (``--secret-file`` / ``$ZENFORM_SECRET``); None uses
     the insecure key derived from the run id (tags then reject garbage, not spoofing).
     ``sync``: as in ``run_distributed``; every agent must be started with the same.
+    ``pace``, ``pace_tolerance``: as in ``run_distributed`` (the agents learn the pace from
+    the coordinator's first grant). ``agent_factory``: the agents' law, for the state byte
+    counts (None: the scenario's).
     """
     from zenform.runtime.coordinator import run_coordinator
 
@@ -358,14 +368,18 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
     if on_start is not None:
         on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint, "processes": processes})
     t_start = time.monotonic()
+    made = []       # the Coordinator, for the partial record of an aborted run
     try:
-        report = run_coordinator(scenario, run_id=run_id, connect=connect, listen=listen,
+        report = run_coordinator(scenario, run_id=run_id, connect=connect, listen=listen, created=made.append,
                                  startup_timeout=startup_timeout, wait_timeout=wait_timeout,
-                                 progress=progress, secret=secret, sync=sync,
-                                 broadcast_length=broadcast_length(agent_factory_for(None, scenario), scenario))
+                                 progress=progress, secret=secret, sync=sync, pace=pace,
+                                 pace_tolerance=pace_tolerance,
+                                 broadcast_length=broadcast_length(agent_factory_for(agent_factory, scenario), scenario))
     except BaseException as exc:
         if rundir is not None:
             rundir.fail(exc)
+            if made and made[0].partial:       # as run_distributed: the survivors' records
+                write_partial(rundir, made[0])
         raise
     # the agents ran elsewhere: their pids come back in their counters
     for i in sorted(report.results):

@@ -19,6 +19,11 @@ when it gets ``Grant(k_c)`` (under neighbour sync: when it reaches tick ``k_c``,
 crash notice; its listeners stop waiting for it, ``protocol``) and then waits: the
 launcher SIGKILLs it.
 
+Paced under neighbour sync (``--pace R``, ``runtime/pacing.py``): ``Grant(0)`` carries the
+pace (t0, period, tolerance); the node starts no tick k before ``t0 + k * period`` and notes
+each tick's end against its deadline (``pacing.LateTicks``, ``pace_late`` in its Result's
+counters). Under the grant clock the coordinator paces and measures.
+
 ``AgentNode.phases()`` runs the node as a generator that pauses where another node of the
 same thread may have to act first (``DECLARED``, ``READY``, ``TICK``, ``PUBLISHED``), so one
 thread can drive several round-robin (scale mode, ``spawn.run_nodes``).
@@ -31,7 +36,7 @@ import socket
 import time
 from collections.abc import Callable
 
-from zenform.runtime import codec, cpu, faults, protocol
+from zenform.runtime import codec, cpu, faults, pacing, protocol
 from zenform.runtime.bus import Planes, Transport, Watchdog, as_planes, find_stop
 from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, NeighbourLost
 from zenform.runtime.factory import (agent_factory_for, held_rows, initial_broadcasts, listeners_of,
@@ -70,12 +75,14 @@ class AgentNode:
         self.k = -1
         self.published = self.crashed = False
         self.coordinator_seen = self.coordinator_gone = False
+        self.coordinator_present = False     # its token, as the presence events last said
         self.seen: set[int] = set()          # agents whose alive token was seen (control plane)
         self.seen_clock: set[int] = set()    # ... and on the clock plane
         self.tokens: list = []
         self.live = self.nbr_live = self.clock_live = None
         self.ready = None
         self.triggers: list[int] = []
+        self.pace = self.late = None         # neighbour sync, paced: from Grant(0) (``pacing``)
 
     # --- start-up -------------------------------------------------------------------------
 
@@ -92,7 +99,7 @@ class AgentNode:
         self.c = {"state_sent": 0, "state_bytes": 0, "ack_sent": 0, "ack_bytes": 0, "note_sent": 0,
                   "grants_received": 0,
                   "delivered_from": {j: 0 for j in nbrs}, "delivered_bytes_from": {j: 0 for j in nbrs},
-                  "wait_s": 0.0, "compute_s": 0.0, "send_s": 0.0, "pid": os.getpid(),
+                  "wait_s": 0.0, "compute_s": 0.0, "send_s": 0.0, "pace_wait_s": 0.0, "pid": os.getpid(),
                   "host": socket.gethostname()}
         self.seq = 0
         faulted = not getattr(sc, "plain", True)
@@ -120,6 +127,7 @@ class AgentNode:
         self.note_pub = clock.publisher(keys.note(i)) if self.by_neighbours else None
         self.ack_pub = clock.publisher(keys.ack(i))
         self.result_pub = clock.publisher(keys.result(i))
+        self.hello_pub = clock.publisher(keys.hello(i))
         self.live = clock.presence(keys.alive_coordinator)
         wd.watch(self.live, self._on_coordinator)
         self.nbr_live = control.presence(keys.all_alive_control)
@@ -130,9 +138,10 @@ class AgentNode:
         self.tokens = [control.token(keys.alive_control(i)), clock.token(keys.alive_agent(i))]
 
     def _on_coordinator(self, key: str, alive: bool) -> None:
-        if alive:
-            self.coordinator_seen = True
-        elif self.coordinator_seen:
+        """The coordinator's token is a hint (anyone may declare one): its loss counts only
+        once a valid ``Grant`` came (``coordinator_seen``, set in ``_await_grant``)."""
+        self.coordinator_present = alive
+        if not alive and self.coordinator_seen:
             self.coordinator_gone = True
             lost = "" if self.bus.connected() or not self.client else " (the router is unreachable)"
             self.wd.fail(CoordinatorLost(f"{self.me}: the coordinator's liveliness token disappeared{lost}"))
@@ -147,6 +156,8 @@ class AgentNode:
             return
         if alive:
             self.seen.add(j)
+        elif self.k < 0:
+            self.seen.discard(j)        # (a forged token gone before the start: not seen)
         elif j in self.inbound.row and j in self.seen and j not in self.crash and 0 <= self.k < self.n_ticks:
             self.wd.fail(NeighbourLost(f"{self.me}: neighbour agent {j} disappeared at tick {self.k}"))
 
@@ -158,6 +169,8 @@ class AgentNode:
             return
         if alive:
             self.seen_clock.add(j)
+        elif self.k < 0:
+            self.seen_clock.discard(j)
 
     def _await_listeners(self) -> None:
         """Block until the ``alive`` token of every listener is seen (bounded), then ready."""
@@ -172,6 +185,24 @@ class AgentNode:
                                       what="start-up: the liveliness token of listener(s)")
             time.sleep(0.005)
         self.ready = self.bus.clock.token(self.keys.ready_agent(self.i))
+        self._hello()
+
+    def _hello(self) -> None:
+        """The sealed ``Hello`` that admits this agent (``protocol`` "Membership")."""
+        self.hello_pub.put(self.cod.encode(codec.Hello(self.run_id, self.i)))
+        self.next_hello = time.monotonic() + protocol.HELLO_EVERY
+
+    def _trust_coordinator(self) -> None:
+        """The first valid grant: from now on the coordinator's token counts. A token already
+        gone (a coordinator that granted and died) is a loss now; its presence event may lag
+        the grant a moment (the watchdog polls), so absent means absent for ROUTER_LOSS_GRACE."""
+        grace = time.monotonic() + protocol.ROUTER_LOSS_GRACE
+        while not self.coordinator_present and time.monotonic() < grace:
+            time.sleep(0.005)
+        self.coordinator_seen = True
+        if not self.coordinator_present:
+            self.coordinator_gone = True
+            raise CoordinatorLost(f"{self.me}: the coordinator's liveliness token went before its first grant was read")
 
     def _start_ticks(self) -> None:
         """The first grant is owed within the start-up wait; CPU time counts from here."""
@@ -184,11 +215,16 @@ class AgentNode:
         """One tick: its start, the owed states, the step, the sends. False once the last
         grant's broadcasts are drained, or at a scheduled crash (``crashed``)."""
         perf = time.perf_counter
+        if self.pace is not None and self.k + 1 < self.n_ticks:      # paced: not before its start
+            self.c["pace_wait_s"] += pacing.wait_until(self.pace.start(self.k + 1))
         t0 = perf()
         owed = self._neighbour_round() if self.by_neighbours and self.k >= 0 else self._await_grant()
         if owed is None:
             return False
         self.inbound.take(owed, self.k, self.deadline)
+        # every tick, either clock: a state key not read this tick must not fill up under a
+        # flood (a full FIFO channel blocks Zenoh's one receive thread, so it would stall
+        # this process's tick notes and grants too: docs/wire-format.md, Floods)
         if not self.by_neighbours:
             self.inbound.drain_others(owed, self.k)
         t1 = perf()
@@ -201,6 +237,8 @@ class AgentNode:
         triggered = bool(self.agent.step(k, self.inbound.held_for(k)))
         t2 = perf()
         self._send(k, triggered)
+        if self.late is not None:
+            self.late.note(k, time.monotonic_ns(), self.i)
         c["compute_s"] += t2 - t1
         c["send_s"] += perf() - t2
         return True
@@ -208,7 +246,12 @@ class AgentNode:
     def _await_grant(self):
         """The next grant's broadcasters; None at a scheduled crash (the record published)."""
         while True:
-            msg = self.wd.recv(self.grant_sub, self.grant_key, self.deadline)
+            first = self.k < 0          # until the first grant: repeat the Hello
+            wait_to = min(self.deadline, self.next_hello) if first else self.deadline
+            msg = self.wd.recv(self.grant_sub, self.grant_key, wait_to)
+            if msg is None and first and time.monotonic() < self.deadline:
+                self._hello()
+                continue
             if msg is None:
                 raise LockstepTimeout(sender="coordinator", receiver=self.me, tick=self.k + 1,
                                       waited=self.startup_timeout if self.k < 0 else self.wait_timeout,
@@ -219,12 +262,22 @@ class AgentNode:
             if kind is None:
                 break
             self.reject(kind)
+        if self.k < 0:
+            self._trust_coordinator()
         self.k = k = msg.tick
         self.c["grants_received"] += 1
+        if msg.pace is not None and self.by_neighbours and self.pace is None:
+            self._take_pace(msg.pace)
         if self.crash_at is not None and k >= self.crash_at:
             return self._crash_out(k)
         self.deadline = time.monotonic() + self.wait_timeout
         return msg.broadcasters
+
+    def _take_pace(self, pace) -> None:
+        """Grant(0)'s pace (t0, period, tolerance; ``pacing``): wait for tick 0's start."""
+        self.pace = pacing.Pace(*pace).local()
+        self.late = pacing.LateTicks(self.pace)
+        self.c["pace_wait_s"] += pacing.wait_until(self.pace.start(0))
 
     def _neighbour_round(self) -> list[int] | None:
         """Neighbour sync: tick k starts once every neighbour's tick note of tick k-1 is in;
@@ -290,6 +343,8 @@ class AgentNode:
             c["fault_events"] = self.inbox.flat_events()
         if crashed_at is not None:
             c["crashed_at_tick"] = int(crashed_at)
+        if self.late is not None:
+            c["pace_late"] = self.late.counters()
         counters = dict(c)
         counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
         counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}

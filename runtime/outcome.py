@@ -87,7 +87,13 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
     report; also what a multi-host ``zenform coordinator`` uses after ``run_coordinator``."""
     run_id = report.run_id
     counters = {i: r.counters for i, r in report.results.items()}
+    late = [c.pop("pace_late") for _, c in sorted(counters.items()) if "pace_late" in c]
     traffic = build_traffic(scenario, run_id, counters, report.counters, report.kernel)
+    if "pace" in report.counters:       # --pace R: the late ticks (``pacing.summarise``)
+        from zenform.runtime.pacing import summarise
+        mine = report.counters.pop("pace_late", None)
+        traffic["pacing"] = summarise(report.counters.pop("pace"), late + ([mine] if mine else []),
+                                      scenario.n_ticks)
     ticks_s = report.counters["ticks_s"]
     timing = {
         "startup_s": report.counters["startup_s"], "ticks_s": ticks_s,

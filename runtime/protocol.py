@@ -22,6 +22,17 @@ agent that outlives ``k_c`` has acknowledged a tick >= ``k_c`` (so every listene
 j's last message off the wire): the record, the crash entry and the fault events are those
 of the grant clock.
 
+Membership (``admit_hello``): liveliness tokens carry no tag, so anyone on the router can
+declare or drop one. A token is therefore only a hint: the coordinator admits agent i on
+its first valid ``Hello`` (sealed with the run's secret, sent on ``agent/<i>/hello`` once i
+is ready and repeated every ``HELLO_EVERY`` until the first ``Grant``), grants tick 0 only
+when all N are admitted (else ``StartupTimeout`` at the start-up timeout, forged tokens or
+not), and treats an ``alive`` token's loss as a lost agent only for an admitted agent. An
+agent likewise trusts the coordinator's token only after the first valid ``Grant``. Zenoh
+keeps a key's token while any session declares it, so a forged twin going changes nothing;
+a forged twin staying can hide a real loss, which then ends the run at the bounded
+wait (``WAIT_TIMEOUT``) instead of at once.
+
 Admission: each ``admit_*`` function returns None for a message the receiver takes, or the
 rejection kind (``codec.REJECT_KINDS``) it is counted under; the receiver changes nothing else.
 """
@@ -56,6 +67,8 @@ STARTUP_TIMEOUT = 60.0
 LOCAL_STARTUP_TIMEOUT = 120.0
 #: start-up of a multi-host run (``zenform coordinator`` / ``agent``): agents started by hand
 MULTIHOST_STARTUP_TIMEOUT = 600.0
+#: start-up: an agent repeats its ``Hello`` this often until the first grant
+HELLO_EVERY = 0.25
 #: the shortest wait for what comes after the ticks (results, Stop): they carry histories
 END_WAIT_FLOOR = 30.0
 #: after an abort, how long the coordinator collects the surviving agents' records
@@ -161,6 +174,16 @@ def admit_progress(msg, last: int, n_ticks: int, crash_tick: int | None = None) 
         return None
     if k >= n_ticks or not progress_due(k, n_ticks) or (crash_tick is not None and k > crash_tick):
         return "tick"
+    return None
+
+
+def admit_hello(msg, n: int, admitted) -> str | None:
+    """An agent's ``Hello`` admitting it to the run (a repeat of an admitted one: None too,
+    so the repeats the agent sends until the first grant are not counted as foreign)."""
+    if type(msg) is not codec.Hello:
+        return "unexpected"
+    if msg.sender >= n:
+        return "sender"
     return None
 
 

@@ -257,6 +257,9 @@ def overview(run_dir: str | Path) -> Overview:
     if not isinstance(traffic, dict):
         notes.append("no traffic.json")
         traffic = {}
+    if isinstance(traffic.get("pacing"), dict):         # --pace: the late ticks, never hidden
+        from zenform.runtime.pacing import describe
+        notes.append(describe(traffic["pacing"]))
     return Overview(path=run_dir, complete=complete, error=manifest.get("error"),
                     summary=summary_table(manifest, run_dir),
                     metrics=metrics_table(metrics) if isinstance(metrics, dict) else None,

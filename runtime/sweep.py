@@ -181,7 +181,8 @@ def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
         scenario = load_scenario(scenario_path, sets)
         if distributed:
             from zenform.runtime.launcher import run_distributed
-            run = run_distributed(scenario, figures=False, out_dir=run_dir, tol=tol)
+            from zenform.runtime.protocol import DEFAULT_SYNC   # the clock `zenform run` uses
+            run = run_distributed(scenario, figures=False, out_dir=run_dir, tol=tol, sync=DEFAULT_SYNC)
             result = run.sim_result(scenario)
             metrics = run.metrics if run_dir else compute_metrics(result, scenario.time.tick, tol)
             fault_totals = run.traffic

@@ -30,7 +30,13 @@ Version 2 also drops ``ratio_to_periodic``, a copy of ``event_to_periodic_ratio`
 Rejections (``runtime/codec.py``): every receiver counts, by kind, what arrived on its keys
 and was not a valid message of this run (bad tag, garbage, replays, ...): ``rejected``
 (totals by kind), ``rejected_by_receiver`` (``coordinator`` and ``agent <i>``) and
-``per_agent[i].rejected``. A clean run has ``rejected == {}``.
+``per_agent[i].rejected``. A clean run has ``rejected == {}``. The count is of what a
+receiver read off its subscriber channels before its counters were taken (an agent's at
+its Result, the coordinator's at the Stop), so it is a lower bound on the foreign traffic:
+it leaves out what Zenoh dropped before delivery (a flooder's puts use Zenoh's default
+``CongestionControl.DROP``) and what still waited, unread, in a channel when the counters
+were taken (at most ``transport.CHANNEL_CAPACITY`` = 65,536 per subscriber;
+docs/wire-format.md, "Floods").
 
 The periodic baseline (computed, not run): every agent broadcasts at the end of every tick,
 ``N * n_ticks`` state messages, each delivered to every listener: ``n_links * n_ticks``.

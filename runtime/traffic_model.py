@@ -64,7 +64,7 @@ def clock_plane(scenario: Scenario, sync: str = protocol.COORDINATOR) -> dict:
 
 def default_sync() -> str:
     """The clock ``zenform run`` uses when ``--sync`` is not given."""
-    return getattr(protocol, "DEFAULT_SYNC", protocol.COORDINATOR)
+    return protocol.DEFAULT_SYNC
 
 
 def periodic_baseline(scenario: Scenario, trigger_ticks, sync: str | None = None) -> dict:

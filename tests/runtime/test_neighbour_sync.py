@@ -44,7 +44,7 @@ def _same(a, b) -> None:
 def test_neighbour_sync_equals_reference_and_the_coordinator_clock(path, sets, mode, per, tmp_path):
     scenario = load_scenario(path, sets)
     ref = reference.run_reference(scenario)
-    clocked = run_distributed(scenario, figures=False, mode=mode)
+    clocked = run_distributed(scenario, figures=False, mode=mode, sync="coordinator")
     run = run_distributed(scenario, figures=False, mode=mode, agents_per_process=per,
                           sync="neighbours", out_dir=tmp_path / "run")
     res = run.sim_result(scenario)

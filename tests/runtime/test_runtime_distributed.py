@@ -153,6 +153,7 @@ def test_missing_owed_state_is_an_error_naming_sender_receiver_and_tick():
                 control = s.liveliness().declare_token(keys.alive_control(1))   # both planes' tokens
                 token = s.liveliness().declare_token(keys.alive_agent(1))
                 ready = s.liveliness().declare_token(keys.ready_agent(1))
+                transport.publisher(s, keys.hello(1)).put(cod.encode(codec.Hello(keys.run_id, 1)))
                 while True:
                     m = cod.decode(grants.recv().payload.to_bytes())
                     if type(m) is codec.Stop:
@@ -260,7 +261,12 @@ def test_agent_exits_by_itself_when_the_coordinator_token_goes():
         p = transport_process(scenario, endpoint, keys.run_id, wait_timeout=60)
         try:
             token = router.liveliness().declare_token(keys.alive_coordinator)
-            alive_agents.recv()          # agent 0 is up and subscribed
+            # agent 0's listener (agent 1) as tokens, so that agent 0 gets ready and reads the
+            # grant (only after a valid grant does the coordinator's token count)
+            listener = [router.liveliness().declare_token(k)
+                        for k in (keys.alive_control(1), keys.alive_agent(1))]
+            while str(alive_agents.recv().key_expr) != keys.alive_agent(0):
+                pass                     # agent 0 is up and subscribed
             router.put(keys.grant, codec.Codec(keys.run_id, SECRET).encode(codec.Grant(keys.run_id, 0, ())))
             token.undeclare()            # the coordinator vanishes without a Stop
             p.join(timeout=5)            # well inside the agent's 60 s wait timeout
