@@ -29,6 +29,7 @@ import atexit
 import multiprocessing as mp
 import os
 import sys
+import time
 from pathlib import Path
 
 PRELOAD = "zenform.runtime.agent_preload"
@@ -80,8 +81,13 @@ def prestart() -> bool:
         return False        # started by someone else, with other preloads: not ours to use
     mp.set_forkserver_preload([PRELOAD])
     forkserver.ensure_running()
-    _started = (os.getpid(), fingerprint())
+    _started = (os.getpid(), fingerprint(), time.time())
     return True
+
+
+def started_at() -> float | None:
+    """The wall time this process started its fork server (None: not started here)."""
+    return _started[2] if _started is not None and _started[0] == os.getpid() else None
 
 
 def context():

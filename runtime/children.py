@@ -25,6 +25,19 @@ from zenform.runtime.spawn import NodeSpec, ProcessSpec, agent_main
 TERMINATE_GRACE = 2.0   # SIGTERM -> SIGKILL; with the final join this stays within 5 s
 REAP_GRACE = 3.0        # after a clean run, how long the agents get to exit by themselves
 
+#: One reader at a time of a process's exit status: a fork-server child's status comes down a
+#: pipe (its sentinel) that ``join``/``exitcode`` read; two threads reading it at once (the
+#: child monitor and a crash's kill) leave one with EOF, which multiprocessing reports as
+#: exit code 255 instead of the -9 of the SIGKILL.
+STATUS_LOCK = threading.Lock()
+
+
+def join(p, timeout: float) -> int | None:
+    """``p.join(timeout)`` then ``p.exitcode``, one thread at a time (``STATUS_LOCK``)."""
+    with STATUS_LOCK:
+        p.join(timeout=timeout)
+        return p.exitcode
+
 
 def prestart() -> bool:
     """Start the agents' fork server now, so that its imports overlap the caller's own work
@@ -65,7 +78,7 @@ class ChildMonitor(threading.Thread):
         while pending and not self.stop.is_set():
             for s in mp.connection.wait(list(pending), timeout=0.1):
                 q, p = pending.pop(s)
-                p.join(timeout=1.0)
+                join(p, 1.0)
                 lost = [i for i in self.hosted[q] if i not in self.expected]
                 if not self.stop.is_set() and lost:
                     also = f" (hosting agents {', '.join(map(str, self.hosted[q]))})" if len(self.hosted[q]) > 1 else ""
@@ -125,10 +138,7 @@ class AgentProcesses:
         p = self.procs[a]
         self.monitor.expected.add(a)
         os.kill(p.pid, signal.SIGKILL)
-        p.join(timeout=5.0)
-        deadline = time.monotonic() + 5.0   # the child monitor may be reaping it too
-        while p.exitcode is None and time.monotonic() < deadline:
-            time.sleep(0.01)
+        join(p, 5.0)                        # the child monitor may be reading it too
         for entry in self.top.processes:
             if entry.get("role") == "agent" and entry.get("index") == a:
                 entry.update(crashed=True, killed_at_tick=k, signal="SIGKILL")

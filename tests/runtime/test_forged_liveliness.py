@@ -14,20 +14,13 @@ from zenform.runtime import codec, transport
 from zenform.runtime.coordinator import Coordinator, run_router
 from zenform.runtime.errors import StartupTimeout
 from zenform.runtime.launcher import run_distributed
+from test_reliability_distributed import reap
 from test_runtime_distributed import check_equal_to_reference
 from zenform_dummy_agent import DummyAgent, ring
 from zenform_forger import forger_main
 
 pytestmark = pytest.mark.zenoh
 CTX = mp.get_context("spawn")
-
-
-def reap(*procs) -> None:
-    for p in procs:
-        if p is not None and p.is_alive():
-            p.kill()
-        if p is not None:
-            p.join(timeout=5)
 
 
 def _router():

@@ -54,8 +54,9 @@ def test_agents_fork_from_a_server_that_never_imported_zenoh(capfd):
     assert got["zenoh_at_entry"] is False
     assert got["numba"] and got["kernel"]             # preloaded: the fork server's imports
     from zenform.agents import kernel
-    if kernel.warm_marker().exists():                 # compiled: loaded from the cache by the server
-        assert got["overloads"] >= 1
+    marker = kernel.warm_marker()
+    if marker.exists() and marker.stat().st_mtime < agent_server.started_at():
+        assert got["overloads"] >= 1                  # compiled before the server started: loaded from the cache
     assert got["env"] == "set after the server started"
     assert got["ppid"] != os.getpid()                 # a child of the server, not of this process
     assert got["alive_fd"] is None                    # its copy of the server's pipe closed
