@@ -93,7 +93,10 @@ def soak(ticks: int, every: float, dummy: bool = False) -> dict:
         state["stop"].set()
     # only samples taken while the clock was still advancing: after the last tick the
     # agents pack and ship their whole histories (tens of MB each), which is not growth
-    during = [s for prev, s in zip(samples, samples[1:]) if 0 < s[1] < ticks and s[1] > prev[1]]
+    # (and while every process is still there: rss_kib is None for one that has exited, and
+    # forked agents exit within milliseconds of the last tick, before its progress report)
+    during = [s for prev, s in zip(samples, samples[1:]) if 0 < s[1] < ticks and s[1] > prev[1]
+              and None not in s[2].values()]
     warm_tick = max(ticks // 10, min(30_000, ticks // 2))
     warm = [s for s in during if s[1] >= warm_tick]
     growth = {}
