@@ -35,7 +35,7 @@ from zenform.runtime.host_wire import (ALL_ALIVE, Accepted, Assign, Exited, Host
                                        HostRefused, HostRejected, HostsMissing, Info, Kill, Killed, Probe,
                                        Refused, host_key, host_of_alive, run_secret)
 from zenform.runtime.keys import Keys, check_run_id
-from zenform.runtime.outcome import DistributedRun, assemble_run, finish_rundir, write_partial
+from zenform.runtime.outcome import DistributedRun, assemble_run, finish_rundir, record_abort
 
 HOST_TIMEOUT = 30.0       # how long to wait for the hosts to be present and answer
 KILL_TIMEOUT = 10.0       # a crash fault's SIGKILL, done by the daemon
@@ -302,10 +302,7 @@ def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None
             finally:
                 plane.close()
     except BaseException as exc:
-        if rundir is not None:
-            rundir.fail(exc)
-            if coord is not None and coord.partial:
-                write_partial(rundir, coord)
+        record_abort(rundir, coord, exc)
         raise
     finally:
         restore_sigterm()

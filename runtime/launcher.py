@@ -51,7 +51,7 @@ from zenform.runtime.factory import agent_factory_for, broadcast_length, warm_ke
 from zenform.runtime.keys import Keys, check_run_id
 from zenform.runtime.live import LiveRecording
 from zenform.runtime.outcome import (DistributedRun, assemble_run, finish_rundir,  # noqa: F401
-                                     write_partial)
+                                     record_abort)
 from zenform.runtime.protocol import check_sync
 
 
@@ -295,10 +295,7 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
     except BaseException as exc:
         if live is not None:
             live.close(None)
-        if rundir is not None:
-            rundir.fail(exc)
-            if coord is not None and coord.partial:
-                write_partial(rundir, coord)
+        record_abort(rundir, coord, exc)
         raise
     finally:
         restore_sigterm()
@@ -376,10 +373,7 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
                                  pace_tolerance=pace_tolerance,
                                  broadcast_length=broadcast_length(agent_factory_for(agent_factory, scenario), scenario))
     except BaseException as exc:
-        if rundir is not None:
-            rundir.fail(exc)
-            if made and made[0].partial:       # as run_distributed: the survivors' records
-                write_partial(rundir, made[0])
+        record_abort(rundir, made[0] if made else None, exc)   # as run_distributed
         raise
     # the agents ran elsewhere: their pids come back in their counters
     for i in sorted(report.results):

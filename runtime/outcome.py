@@ -46,6 +46,16 @@ def finish_rundir(rundir, scenario, run: "DistributedRun", processes: list[dict]
     write_faults(rundir.path, scenario, run)
 
 
+def record_abort(rundir, coord, exc: BaseException) -> None:
+    """An aborted run: the run directory (if any) says why, and keeps the records the
+    surviving agents handed over (``write_partial``) when the coordinator got that far."""
+    if rundir is None:
+        return
+    rundir.fail(exc)
+    if coord is not None and coord.partial:
+        write_partial(rundir, coord)
+
+
 def write_partial(rundir, coord) -> None:
     """The records the agents handed over when the run was aborted: ``partial.npz`` holds
     ``<field>.<i>`` (each agent's history arrays, NaN past its last tick) and
