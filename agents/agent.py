@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from zenform.agents import kernel
+from zenform.agents import kernel, params
 from zenform.agents.errors import DivergenceError
 from zenform.agents.formation import formation_offset, formation_trajectory
 from zenform.agents.leader import leader_state, leader_trajectory
@@ -57,19 +57,19 @@ class AgentState:
         return self.buffer[kernel.AF]
 
 
-def agent_params(scenario: Scenario, index: int) -> kernel.AgentParams:
+def agent_params(scenario: Scenario, index: int) -> params.AgentParams:
     """The kernel's parameter tuple for follower ``index``."""
     sc, c = scenario, scenario.controller
     nbr = np.array(scenario.neighbours(index), dtype=np.int64)
     a = scenario.adjacency[index, nbr].astype(float)
     b = float(scenario.leader_weights[index])
-    rows = {name: getattr(c, name) for name in kernel.VEC_ROWS[:10]}
+    rows = {name: getattr(c, name) for name in params.VEC_ROWS[:10]}
     if c.observer == "finite_time":          # Remark 3: the finite-time observer has no sig^q term
         rows["k2"] = np.zeros(3)
     rows.update(drag=sc.followers.drag, gravity=sc.followers.gravity,
                 leader_origin=sc.leader.origin, leader_velocity=sc.leader.velocity)
-    vec = np.ascontiguousarray([rows[name] for name in kernel.VEC_ROWS], dtype=float)
-    return kernel.AgentParams(
+    vec = np.ascontiguousarray([rows[name] for name in params.VEC_ROWS], dtype=float)
+    return params.AgentParams(
         index=index, nbr=nbr, a=a, b=b, degree=float(a.sum() + b), vec=vec,
         tf=c.tf, a_f=c.a, p=c.p, q=c.q, use_q=1.0 if c.law == "fixed_time" else 0.0,
         sign_mode=TANH if c.sign == "tanh" else SGN, width=c.tanh_width,
@@ -79,7 +79,7 @@ def agent_params(scenario: Scenario, index: int) -> kernel.AgentParams:
         shape_code=sc.formation.code, radius=sc.formation.radius, shape_omega=sc.formation.omega,
         phases=sc.formation.phases.copy(), offsets=np.ascontiguousarray(sc.formation.offsets),
         tick=sc.time.tick, substeps=sc.time.substeps,
-        integrator=kernel.RK4 if sc.time.integrator == "rk4" else kernel.EULER,
+        integrator=params.RK4 if sc.time.integrator == "rk4" else params.EULER,
         adaptive=bool(sc.time.adaptive), stability_factor=sc.time.stability_factor,
         max_refine=sc.time.max_refine)
 
@@ -113,7 +113,7 @@ class KernelBuffers(NamedTuple):
     an engine that steps a group of agents in one compiled call (``runtime/reference.py``):
     it stacks them, runs, and writes them back with ``restore``."""
 
-    packed: tuple          # kernel.pack(params)
+    packed: tuple          # params.pack(agent_params)
     state: np.ndarray      # (4, 3) x, v, delta, alpha_f
     last: np.ndarray       # (6,) the last broadcast
     record: np.ndarray     # (5, n_ticks + 1, 3), rows kernel.RECORD_ROWS
@@ -130,7 +130,7 @@ class FollowerAgent:
         self.params = agent_params(scenario, index)
         self.neighbours = scenario.neighbours(index)
         self._compiled = compiled
-        self._packed = kernel.pack(self.params) if compiled else None
+        self._packed = params.pack(self.params) if compiled else None
         self._tick_fn = kernel.agent_tick if compiled else kernel.agent_tick_numpy
         # (11)'s thresholds; tightened by the loss-aware trigger, infinite for the periodic baseline
         self._eps = agent_thresholds(scenario, index)

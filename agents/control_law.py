@@ -15,24 +15,51 @@ from zenform.agents.sign import sgn, sig
 
 
 @register_jitable
+def leader_error(x_i, s_i, x0, b_i):
+    """The leader's term of eq. (9): ``b_i (x_i - s_i - x_0)``."""
+    return b_i * (x_i - s_i - x0)
+
+
+@register_jitable
+def neighbour_error(x_i, s_i, a_ij, x_j, s_j):
+    """Neighbour j's term of eq. (9): ``a_ij (x_i - s_i - x_j + s_j)``."""
+    return a_ij * (x_i - s_i - x_j + s_j)
+
+
+@register_jitable
 def formation_error(x_i, s_i, x0, b_i, a, x_j, s_j):
-    """Eq. (9): ``e1_i = sum_j a_ij (x_i - s_i - x_j + s_j) + b_i (x_i - s_i - x_0)``.
+    """Eq. (9): ``e1_i = sum_j a_ij (x_i - s_i - x_j + s_j) + b_i (x_i - s_i - x_0)``,
+    summed from the leader's term on, neighbours in order (the lane kernel, agents/lanes.py,
+    adds the same terms in the same order).
 
     With the neighbours' last broadcasts ``x_j^c`` as ``x_j`` this is eq. (14).
     """
-    e = b_i * (x_i - s_i - x0)
+    e = leader_error(x_i, s_i, x0, b_i)
     for r in range(a.shape[0]):
-        e = e + a[r] * (x_i - s_i - x_j[r] + s_j[r])
+        e = e + neighbour_error(x_i, s_i, a[r], x_j[r], s_j[r])
     return e
+
+
+@register_jitable
+def leader_rates(b_i, x0dot, degree, sdot_i):
+    """The agent's own terms of ``feedforward``: ``b_i x_0' + (d_i + b_i) sigma_i,2``."""
+    return b_i * x0dot + degree * sdot_i
+
+
+@register_jitable
+def neighbour_rates(a_ij, xdot_j, sdot_j):
+    """Neighbour j's term of ``feedforward``: ``a_ij (x_j'^c - sigma_j,2)``."""
+    return a_ij * (xdot_j - sdot_j)
 
 
 @register_jitable
 def feedforward(a, xdot_j, sdot_j, b_i, x0dot, degree, sdot_i):
     """The known rates in eq. (13):
-    ``sum_j a_ij x_j'^c + b_i x_0' + (d_i + b_i) sigma_i,2 - sum_j a_ij sigma_j,2``."""
-    f = b_i * x0dot + degree * sdot_i
+    ``sum_j a_ij x_j'^c + b_i x_0' + (d_i + b_i) sigma_i,2 - sum_j a_ij sigma_j,2``,
+    in the same order as ``formation_error``."""
+    f = leader_rates(b_i, x0dot, degree, sdot_i)
     for r in range(a.shape[0]):
-        f = f + a[r] * (xdot_j[r] - sdot_j[r])
+        f = f + neighbour_rates(a[r], xdot_j[r], sdot_j[r])
     return f
 
 

@@ -11,20 +11,16 @@ so the stiff far-from-formation transient stays stable and costs only the steps 
 
 ``agent_tick`` (numba, one axis at a time on scalars, no allocation in the loop) and
 ``agent_tick_numpy`` (numpy on (3,) vectors, readable) call the same element-wise
-functions of agents/ and are tested equal.
+functions of agents/ and are tested equal. The reference engine runs the paper's case on
+lanes instead (``agents/lanes.py``: the same ``closed_loop``, vectorized over followers and
+axes). The parameters a tick takes are ``agents/params.py``; how it is compiled and cached,
+``agents/jit.py``.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
-from pathlib import Path
-from typing import NamedTuple
-
 import numpy as np
-from numba import config as numba_config
 from llvmlite import ir
-from numba import njit
 from numba.core import types as nbtypes
 from numba.extending import intrinsic, register_jitable
 
@@ -33,51 +29,10 @@ from zenform.agents.dynamics import acceleration, lumped_disturbance
 from zenform.agents.filter import filter_rate
 from zenform.agents.formation import formation_offset
 from zenform.agents.leader import leader_state
+from zenform.agents.jit import compiled
 from zenform.agents.observer import observer_estimate, observer_rate
-
-
-
-def _cache_dir() -> str:
-    """numba's on-disk cache, keyed on every source file of agents/.
-
-    numba checks only the jitted function's own file, so an edit to an inlined helper in
-    another module (sign.py, observer.py, ...) would load a stale kernel: the digest in the
-    folder name makes such an edit compile afresh.
-    """
-    digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(path.name.encode() + path.read_bytes())
-    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "zenform", "numba")
-    return os.path.join(base, digest.hexdigest()[:16])
-
-
-def warm_marker() -> Path:
-    """A file in the kernel's cache folder saying ``agent_step`` is compiled there, for this
-    numba, this Python and this kernel.py (numba's index checks the file's mtime too), so a
-    launcher can skip compiling it once more before it starts the agents."""
-    import sys
-
-    import numba
-
-    stamp = Path(__file__).stat().st_mtime_ns
-    return Path(_cache_dir()) / (f"warm-agent_step-numba{numba.__version__}"
-                                 f"-py{sys.version_info.major}{sys.version_info.minor}-{stamp}")
-
-
-def compiled(fn):
-    """``njit(cache=True, nogil=True)`` with the cache in ``_cache_dir()`` (numba's global
-    setting is left as it was)."""
-    old = numba_config.CACHE_DIR
-    numba_config.CACHE_DIR = _cache_dir()
-    try:
-        return njit(cache=True, error_model="numpy", nogil=True)(fn)
-    finally:
-        numba_config.CACHE_DIR = old
-
-
-EULER = 0
-RK4 = 1
+from zenform.agents.params import (DRAG, EULER, GAMMA, GRAVITY, K1, K2, K3, K4, K5, K6, K7, K8, K9,
+                                   LEADER_ORIGIN, LEADER_VELOCITY, AgentParams, unpack)
 
 #: status codes of agent_tick
 OK = 0
@@ -86,55 +41,6 @@ TOO_STIFF = 2
 
 #: beyond this magnitude a state component counts as exploding
 EXPLODED = 1e12
-
-
-#: rows of ``AgentParams.vec`` (3,)-vectors: the diagonal gains of Table 3, the drag
-#: diagonal ``C``, gravity ``g`` and the leader's origin and velocity (line trajectory).
-VEC_ROWS = ("k1", "k2", "k3", "k4", "k5", "k6", "k7", "k8", "k9", "gamma",
-            "drag", "gravity", "leader_origin", "leader_velocity")
-K1, K2, K3, K4, K5, K6, K7, K8, K9, GAMMA, DRAG, GRAVITY, LEADER_ORIGIN, LEADER_VELOCITY = range(14)
-
-
-class AgentParams(NamedTuple):
-    """Everything one follower's loop needs, fixed for the run (numba-friendly).
-
-    The (3,)-vectors are rows of one array ``vec`` (names in ``VEC_ROWS``): a tuple
-    member that is an array costs an atomic reference count each time the tuple crosses a
-    compiled call, and with fourteen of them that was half the substep's time.
-    """
-
-    index: int
-    nbr: np.ndarray          # (K,) int64 neighbour ids
-    a: np.ndarray            # (K,) float a_ij
-    b: float                 # leader weight b_i
-    degree: float            # d_i + b_i
-    vec: np.ndarray          # (14, 3), rows VEC_ROWS; k2 is zero for the finite-time observer
-    tf: float
-    a_f: float
-    p: float
-    q: float
-    use_q: float             # 1.0 fixed-time law, 0.0 finite-time comparator (Sec. 5.2)
-    sign_mode: int
-    width: float
-    input_gain: float        # M_i = 1 / m_i
-    leader_code: int         # Assumption 3: the leader trajectory is known
-    leader_r: float
-    leader_omega: float
-    leader_vz: float
-    shape_code: int
-    radius: float
-    shape_omega: float
-    phases: np.ndarray       # (N,)
-    offsets: np.ndarray      # (N, 3)
-    tick: float
-    substeps: int
-    integrator: int
-    adaptive: bool
-    stability_factor: float
-    max_refine: int
-
-    def gain(self, name: str) -> np.ndarray:
-        return self.vec[VEC_ROWS.index(name)]
 
 
 # state rows of the (4, 3) buffer; AgentState in agent.py names them
@@ -174,36 +80,6 @@ def _should_trigger(state, last, eps_x, eps_v):
     return nx >= eps_x or nv >= eps_v
 
 
-# ----------------------------------------------------------------------------- parameters, packed
-
-#: float and int members of AgentParams, in the order of ``pack``'s two arrays
-FLOAT_FIELDS = ("b", "degree", "tf", "a_f", "p", "q", "use_q", "width", "input_gain",
-                "leader_r", "leader_omega", "leader_vz", "radius", "shape_omega", "tick",
-                "stability_factor")
-INT_FIELDS = ("index", "sign_mode", "leader_code", "shape_code", "substeps", "integrator",
-              "adaptive", "max_refine")
-
-
-def pack(P: AgentParams) -> tuple:
-    """``AgentParams`` as plain arrays ``(fp, ip, vec, nbr, a, phases, offsets)``.
-
-    A compiled call unboxes a NamedTuple of 29 members field by field (~10 us); arrays
-    cross the call boundary cheaply and ``_unpack`` rebuilds the same tuple inside.
-    """
-    fp = np.array([float(getattr(P, name)) for name in FLOAT_FIELDS])
-    ip = np.array([int(getattr(P, name)) for name in INT_FIELDS], dtype=np.int64)
-    return (fp, ip, np.ascontiguousarray(P.vec, dtype=float),
-            np.ascontiguousarray(P.nbr, dtype=np.int64), np.ascontiguousarray(P.a, dtype=float),
-            np.ascontiguousarray(P.phases, dtype=float), np.ascontiguousarray(P.offsets, dtype=float))
-
-
-@register_jitable
-def _unpack(fp, ip, vec, nbr, a, phases, offsets):
-    return AgentParams(ip[0], nbr, a, fp[0], fp[1], vec, fp[2], fp[3], fp[4], fp[5], fp[6],
-                       ip[1], fp[7], fp[8], ip[2], fp[9], fp[10], fp[11], ip[3], fp[12],
-                       fp[13], phases, offsets, fp[14], ip[4], ip[5], ip[6] != 0, fp[15], ip[7])
-
-
 # ----------------------------------------------------------------------------- one tick
 
 @register_jitable
@@ -240,6 +116,30 @@ def _tick_times(P, k, table, everyone):
             _time_values(P, t + h, table[3 * s + 2], everyone)
 
 
+@register_jitable
+def closed_loop(e1, ff, v, delta, af, d, k, degree, tf, a_f, m, p, q, use_q, mode, width):
+    """The loop's rates on one axis once the formation error ``e1`` (14) and the known rates
+    ``ff`` of (13) are summed over the neighbours: ``k`` is that axis's (k1, ..., k9,
+    Gamma, drag C, gravity g). Returns ``(v', delta', alpha_f', u, W_hat, W, alpha)``.
+    ``axis_rates`` and the lane kernel (agents/lanes.py) both end here."""
+    k1, k2, k3, k4, k5, k6, k7, k8, k9, gamma, drag, gravity = k
+    alpha = virtual_control(e1, ff, degree, k4, k5, k6, gamma, p, q, use_q, mode, width)   # (13)
+    af_dot = filter_rate(af, alpha, tf, a_f, p, q, use_q, mode, width)                    # (15)
+    e2 = v - af                                                                           # (16)
+    w_hat = observer_estimate(v - delta, k1, k2, k3, p, q, mode, width)                   # (5)
+    u = control_law(e2, w_hat, af_dot, k7, k8, k9, p, q, use_q, m)                        # (18)
+    w = lumped_disturbance(v, gravity, drag, d)                                           # (3)
+    # (1) with P = I, Q = 0; (4)
+    return acceleration(w, m, u), observer_rate(w_hat, m, u), af_dot, u, w_hat, w, alpha
+
+
+@register_jitable(inline='always')
+def axis_gains(g, c):
+    """``closed_loop``'s ``k`` of axis ``c`` from ``AgentParams.vec``."""
+    return (g[K1, c], g[K2, c], g[K3, c], g[K4, c], g[K5, c], g[K6, c], g[K7, c], g[K8, c],
+            g[K9, c], g[GAMMA, c], g[DRAG, c], g[GRAVITY, c])
+
+
 @register_jitable(inline='always')
 def axis_rates(P, tv, c, x, v, delta, af, held, d, s_j, sd_j):
     """Right-hand side of the agent's closed loop on axis ``c`` (every law of Section 5 is
@@ -249,25 +149,17 @@ def axis_rates(P, tv, c, x, v, delta, af, held, d, s_j, sd_j):
     ``held`` (K, 6) the neighbours' last broadcasts, ``d`` the disturbance draw; ``s_j``,
     ``sd_j`` (K,) are scratch. Returns ``(x', v', delta', alpha_f', u, W_hat, W, alpha,
     E)``, E the formation error (14)."""
-    g = P.vec
     for r in range(P.nbr.shape[0]):
         base = 6 + 6 * P.nbr[r]
         s_j[r] = tv[base + c]
         sd_j[r] = tv[base + 3 + c]
     own = 6 + 6 * P.index
-    a, b, degree, p, q, use_q, mode, width = P.a, P.b, P.degree, P.p, P.q, P.use_q, P.sign_mode, P.width
-    m, tf, a_f = P.input_gain, P.tf, P.a_f
-    e1 = formation_error(x, tv[own + c], tv[c], b, a, held[:, c], s_j)                    # (14)
-    ff = feedforward(a, held[:, 3 + c], sd_j, b, tv[3 + c], degree, tv[own + 3 + c])
-    alpha = virtual_control(e1, ff, degree, g[K4, c], g[K5, c], g[K6, c], g[GAMMA, c],
-                            p, q, use_q, mode, width)                                     # (13)
-    af_dot = filter_rate(af, alpha, tf, a_f, p, q, use_q, mode, width)                    # (15)
-    e2 = v - af                                                                           # (16)
-    w_hat = observer_estimate(v - delta, g[K1, c], g[K2, c], g[K3, c], p, q, mode, width)  # (5)
-    u = control_law(e2, w_hat, af_dot, g[K7, c], g[K8, c], g[K9, c], p, q, use_q, m)      # (18)
-    w = lumped_disturbance(v, g[GRAVITY, c], g[DRAG, c], d)                               # (3)
-    # (1) with P = I, Q = 0; (4); (15)
-    return v, acceleration(w, m, u), observer_rate(w_hat, m, u), af_dot, u, w_hat, w, alpha, e1
+    e1 = formation_error(x, tv[own + c], tv[c], P.b, P.a, held[:, c], s_j)                # (14)
+    ff = feedforward(P.a, held[:, 3 + c], sd_j, P.b, tv[3 + c], P.degree, tv[own + 3 + c])
+    vdot, ddot, af_dot, u, w_hat, w, alpha = closed_loop(
+        e1, ff, v, delta, af, d, axis_gains(P.vec, c), P.degree, P.tf, P.a_f, P.input_gain,
+        P.p, P.q, P.use_q, P.sign_mode, P.width)
+    return v, vdot, ddot, af_dot, u, w_hat, w, alpha, e1
 
 
 @register_jitable
@@ -537,7 +429,7 @@ def agent_step(fp, ip, vec, nbr, a, phases, offsets, k, state, held, noise, aux_
     """``agent_tick`` on the ``pack``-ed parameters, then the record rows and the trigger
     (``_record_and_trigger``): FollowerAgent.step in one compiled call.
     Returns (status, largest refinement, triggered)."""
-    P = _unpack(fp, ip, vec, nbr, a, phases, offsets)
+    P = unpack(fp, ip, vec, nbr, a, phases, offsets)
     table = _table(P)
     if not P.adaptive:
         _tick_times(P, k, table, False)
@@ -561,7 +453,7 @@ def group_ticks(fp, ip, vec, nbr, nbr_start, a, phases, offsets, k0, nk, states,
     Returns (status, agent, tick) of a failure, or (OK, -1, -1).
     """
     N = states.shape[0]
-    params = [_unpack(fp[i], ip[i], vec[i], nbr[nbr_start[i]:nbr_start[i + 1]],
+    params = [unpack(fp[i], ip[i], vec[i], nbr[nbr_start[i]:nbr_start[i + 1]],
                       a[nbr_start[i]:nbr_start[i + 1]], phases, offsets) for i in range(N)]
     P0 = params[0]
     table = _table(P0)

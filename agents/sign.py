@@ -19,15 +19,27 @@ ONE_THIRD = 1.0 / 3.0
 
 
 @register_jitable
+def is_cube(r):
+    """``sig(z)^r`` is ``z^3``."""
+    return r == 3.0
+
+
+@register_jitable
+def is_cube_root(r):
+    """``sig(z)^r`` is ``cbrt(z)`` (r is 1/3 to within 1e-15)."""
+    return abs(r - ONE_THIRD) < 1e-15
+
+
+@register_jitable
 def sig(z, r):
     """``sig(z)^r = |z|^r sgn(z)`` (Notation, Section 2).
 
     The paper's exponents have exact fast forms: ``r = 3`` is ``z^3`` and ``r = 1/3`` is
     ``cbrt(z)`` (a general ``pow`` costs several times more in the hot loop).
     """
-    if r == 3.0:
+    if is_cube(r):
         return z * z * z
-    if abs(r - ONE_THIRD) < 1e-15:
+    if is_cube_root(r):
         return cbrt(z)
     return np.abs(z) ** r * np.sign(z)
 
@@ -65,32 +77,26 @@ def _from_bits(typingctx, i):
 
 CBRT2 = 1.2599210498948731648            # 2^(1/3)
 SQR_CBRT2 = 1.5874010519681994748        # 2^(2/3)
-_CBRT_FACTOR = (1.0 / SQR_CBRT2, 1.0 / CBRT2, 1.0, CBRT2, SQR_CBRT2)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _cbrt(x):
     """glibc 2.36's ``cbrt`` (sysdeps/ieee754/dbl-64/s_cbrt.c), operation for operation.
 
     ``frexp`` and ``ldexp`` become exponent-field arithmetic, so the whole function
     inlines: in the kernel's loop glibc's call, with its own calls to ``frexp`` and
-    ``scalbn``, was a fifth of the time. tests/agents/test_sign.py checks every result
-    against ``np.cbrt`` (this machine's libm) bit for bit.
+    ``scalbn``, was a fifth of the time. Written without branches (the special cases and
+    the subnormal scaling are computed and selected), so a loop of it over an array
+    vectorizes (agents/lanes.py); the selected values are glibc's. tests/agents/test_sign.py
+    checks every result against ``np.cbrt`` (this machine's libm) bit for bit.
     """
     bits = _bits(x)
-    field = (bits >> 52) & 0x7FF
-    mant = bits & 0xFFFFFFFFFFFFF
-    if field == 0x7FF or (field == 0 and mant == 0):
-        return x + x                                   # NaN, +-inf, +-0
-    shift = 0
-    if field == 0:                                     # subnormal: scale by 2^54 first
-        a = _from_bits(bits & 0x7FFFFFFFFFFFFFFF) * 18014398509481984.0
-        bits = _bits(a)
-        field = (bits >> 52) & 0x7FF
-        mant = bits & 0xFFFFFFFFFFFFF
-        shift = 54
-    xe = field - 1022 - shift                          # frexp: |x| = xm 2^xe, xm in [0.5, 1)
-    xm = _from_bits(mant | (1022 << 52))
+    special = ((bits >> 52) & 0x7FF) == 0x7FF or (bits & 0x7FFFFFFFFFFFFFFF) == 0   # NaN, +-inf, +-0
+    subnormal = ((bits >> 52) & 0x7FF) == 0             # scaled by 2^54 first
+    scaled = _bits(_from_bits(bits & 0x7FFFFFFFFFFFFFFF) * 18014398509481984.0)
+    b = scaled if subnormal else bits
+    xe = ((b >> 52) & 0x7FF) - 1022 - (54 if subnormal else 0)   # frexp: |x| = xm 2^xe, xm in [0.5, 1)
+    xm = _from_bits((b & 0xFFFFFFFFFFFFF) | (1022 << 52))
     u = (0.354895765043919860
          + ((1.50819193781584896
              + ((-2.11499494167371287
@@ -104,13 +110,16 @@ def _cbrt(x):
             * xm))
     t2 = u * u * u
     e3 = xe // 3 if xe >= 0 else -((-xe) // 3)         # C's truncating xe / 3 and xe % 3
-    ym = u * (t2 + 2.0 * xm) / (2.0 * t2 + xm) * _CBRT_FACTOR[2 + xe - 3 * e3]
-    if not x > 0.0:
-        ym = -ym
-    return ym * _from_bits((e3 + 1023) << 52)          # ldexp(ym, e3), exact: 2^e3 is normal
+    r = xe - 3 * e3
+    factor = 1.0 / SQR_CBRT2 if r == -2 else (1.0 / CBRT2 if r == -1 else (
+        CBRT2 if r == 1 else (SQR_CBRT2 if r == 2 else 1.0)))
+    ym = u * (t2 + 2.0 * xm) / (2.0 * t2 + xm) * factor
+    ym = ym if x > 0.0 else -ym
+    y = ym * _from_bits((e3 + 1023) << 52)              # ldexp(ym, e3), exact: 2^e3 is normal
+    return x + x if special else y
 
 
-@overload(cbrt)
+@overload(cbrt, inline="always")
 def _cbrt_overload(z):
     if isinstance(z, types.Float):
         return lambda z: _cbrt(z)

@@ -1,5 +1,7 @@
 """Speed of the reference engine: agent-substeps per second of the compiled kernel and of
-the numpy reference, and the wall time of the full paper scenario.
+the numpy reference, and the wall time of the full paper scenario, through the lane kernel
+(agents/lanes.py, the engine's choice for the paper's law) and, alternated with it run by
+run, through ``kernel.group_ticks`` (one follower at a time, the lanes switched off).
 
     python bench/bench_engine.py            # 0.05 s runs for the rates, full 30 s x 3
     python bench/bench_engine.py --smoke    # tiny sizes, a few seconds (used by a test)
@@ -26,13 +28,20 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper.toml"
 
 
-def _run(sets: list[str], compiled: bool) -> tuple[float, int]:
+def _run(sets: list[str], compiled: bool, lanes: bool = True) -> tuple[float, int]:
+    from zenform.agents import lanes as lane_kernel
     from zenform.agents.scenario import load_scenario
     from zenform.runtime.reference import run_reference
     sc = load_scenario(PAPER, sets)
-    t0 = time.perf_counter()
-    run_reference(sc, compiled=compiled)
-    wall = time.perf_counter() - t0
+    applies = lane_kernel.applies
+    if not lanes:
+        lane_kernel.applies = lambda fp, ip: False
+    try:
+        t0 = time.perf_counter()
+        run_reference(sc, compiled=compiled)
+        wall = time.perf_counter() - t0
+    finally:
+        lane_kernel.applies = applies
     return wall, sc.n_ticks * sc.n_followers * sc.time.substeps
 
 
@@ -70,9 +79,13 @@ def main(argv=None) -> dict:
     import zenform.runtime.reference  # noqa: F401  (numba, the kernels' module)
     t_import = time.perf_counter() - t_import
 
-    first_wall, _ = _run([f"time.duration={full}"] if full else [], True)   # loads the cache
-    walls = [first_wall] + [_run([f"time.duration={full}"] if full else [], True)[0]
-                            for _ in range(repeats - 1)]
+    full_sets = [f"time.duration={full}"] if full else []
+    first_wall, _ = _run(full_sets, True)   # loads the cache
+    _run(["time.duration=0.01"], True, lanes=False)
+    walls, group_walls = [first_wall], [_run(full_sets, True, lanes=False)[0]]
+    for _ in range(repeats - 1):
+        walls.append(_run(full_sets, True)[0])
+        group_walls.append(_run(full_sets, True, lanes=False)[0])
     rate_sets = [f"time.duration={short}"]
     c_wall, c_sub = min(_run(rate_sets, True) for _ in range(3))
     n_wall, n_sub = _run(rate_sets, False)
@@ -87,6 +100,9 @@ def main(argv=None) -> dict:
         "full_wall_median_s": statistics.median(walls),
         "full_walls_s": walls,
         "full_substeps_per_s": sc.n_ticks * sc.n_followers * sc.time.substeps / statistics.median(walls),
+        "full_group_walls_s": group_walls,
+        "full_group_wall_median_s": statistics.median(group_walls),
+        "lanes_speedup": statistics.median(group_walls) / statistics.median(walls),
         "short_duration_s": short,
         "compiled_substeps_per_s": c_sub / c_wall,
         "numpy_substeps_per_s": n_sub / n_wall,
@@ -100,6 +116,9 @@ def main(argv=None) -> dict:
             (f"full {sc.time.duration:g} s run, first (cache load) (s)", f"{first_wall:.2f}"),
             (f"full {sc.time.duration:g} s run, median of {len(walls)} (s)", f"{res['full_wall_median_s']:.2f}")]
     rows.append(("full run (agent-substeps/s)", f"{res['full_substeps_per_s']:.3e}"))
+    rows.append((f"full run, group_ticks (no lanes), median of {len(group_walls)} (s)",
+                 f"{res['full_group_wall_median_s']:.2f}"))
+    rows.append(("ratio group_ticks / lanes", f"{res['lanes_speedup']:.2f}"))
     rows.append(("ratio full run / numpy", f"{res['full_substeps_per_s'] / res['numpy_substeps_per_s']:.0f}"))
     if args.cold:
         rows.append((f"full {sc.time.duration:g} s run, cold: import + compile (s)", f"{res['cold_wall_s']:.2f}"))

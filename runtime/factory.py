@@ -92,16 +92,16 @@ def warm_kernel_cache(agent_factory, scenario, status: Callable[[str], None] | N
     """Step a throwaway follower once in this process, so that a JIT-compiled kernel (numba,
     ``cache=True``) is in the on-disk cache before N agents start and load it, instead of
     compiling it N times at once (a fresh clone: ~64 s of start-up with 4 agents on 2 cores).
-    The paper's kernel leaves ``kernel.warm_marker()`` once compiled, and later runs skip the
+    The paper's kernel leaves ``jit.warm_marker()`` once compiled, and later runs skip the
     step (0.2 s of every start-up); ``status`` is told only when the step is taken."""
-    from zenform.agents import kernel
+    from zenform.agents import jit
     from zenform.agents.agent import FollowerAgent
 
     factory = agent_factory_for(agent_factory, scenario)
     if int(scenario.n_followers) == 0:
         return
     paper = factory is FollowerAgent
-    if paper and kernel.warm_marker().exists():
+    if paper and jit.warm_marker().exists():
         return                            # compiled by an earlier run: the agents load it
     if status is not None:
         status("compiling the kernel (once)")
@@ -109,6 +109,6 @@ def warm_kernel_cache(agent_factory, scenario, status: Callable[[str], None] | N
     warm_up(factory, scenario, 0, held_rows(nbrs, initial_broadcasts(factory, scenario, nbrs)))
     if paper:
         try:
-            kernel.warm_marker().touch()
+            jit.warm_marker().touch()
         except OSError:                   # a read-only cache: warm up every time, as before
             pass

@@ -7,10 +7,11 @@ Delivery semantics (the README's time scheme, ``runtime/delivery.py``): a broadc
 the end of tick k is what its neighbours hold from tick k+1; at t = 0 the initial states
 count as known.
 
-With the compiled kernel the followers' ticks run in ``kernel.group_ticks``, one compiled
-call per disturbance chunk (``NOISE_CHUNK`` ticks): the same ``_tick`` and trigger code
-as ``FollowerAgent.step`` (which the distributed runtime calls), on the agents' own
-parameters, disturbance draws and state, without a Python round trip per tick.
+With the compiled kernel the followers' ticks run in one compiled call per disturbance
+chunk (``NOISE_CHUNK`` ticks): ``lanes.lane_ticks`` for the paper's exponents (every
+follower's axes as lanes of one vectorized loop), else ``kernel.group_ticks``; both do the
+operations of ``FollowerAgent.step`` (which the distributed runtime calls), on the agents'
+own parameters, disturbance draws and state, without a Python round trip per tick.
 ``compiled=False``, and any plug-in law, steps the agents one tick at a time through ``step``.
 
 A scenario with faults or a Section 6 extension (``not scenario.plain``) runs stepwise too,
@@ -27,7 +28,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from zenform.agents import kernel
+from zenform.agents import kernel, lanes
 from zenform.agents.agent import NOISE_CHUNK, FollowerAgent
 from zenform.agents.contract import checked_agent_class
 from zenform.agents.errors import DivergenceError
@@ -162,6 +163,7 @@ def _run_grouped(scenario, agents, progress) -> None:
     refine = np.array([a.max_refine_seen for a in agents], dtype=np.int64)
     eps_x, eps_v = agents[0].thresholds
     chunk = NOISE_CHUNK
+    ticks = lanes.lane_ticks if lanes.applies(fp, ip) else kernel.group_ticks
     noise = [np.empty((n, chunk, scenario.time.substeps, 3)) for _ in range(2)]
 
     def draw(out: np.ndarray) -> np.ndarray:
@@ -180,7 +182,7 @@ def _run_grouped(scenario, agents, progress) -> None:
             nk = min(chunk, n_ticks - k0)
             fired = np.empty((n, nk), dtype=np.int64)
             n_fired = np.zeros(n, dtype=np.int64)
-            status, who, k_bad = kernel.group_ticks(
+            status, who, k_bad = ticks(
                 fp, ip, vec, nbr, nbr_start, wts, phases, offsets, k0, nk, states, bcast, this,
                 aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, refine)
             for i, a in enumerate(agents):

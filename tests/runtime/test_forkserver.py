@@ -53,8 +53,8 @@ def test_agents_fork_from_a_server_that_never_imported_zenoh(capfd):
     got = _run_probe()
     assert got["zenoh_at_entry"] is False
     assert got["numba"] and got["kernel"]             # preloaded: the fork server's imports
-    from zenform.agents import kernel
-    marker = kernel.warm_marker()
+    from zenform.agents import jit
+    marker = jit.warm_marker()
     if marker.exists() and marker.stat().st_mtime < agent_server.started_at():
         assert got["overloads"] >= 1                  # compiled before the server started: loaded from the cache
     assert got["env"] == "set after the server started"

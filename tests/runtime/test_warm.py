@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from zenform.agents import kernel
+from zenform.agents import jit, kernel
 from zenform.agents.scenario import load_scenario
 from zenform.runtime.factory import warm_kernel_cache
 from tests.conftest import PAPER
@@ -10,7 +10,7 @@ from tests.conftest import PAPER
 
 def test_warm_up_runs_once_and_leaves_a_marker(tmp_path, monkeypatch):
     marker = tmp_path / "warm-agent_step"
-    monkeypatch.setattr(kernel, "warm_marker", lambda: marker)
+    monkeypatch.setattr(jit, "warm_marker", lambda: marker)
     scenario = load_scenario(PAPER, ["time.duration=0.01"])
     stepped = []
     monkeypatch.setattr("zenform.runtime.factory.warm_up", lambda *a: stepped.append(a[2]))
@@ -30,7 +30,7 @@ def test_the_marker_changes_with_the_kernel_file_stamp(tmp_path, monkeypatch):
     shutil.copy(kernel.__file__, copy)
     monkeypatch.setattr(kernel, "__file__", str(copy))
     os.utime(copy, ns=(1_000_000_000, 1_000_000_000))
-    first = kernel.warm_marker().name
+    first = jit.warm_marker().name
     os.utime(copy, ns=(2_000_000_000, 2_000_000_000))
-    assert kernel.warm_marker().name != first
+    assert jit.warm_marker().name != first
     assert "numba" in first and "-py3" in first

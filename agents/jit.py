@@ -1,0 +1,65 @@
+"""How the kernels are compiled: numba's on-disk cache keyed on agents/, the marker that says
+the paper's step is compiled, and the two decorators (``compiled``, ``inlined``)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import types
+from pathlib import Path
+
+from numba import config as numba_config
+from numba import njit
+from numba.extending import register_jitable
+
+
+def _cache_dir() -> str:
+    """numba's on-disk cache, keyed on every source file of agents/.
+
+    numba checks only the jitted function's own file, so an edit to an inlined helper in
+    another module (sign.py, observer.py, ...) would load a stale kernel: the digest in the
+    folder name makes such an edit compile afresh.
+    """
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode() + path.read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "zenform", "numba")
+    return os.path.join(base, digest.hexdigest()[:16])
+
+
+def warm_marker() -> Path:
+    """A file in the kernel's cache folder saying ``agent_step`` is compiled there, for this
+    numba, this Python and this kernel.py (numba's index checks the file's mtime too), so a
+    launcher can skip compiling it once more before it starts the agents."""
+    import sys
+
+    import numba
+
+    from zenform.agents import kernel
+
+    stamp = Path(kernel.__file__).stat().st_mtime_ns
+    return Path(_cache_dir()) / (f"warm-agent_step-numba{numba.__version__}"
+                                 f"-py{sys.version_info.major}{sys.version_info.minor}-{stamp}")
+
+
+def inlined(fn):
+    """A twin of the jitable ``fn`` (same code) that numba inlines wherever it is called
+    (``inline="always"``). The lane kernel needs the closed loop inlined to vectorize it;
+    the scalar kernel is faster calling it (``FollowerAgent.step`` took about 8% longer with
+    it inlined)."""
+    twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_inlined",
+                              fn.__defaults__, fn.__closure__)
+    twin.__doc__ = fn.__doc__
+    return register_jitable(inline="always")(twin)
+
+
+def compiled(fn):
+    """``njit(cache=True, nogil=True)`` with the cache in ``_cache_dir()`` (numba's global
+    setting is left as it was)."""
+    old = numba_config.CACHE_DIR
+    numba_config.CACHE_DIR = _cache_dir()
+    try:
+        return njit(cache=True, error_model="numpy", nogil=True)(fn)
+    finally:
+        numba_config.CACHE_DIR = old
