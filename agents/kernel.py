@@ -474,16 +474,28 @@ def group_ticks(fp, ip, vec, nbr, nbr_start, a, phases, offsets, k0, nk, states,
             refine[i] = max(refine[i], most)
             if status != OK:
                 return status, i, k
-            went[i] = _record_and_trigger(k, states[i], aux_first[i], aux_last[i], rec[i],
-                                          last[i], eps_x, eps_v)
-            if went[i]:
-                fired[i, n_fired[i]] = k
-                n_fired[i] += 1
-        for i in range(N):                 # delivered for tick k+1, after every agent stepped
-            if went[i]:
-                for c in range(6):
-                    bcast[i, c] = last[i, c]
+        end_group_tick(k, states, aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired,
+                       went, bcast)
     return OK, -1, -1
+
+
+@register_jitable
+def end_group_tick(k, states, aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired,
+                   went, bcast):
+    """After every follower of a group stepped tick k: each one's record rows and trigger
+    (``_record_and_trigger``; trigger ticks into ``fired``), then the broadcasts delivered
+    into ``bcast``, held by the neighbours from tick k+1."""
+    N = states.shape[0]
+    for i in range(N):
+        went[i] = _record_and_trigger(k, states[i], aux_first[i], aux_last[i], rec[i],
+                                      last[i], eps_x, eps_v)
+        if went[i]:
+            fired[i, n_fired[i]] = k
+            n_fired[i] += 1
+    for i in range(N):
+        if went[i]:
+            for c in range(6):
+                bcast[i, c] = last[i, c]
 
 
 @compiled

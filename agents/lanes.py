@@ -29,8 +29,8 @@ from numba.extending import register_jitable
 
 from zenform.agents.control_law import leader_error, leader_rates, neighbour_error, neighbour_rates
 from zenform.agents.jit import compiled, inlined
-from zenform.agents.kernel import (AF, DELTA, DIVERGED, EXPLODED, OK, V, X, _euler, _record_and_trigger,
-                                   _table, _tick_times, closed_loop)
+from zenform.agents.kernel import (AF, DELTA, DIVERGED, EXPLODED, OK, V, X, _euler, _table, _tick_times,
+                                   closed_loop, end_group_tick)
 from zenform.agents.params import EULER, VEC_ROWS, unpack
 from zenform.agents.sign import ONE_THIRD, SGN, is_cube, is_cube_root
 
@@ -221,19 +221,12 @@ def _ticks(w, idx, block, kmax, P0, nbr, nbr_start, k0, nk, states, bcast, noise
                 states[i, V, c] = w[p + S_V * LANES]
                 states[i, DELTA, c] = w[p + S_DELTA * LANES]
                 states[i, AF, c] = w[p + S_AF * LANES]
-        for i in range(N):                 # in follower order, as group_ticks stops
+        for i in range(N):                 # the first in follower order, as group_ticks stops
             for c in range(3):
                 if w[_slot(i, c, block) + BAD * LANES] > 0.0:
                     return DIVERGED, i, k
-            went[i] = _record_and_trigger(k, states[i], aux_first[i], aux_last[i], rec[i],
-                                          last[i], eps_x, eps_v)
-            if went[i]:
-                fired[i, n_fired[i]] = k
-                n_fired[i] += 1
-        for i in range(N):                 # delivered for tick k+1, after every agent stepped
-            if went[i]:
-                for c in range(6):
-                    bcast[i, c] = last[i, c]
+        end_group_tick(k, states, aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired,
+                       went, bcast)
     return OK, -1, -1
 
 
