@@ -28,18 +28,22 @@ def _cache_dir() -> str:
     return os.path.join(base, digest.hexdigest()[:16])
 
 
-def warm_marker() -> Path:
-    """A file in the kernel's cache folder saying ``agent_step`` is compiled there, for this
-    numba, this Python and this kernel.py (numba's index checks the file's mtime too), so a
-    launcher can skip compiling it once more before it starts the agents."""
+def warm_marker(name: str = "agent_step", source: str | None = None) -> Path:
+    """A file in the kernel's cache folder saying the compiled function ``name`` (defined
+    in ``source``, default kernel.py) is compiled there, for this numba, this Python and
+    this source file (numba's index checks the file's mtime too): a launcher skips
+    compiling ``agent_step`` once more before it starts the agents, ``zenform sim`` says
+    "compiling the kernel (once)" only when its engine's kernel has no marker."""
     import sys
 
     import numba
 
-    from zenform.agents import kernel
+    if source is None:
+        from zenform.agents import kernel
 
-    stamp = Path(kernel.__file__).stat().st_mtime_ns
-    return Path(_cache_dir()) / (f"warm-agent_step-numba{numba.__version__}"
+        source = kernel.__file__
+    stamp = Path(source).stat().st_mtime_ns
+    return Path(_cache_dir()) / (f"warm-{name}-numba{numba.__version__}"
                                  f"-py{sys.version_info.major}{sys.version_info.minor}-{stamp}")
 
 

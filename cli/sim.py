@@ -9,8 +9,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from zenform.cli.common import (FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg, SetOpt, TolOpt,
-                                errors_to_exit, faults_line, load, writable_target)
+from zenform.cli.common import (FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg, SetOpt, StatusLine,
+                                TolOpt, errors_to_exit, faults_line, load, writable_target)
 from zenform.runtime.paper_table import PAPER_TABLE4, ROW_NAMES  # Table 4 lives in runtime/
 
 
@@ -39,7 +39,7 @@ def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: Tol
     with errors_to_exit():
         sc = load(scenario, set_)
         run = simulate(sc, engine="sim", out=out, tol=tol, figures=figures, overwrite=overwrite,
-                       progress=Progress(sc.time.tick, "sim "))
+                       progress=Progress(sc.time.tick, "sim "), status=StatusLine("sim: "))
     typer.echo(_summary(run.path, run.metrics, run.traffic))
     if not sc.plain:                      # the fault totals jobs.simulate merged into traffic.json
         typer.echo(faults_line(run.traffic or {}))

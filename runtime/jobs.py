@@ -16,9 +16,11 @@ from zenform.runtime.traffic_model import periodic_baseline
 
 def simulate(*, scenario: Scenario, out: str | Path | None = None, tol: float = DEFAULT_TOL,
              figures: bool = True, overwrite: bool = False,
-             progress: Callable[[int, int, int], None] | None = None) -> tuple[Path, dict]:
+             progress: Callable[[int, int, int], None] | None = None,
+             status: Callable[[str], None] | None = None) -> tuple[Path, dict]:
     """Run the in-process reference engine into a run directory; return (path, metrics).
-    A faulted run also gets ``faults.npz`` and the fault totals in ``traffic.json``."""
+    A faulted run also gets ``faults.npz`` and the fault totals in ``traffic.json``.
+    ``status`` gets the engine's start-up line ("compiling the kernel (once)")."""
     checked_agent_class(scenario)         # a bad law (AgentContractError) writes no directory
     path = Path(out) if out is not None else default_run_dir(scenario, "sim")
     run = RunDir(path, scenario, "sim", overwrite=overwrite)
@@ -26,7 +28,7 @@ def simulate(*, scenario: Scenario, out: str | Path | None = None, tol: float = 
         from zenform.runtime.figures import prewarm
         prewarm(scenario.n_ticks + 1, scenario=scenario, tol=tol)
     try:
-        result = run_reference(scenario, progress=progress)
+        result = run_reference(scenario, progress=progress, status=status)
     except (DivergenceError, KeyboardInterrupt) as exc:
         run.fail(exc)
         raise

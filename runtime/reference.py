@@ -23,12 +23,13 @@ crashed follower stops stepping at its crash tick. The fault events are in
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 
 import numpy as np
 
-from zenform.agents import kernel, lanes
+from zenform.agents import jit, kernel, lanes
 from zenform.agents.agent import NOISE_CHUNK, FollowerAgent
 from zenform.agents.contract import checked_agent_class
 from zenform.agents.errors import DivergenceError
@@ -51,16 +52,18 @@ def build_agents(scenario: Scenario, *, compiled: bool = True) -> list:
 
 
 def run_reference(scenario: Scenario, *, compiled: bool = True,
-                  progress: Callable[[int, int, int], None] | None = None) -> SimResult:
+                  progress: Callable[[int, int, int], None] | None = None,
+                  status: Callable[[str], None] | None = None) -> SimResult:
     """Simulate the scenario in-process and return the result (raises DivergenceError;
-    AgentContractError for a plug-in law that breaks the contract)."""
+    AgentContractError for a plug-in law that breaks the contract). ``status`` is told
+    "compiling the kernel (once)" when the compiled engine's kernel is not in the cache yet."""
     agents = build_agents(scenario, compiled=compiled)
     paper = all(isinstance(a, FollowerAgent) for a in agents)
     events = held = None
     if not scenario.plain:
         events, held, ticks = _run_faulted(scenario, agents, progress)
     elif compiled and paper:
-        _run_grouped(scenario, agents, progress)
+        _run_grouped(scenario, agents, progress, status)
         ticks = [a.trigger_ticks for a in agents]
     else:
         ticks = _run_stepwise(scenario, agents, progress)
@@ -138,9 +141,9 @@ def _run_stepwise(scenario, agents, progress) -> list[list[int]]:
     return ticks
 
 
-def _run_grouped(scenario, agents, progress) -> None:
-    """All agents' ticks in ``kernel.group_ticks``, one compiled call per ``NOISE_CHUNK``
-    ticks, on the agents' own buffers (``FollowerAgent.kernel_buffers``), which end as
+def _run_grouped(scenario, agents, progress, status=None) -> None:
+    """All agents' ticks in ``lanes.lane_ticks`` (where it applies) or ``kernel.group_ticks``,
+    one compiled call per ``NOISE_CHUNK`` ticks, on the agents' own buffers (``FollowerAgent.kernel_buffers``), which end as
     ``step`` would have left them. The kernel releases the GIL: the next chunk's
     disturbance is drawn on a second thread while it runs (double-buffered; the same values
     as drawing tick by tick)."""
@@ -149,11 +152,15 @@ def _run_grouped(scenario, agents, progress) -> None:
     n = len(agents)
     n_ticks = scenario.n_ticks
     bcast = np.array([a.initial_broadcast() for a in agents])     # (N, 6) last broadcasts
+    packed = [a.kernel_buffers().packed for a in agents]
+    fp, ip, vec = (np.stack([p[j] for p in packed]) for j in range(3))
+    ticks = lanes.lane_ticks if lanes.applies(fp, ip) else kernel.group_ticks
+    warm = jit.warm_marker(ticks.__name__, sys.modules[ticks.__module__].__file__)
+    if status is not None and not warm.exists():      # before start(): it compiles too
+        status("compiling the kernel (once)")
     for a in agents:
         a.start(bcast[np.asarray(a.neighbours, dtype=np.int64)])
     bufs = [a.kernel_buffers() for a in agents]
-    packed = [b.packed for b in bufs]
-    fp, ip, vec = (np.stack([p[j] for p in packed]) for j in range(3))
     nbr = np.concatenate([p[3] for p in packed]).astype(np.int64)
     wts = np.concatenate([p[4] for p in packed]).astype(float)
     nbr_start = np.concatenate([[0], np.cumsum([len(p[3]) for p in packed])]).astype(np.int64)
@@ -163,7 +170,6 @@ def _run_grouped(scenario, agents, progress) -> None:
     refine = np.array([a.max_refine_seen for a in agents], dtype=np.int64)
     eps_x, eps_v = agents[0].thresholds
     chunk = NOISE_CHUNK
-    ticks = lanes.lane_ticks if lanes.applies(fp, ip) else kernel.group_ticks
     noise = [np.empty((n, chunk, scenario.time.substeps, 3)) for _ in range(2)]
 
     def draw(out: np.ndarray) -> np.ndarray:
@@ -195,9 +201,18 @@ def _run_grouped(scenario, agents, progress) -> None:
                 raise DivergenceError(who, int(k_bad), k_bad * a.params.tick, detail)
             sent += int(n_fired.sum())
             t_last = _report(progress, k0 + nk, n_ticks, sent, t_last)
+    _mark(warm)
     for i, b in enumerate(bufs):
         b.state[:] = states[i]
         b.last[:] = last[i]
         b.record[:] = rec[i]
         b.aux_first[:] = aux_first[i]
         b.aux_last[:] = aux_last[i]
+
+
+def _mark(marker) -> None:
+    """Leave the kernel's warm marker (a read-only cache: none, and the line shows again)."""
+    try:
+        marker.touch()
+    except OSError:
+        pass

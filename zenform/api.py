@@ -76,7 +76,7 @@ def simulate(scenario, engine: str = "sim", out: str | Path | None = None,
 
     ``overrides``: ``{"controller.law": "finite_time"}`` (Python values) or a list of
     ``"key=value"`` strings, as ``--set``. ``options`` go to the engine: for ``"sim"``
-    ``progress(done, total, broadcasts)``; for ``"distributed"`` those of
+    ``progress(done, total, broadcasts)`` and ``status(text)``; for ``"distributed"`` those of
     ``zenform.runtime.launcher.run_distributed`` (``mode``, ``sync``, ``agents_per_process``,
     ``wait_timeout``, ``progress``, ``recording``...).
     """
@@ -91,7 +91,7 @@ def simulate(scenario, engine: str = "sim", out: str | Path | None = None,
     if engine == "sim":
         from zenform.runtime.jobs import simulate as run_sim
 
-        unknown = sorted(set(options) - {"progress"})
+        unknown = sorted(set(options) - {"progress", "status"})
         if unknown:
             raise TypeError(f"engine 'sim' takes no option(s) {', '.join(unknown)}")
         run_sim(scenario=sc, out=path, tol=tol, figures=figures, overwrite=overwrite, **options)

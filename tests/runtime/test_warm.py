@@ -34,3 +34,33 @@ def test_the_marker_changes_with_the_kernel_file_stamp(tmp_path, monkeypatch):
     os.utime(copy, ns=(2_000_000_000, 2_000_000_000))
     assert jit.warm_marker().name != first
     assert "numba" in first and "-py3" in first
+
+
+def test_sim_says_compiling_until_its_kernel_is_marked(tmp_path, monkeypatch):
+    """The reference engine tells ``status`` it compiles while its kernel has no marker, and
+    leaves one after the run."""
+    from zenform.runtime.reference import run_reference
+
+    asked = []
+
+    def marker(name, source):
+        asked.append(name)
+        return tmp_path / f"warm-{name}"
+
+    monkeypatch.setattr(jit, "warm_marker", marker)
+    scenario = load_scenario(PAPER, ["time.duration=0.01"])
+    said: list[str] = []
+    run_reference(scenario, status=said.append)
+    assert said == ["compiling the kernel (once)"] and (tmp_path / "warm-lane_ticks").exists()
+    run_reference(scenario, status=said.append)
+    assert said == ["compiling the kernel (once)"]            # marked: said once
+    run_reference(load_scenario(PAPER, ["time.duration=0.01", "controller.sign=tanh"]), status=said.append)
+    assert asked[-1] == "group_ticks" and said[-1] == "compiling the kernel (once)"   # another kernel
+
+
+def test_the_lane_kernel_marker_is_left_in_the_cache():
+    from zenform.agents import lanes
+    from zenform.runtime.reference import run_reference
+
+    run_reference(load_scenario(PAPER, ["time.duration=0.01"]))
+    assert jit.warm_marker("lane_ticks", lanes.__file__).exists()
