@@ -10,8 +10,13 @@ neighbour j in B waits for j's ``State`` of tick k-1 and holds it (``inbound.Inb
 ``delivery.held_from``); (3) runs ``agent.step(k, held)``; (4) if it triggered, publishes its
 ``State`` (tick k) and then (5) its ``Ack(k, broadcast, seq)`` (under neighbour sync only
 when it did not broadcast, and at progress ticks). ``Grant(n_ticks, B)`` ends the run: the
-node drains the last broadcasts, publishes
-its ``Result`` and waits for ``Stop``.
+node drains the last broadcasts, publishes its ``Result`` and waits for ``Stop``.
+
+Before tick 0 the node declares its subscribers, publishers and presence watches, then its
+``alive`` tokens, waits for its listeners' tokens and says ``Hello`` until the first grant
+(``node_presence.Roster``: who it has seen, and when a lost token fails the run). Its
+record, the waits after the last tick and the partial record it hands over on an abort are
+``node_finish``'s; what it is owed and holds is ``inbound.Inbound``'s.
 
 Under a fault schedule (``runtime/faults.py``) every owed ``State`` is still received from
 the wire, then handed to the node's ``Inbox``, which drops it, holds it back until its due
@@ -19,7 +24,7 @@ tick, or holds it (with the predictor applied), exactly as in the in-process eng
 scheduled to crash before tick ``k_c`` publishes its ``Result`` (its record up to the crash)
 when it gets ``Grant(k_c)`` (under neighbour sync: when it reaches tick ``k_c``, then its
 crash notice; its listeners stop waiting for it, ``protocol``) and then waits: the
-launcher SIGKILLs it.
+launcher SIGKILLs it (``node_finish.EndOfRun.await_kill``).
 
 Paced under neighbour sync (``--pace R``, ``runtime/pacing.py``): ``Grant(0)`` carries the
 pace (t0, period, tolerance); the node starts no tick k before ``t0 + k * period`` and notes
@@ -40,12 +45,13 @@ from collections.abc import Callable
 
 from zenform.runtime import codec, cpu, faults, pacing, protocol
 from zenform.runtime.bus import Planes, Transport, Watchdog, as_planes, find_stop
-from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, NeighbourLost
+from zenform.runtime.errors import CoordinatorLost, LockstepTimeout
 from zenform.runtime.factory import (agent_factory_for, held_rows, initial_broadcasts, listeners_of,
                                      neighbours_of, warm_up)
 from zenform.runtime.inbound import Inbound
 from zenform.runtime.keys import Keys
-from zenform.runtime.stop_watch import StopWatch
+from zenform.runtime.node_finish import EndOfRun, result_of
+from zenform.runtime.node_presence import Roster
 
 #: where ``phases`` pauses: alive token declared; ready; a tick done; Result published
 DECLARED, READY, TICK, PUBLISHED = "declared", "ready", "tick", "published"
@@ -77,13 +83,8 @@ class AgentNode:
         self.me = f"agent {self.i}"
         self.k = -1
         self.published = self.crashed = False
-        self.coordinator_seen = self.coordinator_gone = False
-        self.coordinator_present = False     # its token, as the presence events last said
-        self.seen: set[int] = set()          # agents whose alive token was seen (control plane)
-        self.seen_clock: set[int] = set()    # ... and on the clock plane
         self.tokens: list = []
-        self.live = self.nbr_live = self.clock_live = None
-        self.ready = self.stop_watch = None
+        self.ready = None
         self.triggers: list[int] = []
         self.pace = self.late = None         # neighbour sync, paced: from Grant(0) (``pacing``)
 
@@ -114,6 +115,8 @@ class AgentNode:
                                {j: len(v) for j, v in init.items()}, inbox=self.inbox, counters=self.c,
                                rec=self.rec, n_ticks=self.n_ticks, wait_timeout=self.wait_timeout,
                                crash=self.crash)
+        self.roster = Roster(self.keys, self.me, nbrs, self.crash, n_ticks=self.n_ticks,
+                             tick=lambda: self.k, client=self.client, clock=self.by_neighbours)
 
     def _declare(self, planes: Planes, wd: Watchdog) -> None:
         """Subscribers and publishers of both planes (``bus.Planes``: the State on the
@@ -131,64 +134,17 @@ class AgentNode:
         self.ack_pub = clock.publisher(keys.ack(i))
         self.result_pub = clock.publisher(keys.result(i))
         self.hello_pub = clock.publisher(keys.hello(i))
-        self.live = clock.presence(keys.alive_coordinator)
-        wd.watch(self.live, self._on_coordinator)
-        self.nbr_live = control.presence(keys.all_alive_control)
-        wd.watch(self.nbr_live, self._on_agent)
-        if self.by_neighbours:      # the listeners' tick-note subscribers, on the clock plane
-            self.clock_live = clock.presence(keys.all_alive_agents)
-            wd.watch(self.clock_live, self._on_agent_clock)
-            self.stop_watch = StopWatch(clock.subscriber(self.grant_key), self.grant_key, self.cod)
-            wd.watch(self.stop_watch, self._on_stop)    # an abort heard mid-wait (``stop_watch``)
+        self.roster.watch(planes, wd)
+        self.end = EndOfRun(self.me, self.run_id, i, self.cod, wd, self.grant_sub, self.grant_key,
+                            result_pub=self.result_pub, ack_pub=self.ack_pub, n_ticks=self.n_ticks,
+                            wait_timeout=self.wait_timeout, done=lambda: self.published or self.crashed)
+        if self.by_neighbours:
+            self.end.watch_stop(clock)      # an abort heard mid-wait (``stop_watch``)
         self.tokens = [control.token(keys.alive_control(i)), clock.token(keys.alive_agent(i))]
-
-    def _on_coordinator(self, key: str, alive: bool) -> None:
-        """The coordinator's token is a hint (anyone may declare one): its loss counts only
-        once a valid ``Grant`` came (``coordinator_seen``, set in ``_await_grant``)."""
-        self.coordinator_present = alive
-        if not alive and self.coordinator_seen:
-            self.coordinator_gone = True
-            lost = "" if self.bus.connected() or not self.client else " (the router is unreachable)"
-            self.wd.fail(CoordinatorLost(f"{self.me}: the coordinator's liveliness token disappeared{lost}"))
-
-    def _on_agent(self, key: str, alive: bool) -> None:
-        """A neighbour's token gone mid-run: stop waiting for its state (the wait would last
-        wait_timeout and miss the coordinator's partial-record window). Scheduled crashes
-        are the fault schedule's business, not a failure."""
-        try:
-            j = self.keys.agent_of(key)
-        except ValueError:
-            return
-        if alive:
-            self.seen.add(j)
-        elif self.k < 0:
-            self.seen.discard(j)        # (a forged token gone before the start: not seen)
-        elif j in self.inbound.row and j in self.seen and j not in self.crash and 0 <= self.k < self.n_ticks:
-            self.wd.fail(NeighbourLost(f"{self.me}: neighbour agent {j} disappeared at tick {self.k}"))
-
-    def _on_agent_clock(self, key: str, alive: bool) -> None:
-        """An agent's clock-plane token (neighbour sync: its tick-note subscribers)."""
-        try:
-            j = self.keys.agent_of(key)
-        except ValueError:
-            return
-        if alive:
-            self.seen_clock.add(j)
-        elif self.k < 0:
-            self.seen_clock.discard(j)
 
     def _await_listeners(self) -> None:
         """Block until the ``alive`` token of every listener is seen (bounded), then ready."""
-        want = set(listeners_of(self.scenario, self.i))
-        deadline = time.monotonic() + self.startup_timeout
-        seen_clock = self.seen_clock if self.by_neighbours else want
-        while not (want <= self.seen and want <= seen_clock):
-            self.wd.check()
-            if time.monotonic() >= deadline:
-                missing = ", ".join(f"agent {j}" for j in sorted(want - (self.seen & seen_clock)))
-                raise LockstepTimeout(sender=missing, receiver=self.me, tick=0, waited=self.startup_timeout,
-                                      what="start-up: the liveliness token of listener(s)")
-            time.sleep(0.005)
+        self.roster.await_listeners(listeners_of(self.scenario, self.i), self.startup_timeout)
         self.ready = self.bus.clock.token(self.keys.ready_agent(self.i))
         self._hello()
 
@@ -196,18 +152,6 @@ class AgentNode:
         """The sealed ``Hello`` that admits this agent (``protocol`` "Membership")."""
         self.hello_pub.put(self.cod.encode(codec.Hello(self.run_id, self.i)))
         self.next_hello = time.monotonic() + protocol.HELLO_EVERY
-
-    def _trust_coordinator(self) -> None:
-        """The first valid grant: from now on the coordinator's token counts. A token already
-        gone (a coordinator that granted and died) is a loss now; its presence event may lag
-        the grant a moment (the watchdog polls), so absent means absent for ROUTER_LOSS_GRACE."""
-        grace = time.monotonic() + protocol.ROUTER_LOSS_GRACE
-        while not self.coordinator_present and time.monotonic() < grace:
-            time.sleep(0.005)
-        self.coordinator_seen = True
-        if not self.coordinator_present:
-            self.coordinator_gone = True
-            raise CoordinatorLost(f"{self.me}: the coordinator's liveliness token went before its first grant was read")
 
     def _start_ticks(self) -> None:
         """The first grant is owed within the start-up wait; CPU time counts from here."""
@@ -267,7 +211,7 @@ class AgentNode:
                 break
             self.reject(kind)
         if self.k < 0:
-            self._trust_coordinator()
+            self.roster.trust_coordinator()
         self.k = k = msg.tick
         self.c["grants_received"] += 1
         if msg.pace is not None and self.by_neighbours and self.pace is None:
@@ -344,42 +288,15 @@ class AgentNode:
     # --- the end ----------------------------------------------------------------------------
 
     def _record(self, crashed_at: int | None = None) -> codec.Result:
-        c = self.c
-        c.update(cpu.since(self.cpu_start))
-        if self.inbox is not None:
-            self.inbox.finish()
-            c["state_dropped"], c["state_delayed"] = self.inbox.dropped, self.inbox.delayed
-            c["fault_events"] = self.inbox.flat_events()
-        if crashed_at is not None:
-            c["crashed_at_tick"] = int(crashed_at)
-        if self.late is not None:
-            c["pace_late"] = self.late.counters()
-        counters = dict(c)
-        counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
-        counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
-        counters["rejected"] = self.cod.counts()
-        counters["last_tick"] = int(self.k)
-        return codec.Result(self.run_id, self.i, dict(self.agent.history()), tuple(self.triggers), counters)
-
-    def _await_collect(self) -> None:
-        """Neighbour sync: the coordinator's ``Grant(n_ticks)`` releases the Result (it comes
-        after the launcher's kernel sample, which the Results would otherwise swell)."""
-        wait = protocol.end_timeout(self.wait_timeout)
-        deadline = time.monotonic() + wait
-        while True:
-            msg = self.wd.recv(self.grant_sub, self.grant_key, deadline)
-            if msg is None:
-                raise LockstepTimeout(sender="coordinator", receiver=self.me, tick=self.n_ticks,
-                                      waited=wait, what="the last grant")
-            if type(msg) is codec.Stop:
-                raise CoordinatorLost(f"{self.me}: the coordinator stopped the run at tick {msg.tick}: {msg.reason}")
-            if type(msg) is codec.Grant and msg.tick == self.n_ticks:
-                return
-            self.reject("replay" if type(msg) is codec.Grant else "unexpected")
+        """Its ``Result`` so far (``node_finish.result_of``)."""
+        return result_of(self.run_id, self.i, self.agent, self.triggers, self.c, k=self.k,
+                         cpu_start=self.cpu_start, inbox=self.inbox, late=self.late,
+                         rejected=self.cod.counts(), crashed_at=crashed_at)
 
     def _publish_result(self) -> dict:
+        """After the last tick (under neighbour sync once ``Grant(n_ticks)`` came): the Result."""
         if self.by_neighbours:
-            self._await_collect()
+            self.end.await_collect()
         if self.rec is not None:
             self.rec.finish(self.agent, self.n_ticks)
         result = self._record()
@@ -387,68 +304,14 @@ class AgentNode:
         self.result_pub.put(self.cod.encode(result))
         return result.counters
 
-    def _await_stop(self, counters: dict) -> dict:
-        wait = protocol.end_timeout(self.wait_timeout)
-        while True:
-            try:
-                msg = self.wd.recv(self.grant_sub, self.grant_key, time.monotonic() + wait)
-            except CoordinatorLost:
-                # The coordinator's token may go before we read its Stop: look for it.
-                msg = find_stop(self.grant_sub, self.cod)
-                if msg is None:
-                    raise
-            if msg is None:
-                raise LockstepTimeout(sender="coordinator", receiver=self.me, tick=self.n_ticks,
-                                      waited=wait, what="stop")
-            if type(msg) is codec.Stop:
-                break
-            self.reject("replay" if type(msg) is codec.Grant else "unexpected")
-        if not msg.ok:
-            raise CoordinatorLost(f"{self.me}: the run ended abnormally after the last tick: {msg!r}")
-        counters["rejected"] = self.cod.counts()
-        return counters
-
-    def _await_kill(self) -> dict:
-        """Crashed: wait to be killed (SIGKILL by the launcher), or for the coordinator's
-        Stop when no launcher holds this process."""
-        while find_stop(self.grant_sub, self.cod) is None:
-            self.wd.check()
-            time.sleep(0.02)
-        return self.crash_counters
-
-    def _on_stop(self, key: str, stop: codec.Stop) -> None:
-        """Neighbour sync: the coordinator's ``Stop(ok=False)`` read by the ``StopWatch`` (on
-        the watchdog thread) fails whatever wait the node is in, so that it hands its record
-        over within the coordinator's partial-record window; after the Result (or a
-        scheduled crash) the Stop is ``_await_stop``'s (``_await_kill``'s) business."""
-        if not stop.ok and not self.published and not self.crashed:
-            self.wd.fail(CoordinatorLost(f"{self.me}: the coordinator stopped the run at tick {stop.tick}: "
-                                         f"{stop.reason}"))
-
     def _abort(self, exc: BaseException) -> None:
-        if not self.published:
-            # A clean abort: hand over the record so far (the coordinator keeps it in the run
-            # directory as the partial record), then say why.
-            try:
-                self.result_pub.put(self.cod.encode(self._record()))
-                # keep the session open until the coordinator has collected (it drops its
-                # token when done): closing at once can lose a queued large put
-                linger = time.monotonic() + protocol.ABORT_LINGER
-                while not self.coordinator_gone and time.monotonic() < linger:
-                    time.sleep(0.01)
-            except Exception:
-                pass
-        if not isinstance(exc, CoordinatorLost):
-            try:
-                self.ack_pub.put(self.cod.encode(codec.Fault(self.run_id, self.i, max(self.k, 0),
-                                                             f"{type(exc).__name__}: {exc}")))
-            except Exception:
-                pass
+        self.end.abort(exc, None if self.published else self._record, self.k,
+                       lambda: self.roster.coordinator_gone)
 
     def _close(self) -> None:
         if self.rec is not None:
             self.rec.finish(self.agent, self.k)        # what an aborted run got to (no-op when done)
-        for t in (self.ready, *self.tokens, self.live, self.nbr_live, self.clock_live, self.stop_watch):
+        for t in (self.ready, *self.tokens, *self.roster.channels(), self.end.stop_watch):
             if t is not None:
                 t.undeclare()
 
@@ -465,10 +328,10 @@ class AgentNode:
                 while self.tick():
                     yield TICK
                 if self.crashed:
-                    return self._await_kill()
+                    return self.end.await_kill(self.crash_counters)
                 counters = self._publish_result()
                 yield PUBLISHED
-                return self._await_stop(counters)
+                return self.end.await_stop(counters)
             except BaseException as exc:
                 self._abort(exc)
                 raise
