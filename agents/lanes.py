@@ -70,6 +70,7 @@ def applies(fp: np.ndarray, ip: np.ndarray) -> bool:
 
 @register_jitable(inline='always')
 def _gains(w, o, l):
+    """``closed_loop``'s ``k`` of lane ``l`` of the block at ``o``."""
     return (w[o + GAINS * LANES + l], w[o + (GAINS + 1) * LANES + l], w[o + (GAINS + 2) * LANES + l],
             w[o + (GAINS + 3) * LANES + l], w[o + (GAINS + 4) * LANES + l], w[o + (GAINS + 5) * LANES + l],
             w[o + (GAINS + 6) * LANES + l], w[o + (GAINS + 7) * LANES + l], w[o + (GAINS + 8) * LANES + l],
@@ -86,7 +87,8 @@ def _errors(w, o, idx, tv, n, kmax):
         c = idx[I_AXIS, l]
         own = idx[I_OWN, l]
         w[o + E1 * LANES + l] = leader_error(w[o + S_X * LANES + l], tv[own], tv[c], w[o + B_I * LANES + l])
-        w[o + FF * LANES + l] = leader_rates(w[o + B_I * LANES + l], tv[3 + c], w[o + DEGREE * LANES + l], tv[own + 3])
+        w[o + FF * LANES + l] = leader_rates(w[o + B_I * LANES + l], tv[3 + c], w[o + DEGREE * LANES + l],
+                                             tv[own + 3])
     for r in range(kmax):
         base = (NBR + 4 * r) * LANES
         for l in range(n):
@@ -106,7 +108,8 @@ def _substep(w, o, h, n):
     if o < 0:               # never; tells the compiler no index below wraps around
         return
     for l in range(n):
-        x, v, de, af = w[o + S_X * LANES + l], w[o + S_V * LANES + l], w[o + S_DELTA * LANES + l], w[o + S_AF * LANES + l]
+        x, v = w[o + S_X * LANES + l], w[o + S_V * LANES + l]
+        de, af = w[o + S_DELTA * LANES + l], w[o + S_AF * LANES + l]
         vdot, ddot, af_dot, u, w_hat, dist, alpha = _closed_loop(
             w[o + E1 * LANES + l], w[o + FF * LANES + l], v, de, af, w[o + D * LANES + l], _gains(w, o, l),
             w[o + DEGREE * LANES + l], w[o + TF * LANES + l], w[o + A_F * LANES + l], w[o + M * LANES + l],

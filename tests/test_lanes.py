@@ -3,6 +3,8 @@ and is used exactly where it applies."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -88,3 +90,38 @@ def test_the_engine_uses_the_lanes_where_they_apply(monkeypatch):
     calls.clear()
     run_reference(load_scenario(PAPER, ["time.duration=0.01", "controller.sign=tanh"]))
     assert not calls
+
+
+_VECTOR_CHECK = """
+import numpy as np
+from zenform.agents import lanes
+from zenform.agents.scenario import load_scenario
+from zenform.runtime.reference import run_reference
+run_reference(load_scenario(r"{paper}", ["time.duration=0.01"]))
+asm = lanes.lane_ticks.inspect_asm(lanes.lane_ticks.signatures[0])
+print(asm.count("vdivpd"), asm.count("vdivsd"))
+"""
+
+
+def _has_avx2() -> bool:
+    try:
+        return " avx2" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not _has_avx2(), reason="the check reads x86-64 AVX2 instructions")
+def test_the_lane_loop_compiles_to_vector_divisions(tmp_path):
+    """The closed loop's divisions (13), (15), (18) come out as packed ``vdivpd`` in the lane
+    kernel: an edit that leaves a call or an unprovable overlap in the loop makes it scalar
+    again, silently (numba shows the machine code only of what it compiled in this process:
+    a fresh cache)."""
+    import os
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _VECTOR_CHECK.format(paper=PAPER)], check=True,
+                         capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}).stdout
+    packed, scalar = (int(v) for v in out.split()[-2:])
+    assert packed >= 3, (packed, scalar)
