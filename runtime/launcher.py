@@ -40,6 +40,7 @@ import signal
 import socket
 import threading
 import time
+import warnings
 from collections.abc import Callable
 
 from zenform.runtime import codec, protocol, transport
@@ -134,10 +135,21 @@ class _Topology:
     def __enter__(self) -> _Topology:
         return self
 
-    def __exit__(self, *exc) -> None:
-        for s in self.extra:
-            s.close()
-        self.session.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        """Close every session. A close that fails (behind a flooded router Zenoh's
+        ``ZError: close operation timed out``, docs/multi-host.md) never replaces the run's
+        outcome: the run's own error stays the one raised (the close's failure added to it
+        as a note), and a run that completed keeps its results (the failure as a
+        ``RuntimeWarning``)."""
+        for s in [*self.extra, self.session]:
+            try:
+                s.close()
+            except Exception as failed:  # noqa: BLE001 - any close failure, reported below
+                text = f"closing a Zenoh session failed: {type(failed).__name__}: {failed}"
+                if exc is not None:
+                    exc.add_note(text)
+                else:
+                    warnings.warn(text, RuntimeWarning, stacklevel=2)
 
 
 class _KernelBytes:

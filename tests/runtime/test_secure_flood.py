@@ -29,8 +29,7 @@ def test_replay_flood_on_a_shared_router_ends_bounded_and_never_wrong():
         assert out["equal_to_reference"] is True, out
         assert sum(out["rejected"].values()) > 0, out
     else:
-        # a session's close timing out while the run ends (Zenoh's ZError) still names the
-        # run's own error as its cause
-        first = out["cause"] if out["outcome"].startswith("ZError") and "cause" in out else out["outcome"]
-        assert first.split(":")[0] in NAMED, out              # not the probe's alarm, not a hang
+        # the run's own error: a session's close timing out behind the flood (Zenoh's ZError)
+        # no longer replaces it (launcher ``_Topology.__exit__``)
+        assert out["outcome"].split(":")[0] in NAMED, out    # not the probe's alarm, not a hang
         assert out["wall_s"] < BOUND_S, out
