@@ -49,6 +49,8 @@ GAINS = 12                          # 12 rows: closed_loop's k (k1 ... k9, Gamma
 B_I, DEGREE, TF, A_F, M, USE_Q = 24, 25, 26, 27, 28, 29
 NBR = 30                            # per neighbour slot r, 4 rows from NBR + 4 r:
 HELD_X, HELD_V, A_IJ, HAS = 0, 1, 2, 3   # held x_j^c, x_j'^c of the axis, a_ij, 1.0 if the slot is used
+#: the state rows of a block and of the kernel's (4, 3) state buffer
+_STATE_ROWS = ((S_X, X), (S_V, V), (S_DELTA, DELTA), (S_AF, AF))
 #: rows of the index array: the lane's own offset column in the time table, its axis, then
 #: per neighbour slot the neighbour's column
 I_OWN, I_AXIS, I_NBR = 0, 1, 2
@@ -146,7 +148,7 @@ def _fill(fp, vec, nbr, nbr_start, a, kmax):
     for i in range(N):
         for c in range(3):
             p = _slot(i, c, block)
-            blk, l = divmod(3 * i + c, LANES)
+            blk, l = divmod(3 * i + c, LANES)       # (p is blk * block + l)
             for g in range(12):
                 w[p + (GAINS + g) * LANES] = vec[i, _GAIN_ROWS[g], c]
             w[p + B_I * LANES] = fp[i, 0]           # params.FLOAT_FIELDS: b, degree, tf, a_f
@@ -191,16 +193,18 @@ def _ticks(w, idx, block, kmax, P0, nbr, nbr_start, k0, nk, states, bcast, noise
     table = _table(P0)
     h = P0.tick / P0.substeps
     went = np.zeros(N, dtype=np.bool_)
+    slot = np.empty((N, 3), dtype=np.int64)     # row 0 of follower i's axis c in ``w``
+    for i in range(N):
+        for c in range(3):
+            slot[i, c] = _slot(i, c, block)
     for kk in range(nk):
         k = k0 + kk
         _tick_times(P0, k, table, True)
         for i in range(N):
             for c in range(3):
-                p = _slot(i, c, block)
-                w[p + S_X * LANES] = states[i, X, c]
-                w[p + S_V * LANES] = states[i, V, c]
-                w[p + S_DELTA * LANES] = states[i, DELTA, c]
-                w[p + S_AF * LANES] = states[i, AF, c]
+                p = slot[i, c]
+                for row, srow in _STATE_ROWS:
+                    w[p + row * LANES] = states[i, srow, c]
                 for r in range(nbr_start[i + 1] - nbr_start[i]):
                     j = nbr[nbr_start[i] + r]
                     base = p + (NBR + 4 * r) * LANES
@@ -209,24 +213,21 @@ def _ticks(w, idx, block, kmax, P0, nbr, nbr_start, k0, nk, states, bcast, noise
         for s in range(P0.substeps):
             for i in range(N):
                 for c in range(3):
-                    w[_slot(i, c, block) + D * LANES] = noise[i, kk, s, c]
+                    w[slot[i, c] + D * LANES] = noise[i, kk, s, c]
             for blk in range(idx.shape[0]):
                 n = min(LANES, 3 * N - blk * LANES)
                 _errors(w, blk * block, idx[blk], table[s], n, kmax)
                 _substep(w, blk * block, h, n)
             if s == 0:
-                _read_aux(w, aux_first, N, block)
-        _read_aux(w, aux_last, N, block)
+                _read_aux(w, aux_first, slot)
+        _read_aux(w, aux_last, slot)
         for i in range(N):
             for c in range(3):
-                p = _slot(i, c, block)
-                states[i, X, c] = w[p + S_X * LANES]
-                states[i, V, c] = w[p + S_V * LANES]
-                states[i, DELTA, c] = w[p + S_DELTA * LANES]
-                states[i, AF, c] = w[p + S_AF * LANES]
+                for row, srow in _STATE_ROWS:
+                    states[i, srow, c] = w[slot[i, c] + row * LANES]
         for i in range(N):                 # the first in follower order, as group_ticks stops
             for c in range(3):
-                if w[_slot(i, c, block) + BAD * LANES] > 0.0:
+                if w[slot[i, c] + BAD * LANES] > 0.0:
                     return DIVERGED, i, k
         end_group_tick(k, states, aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired,
                        went, bcast)
@@ -234,10 +235,9 @@ def _ticks(w, idx, block, kmax, P0, nbr, nbr_start, k0, nk, states, bcast, noise
 
 
 @register_jitable
-def _read_aux(w, out, N, block):
-    """The AUX rows into ``out`` (N, 4, 3)."""
-    for i in range(N):
+def _read_aux(w, out, slot):
+    """The AUX rows into ``out`` (N, 4, 3); ``slot`` (N, 3) as in ``_ticks``."""
+    for i in range(slot.shape[0]):
         for c in range(3):
-            p = _slot(i, c, block)
             for q in range(4):
-                out[i, q, c] = w[p + (AUX + q) * LANES]
+                out[i, q, c] = w[slot[i, c] + (AUX + q) * LANES]

@@ -72,13 +72,19 @@ class Roster:
             lost = "" if self.bus.connected() or not self.client else " (the router is unreachable)"
             self.wd.fail(CoordinatorLost(f"{self.me}: the coordinator's liveliness token disappeared{lost}"))
 
+    def _agent(self, key: str) -> int | None:
+        """The agent a token key names; None for a key that names none."""
+        try:
+            return self.keys.agent_of(key)
+        except ValueError:
+            return None
+
     def on_agent(self, key: str, alive: bool) -> None:
         """A neighbour's token gone mid-run: stop waiting for its state (the wait would last
         wait_timeout and miss the coordinator's partial-record window). Scheduled crashes
         are the fault schedule's business, not a failure."""
-        try:
-            j = self.keys.agent_of(key)
-        except ValueError:
+        j = self._agent(key)
+        if j is None:
             return
         k = self.tick()
         if alive:
@@ -90,9 +96,8 @@ class Roster:
 
     def on_agent_clock(self, key: str, alive: bool) -> None:
         """An agent's clock-plane token (neighbour sync: its tick-note subscribers)."""
-        try:
-            j = self.keys.agent_of(key)
-        except ValueError:
+        j = self._agent(key)
+        if j is None:
             return
         if alive:
             self.seen_clock.add(j)

@@ -152,7 +152,8 @@ def _run_grouped(scenario, agents, progress, status=None) -> None:
     n = len(agents)
     n_ticks = scenario.n_ticks
     bcast = np.array([a.initial_broadcast() for a in agents])     # (N, 6) last broadcasts
-    packed = [a.kernel_buffers().packed for a in agents]
+    bufs = [a.kernel_buffers() for a in agents]      # the agents' own arrays, not copies
+    packed = [b.packed for b in bufs]
     fp, ip, vec = (np.stack([p[j] for p in packed]) for j in range(3))
     ticks = lanes.lane_ticks if lanes.applies(fp, ip) else kernel.group_ticks
     warm = jit.warm_marker(ticks.__name__, sys.modules[ticks.__module__].__file__)
@@ -160,7 +161,6 @@ def _run_grouped(scenario, agents, progress, status=None) -> None:
         status("compiling the kernel (once)")
     for a in agents:
         a.start(bcast[np.asarray(a.neighbours, dtype=np.int64)])
-    bufs = [a.kernel_buffers() for a in agents]
     nbr = np.concatenate([p[3] for p in packed]).astype(np.int64)
     wts = np.concatenate([p[4] for p in packed]).astype(float)
     nbr_start = np.concatenate([[0], np.cumsum([len(p[3]) for p in packed])]).astype(np.int64)
