@@ -35,7 +35,7 @@ from zenform.runtime.host_wire import (ALL_ALIVE, Accepted, Assign, Exited, Host
                                        HostRefused, HostRejected, HostsMissing, Info, Kill, Killed, Probe,
                                        Refused, host_key, host_of_alive, run_secret)
 from zenform.runtime.keys import Keys, check_run_id
-from zenform.runtime.outcome import DistributedRun, assemble_run, finish_rundir, record_abort
+from zenform.runtime.outcome import DistributedRun, RunFrame
 
 HOST_TIMEOUT = 30.0       # how long to wait for the hosts to be present and answer
 KILL_TIMEOUT = 10.0       # a crash fault's SIGKILL, done by the daemon
@@ -246,7 +246,7 @@ def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None
     run directory (``out_dir``) is written as for ``run_distributed``, a failed run's with
     the error and the survivors' records (``partial.npz``). ``pace``, ``pace_tolerance``: as
     in ``run_distributed``; the daemons' agents learn the pace from the first grant."""
-    from zenform.runtime.launcher import _on_sigterm, check_agents_per_process, new_run_id
+    from zenform.runtime.launcher import check_agents_per_process, new_run_id
     from zenform.runtime.placement import place as place_followers
 
     run_id = check_run_id(run_id or new_run_id())
@@ -256,17 +256,11 @@ def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None
     say = status or (lambda text: None)
     endpoint = connect if isinstance(connect, str) else list(connect)[0]
     processes = [{"role": "coordinator", "pid": os.getpid(), "host": socket.gethostname()}]
-    rundir = None
-    if out_dir is not None:
-        from zenform.runtime.rundir import RunDir
-        rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
-                        extra={"run_id": run_id, "key_prefix": keys.prefix, "router_endpoint": endpoint,
-                               "transport_mode": "client", "sync": sync, "hosts": list(hosts),
-                               "processes": processes})
-    restore_sigterm = _on_sigterm()
-    t_start = time.monotonic()
-    coord = None
-    try:
+    frame = RunFrame(scenario, out_dir, overwrite=overwrite, run_id=run_id, key_prefix=keys.prefix,
+                     router_endpoint=endpoint, transport_mode="client", sync=sync, hosts=list(hosts),
+                     processes=processes)
+    rundir = frame.rundir
+    with frame:
         with transport.open_client(connect) as session:
             bus = transport.ZenohTransport(session)
             plane = HostPlane(bus, hosts, key)
@@ -280,12 +274,12 @@ def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None
                 nonce = os.urandom(16)
                 leases = [bus.token(HostKeys(h).lease(run_id)) for h in placement]
                 try:
-                    coord = Coordinator(session, scenario, run_id=run_id, secret=run_secret(key, run_id, nonce),
-                                        startup_timeout=startup_timeout, wait_timeout=wait_timeout,
-                                        progress=progress, sync=sync, status=status, pace=pace,
-                                        pace_tolerance=pace_tolerance, on_crash=lambda a, k: plane.kill(holder[a], run_id, a, k),
-                                        broadcast_length=broadcast_length(agent_factory_for(None, scenario),
-                                                                          scenario))
+                    frame.coord = coord = Coordinator(
+                        session, scenario, run_id=run_id, secret=run_secret(key, run_id, nonce),
+                        startup_timeout=startup_timeout, wait_timeout=wait_timeout, progress=progress,
+                        sync=sync, status=status, pace=pace, pace_tolerance=pace_tolerance,
+                        on_crash=lambda a, k: plane.kill(holder[a], run_id, a, k),
+                        broadcast_length=broadcast_length(agent_factory_for(None, scenario), scenario))
                     _watch(plane, coord, placement)
                     say(f"assigning {len(holder)} followers to {len(placement)} hosts")
                     pids = plane.assign(run_id, placement, startup_timeout, nonce=nonce, version=me.version,
@@ -301,16 +295,7 @@ def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None
                         t.undeclare()
             finally:
                 plane.close()
-    except BaseException as exc:
-        record_abort(rundir, coord, exc)
-        raise
-    finally:
-        restore_sigterm()
-    run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
-                       wall_s=time.monotonic() - t_start)
-    if rundir is not None:
-        finish_rundir(rundir, scenario, run, processes, figures, tol)
-    return run
+    return frame.finish(frame.run(report, endpoint=endpoint, processes=processes), processes, figures, tol)
 
 
 def _watch(plane: HostPlane, coord: Coordinator, placement: dict[str, list[int]]) -> None:

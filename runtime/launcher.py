@@ -36,9 +36,7 @@ from __future__ import annotations
 
 import os
 import secrets
-import signal
 import socket
-import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -47,12 +45,10 @@ from zenform.runtime import codec, protocol, transport
 from zenform.runtime.bus import CLOCK, CONTROL
 from zenform.runtime.children import AgentProcesses, prestart
 from zenform.runtime.coordinator import Coordinator
-from zenform.runtime.errors import RunAborted
 from zenform.runtime.factory import agent_factory_for, broadcast_length, warm_kernel_cache
 from zenform.runtime.keys import Keys, check_run_id
 from zenform.runtime.live import LiveRecording
-from zenform.runtime.outcome import (DistributedRun, assemble_run, finish_rundir,  # noqa: F401
-                                     record_abort)
+from zenform.runtime.outcome import DistributedRun, RunFrame
 from zenform.runtime.protocol import check_sync
 
 
@@ -174,17 +170,6 @@ class _KernelBytes:
         return {**self.after, "total_with_results": end["total"], "planes": planes}
 
 
-def _on_sigterm():
-    """Turn SIGTERM into ``RunAborted`` while a run is on (main thread only); the restorer."""
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
-
-    def on_term(signum, frame):
-        raise RunAborted(f"terminated by signal {signum}")
-    previous = signal.signal(signal.SIGTERM, on_term)
-    return lambda: signal.signal(signal.SIGTERM, previous)
-
-
 def _check_options(scenario, mode: str, connect, agents_per_process, sync: str) -> int:
     """The launch options' errors (ValueError) before anything starts; the agents per process."""
     if mode not in ("peer", "client"):
@@ -264,60 +249,45 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, ou
     per = _check_options(scenario, mode, connect, agents_per_process, sync)
     prestart()          # the agents' fork server imports while this process goes on
     keys = Keys(run_id)
-    t_start = time.monotonic()
-    rundir = None
-    if out_dir is not None:
-        from zenform.runtime.rundir import RunDir
-        rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
-                        extra={"run_id": run_id, "key_prefix": keys.prefix, "processes": []})
-    restore_sigterm = _on_sigterm()
+    frame = RunFrame(scenario, out_dir, overwrite=overwrite, run_id=run_id, key_prefix=keys.prefix,
+                     processes=[])
     say = status or (lambda text: None)
     node = {"run_id": run_id, "mode": mode, "secret": codec.new_secret() if secret is None else secret,
             "agent_factory": agent_factory, "wait_timeout": wait_timeout,
             "startup_timeout": startup_timeout, "sync": sync}
-    live = LiveRecording(recording, scenario, run_id) if recording else None
-    coord = None
-    try:
+    with frame:
+        live = LiveRecording(recording, scenario, run_id) if recording else None
+        if live is not None:
+            frame.on_abort.append(lambda: live.close(None))
         if warm:
             warm_kernel_cache(agent_factory, scenario, status=say)
         top = _Topology(scenario, mode, connect, sync)
         with top:
             kernel = _KernelBytes(top.kernel_ports)
             agents = AgentProcesses(scenario, top, per, node, live)
-            coord = Coordinator(top.session, scenario, run_id=run_id, startup_timeout=startup_timeout,
-                                wait_timeout=wait_timeout, progress=progress,
-                                progress_interval=progress_interval, after_ticks=kernel.after_ticks,
-                                before_stop=kernel.before_stop, on_crash=agents.kill_crashed,
-                                secret=node["secret"], sync=sync, status=status, pace=pace,
-                                pace_tolerance=pace_tolerance,
-                                broadcast_length=broadcast_length(agent_factory_for(agent_factory, scenario),
-                                                                  scenario))
+            frame.coord = coord = Coordinator(
+                top.session, scenario, run_id=run_id, startup_timeout=startup_timeout,
+                wait_timeout=wait_timeout, progress=progress, progress_interval=progress_interval,
+                after_ticks=kernel.after_ticks, before_stop=kernel.before_stop,
+                on_crash=agents.kill_crashed, secret=node["secret"], sync=sync, status=status,
+                pace=pace, pace_tolerance=pace_tolerance,
+                broadcast_length=broadcast_length(agent_factory_for(agent_factory, scenario), scenario))
             ok = False
             try:
                 say(f"starting {len(agents.groups)} processes")
                 agents.start(coord)
-                if figures and rundir is not None:   # after the agents' fork server, not beside it
+                if figures and frame.rundir is not None:   # after the agents' fork server, not beside it
                     from zenform.runtime.figures import prewarm
                     prewarm(busy=True)
-                _announce(rundir, on_start, run_id, keys, top, mode, sync)
+                _announce(frame.rundir, on_start, run_id, keys, top, mode, sync)
                 report = coord.run()
                 ok = True
             finally:
                 agents.reap(ok)
-    except BaseException as exc:
-        if live is not None:
-            live.close(None)
-        record_abort(rundir, coord, exc)
-        raise
-    finally:
-        restore_sigterm()
-    run = assemble_run(scenario, report, endpoint=top.endpoint, processes=top.processes,
-                       wall_s=time.monotonic() - t_start)
+    run = frame.run(report, endpoint=top.endpoint, processes=top.processes)
     if live is not None:
         run.recording = live.close(run.sim_result(scenario))
-    if rundir is not None:
-        finish_rundir(rundir, scenario, run, top.processes, figures, tol)
-    return run
+    return frame.finish(run, top.processes, figures, tol)
 
 
 def _announce(rundir, on_start, run_id: str, keys: Keys, top: _Topology, mode: str, sync: str) -> None:
@@ -368,31 +338,20 @@ def coordinate(scenario, *, run_id: str, connect=None, listen=None, out_dir=None
     processes = [{"role": "coordinator", "pid": os.getpid(), "host": socket.gethostname()}]
     if not connect:
         processes.insert(0, {"role": "router", "pid": os.getpid(), "endpoint": endpoint})
-    rundir = None
-    if out_dir is not None:
-        from zenform.runtime.rundir import RunDir
-        rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
-                        extra={"run_id": run_id, "key_prefix": keys.prefix, "router_endpoint": endpoint,
-                               "transport_mode": "client", "sync": sync, "processes": processes})
+    frame = RunFrame(scenario, out_dir, overwrite=overwrite, run_id=run_id, key_prefix=keys.prefix,
+                     sigterm=False, router_endpoint=endpoint, transport_mode="client", sync=sync,
+                     processes=processes)
     if on_start is not None:
         on_start({"run_id": run_id, "prefix": keys.prefix, "endpoint": endpoint, "processes": processes})
-    t_start = time.monotonic()
-    made = []       # the Coordinator, for the partial record of an aborted run
-    try:
-        report = run_coordinator(scenario, run_id=run_id, connect=connect, listen=listen, created=made.append,
+    with frame:
+        report = run_coordinator(scenario, run_id=run_id, connect=connect, listen=listen,
+                                 created=lambda coord: setattr(frame, "coord", coord),
                                  startup_timeout=startup_timeout, wait_timeout=wait_timeout,
                                  progress=progress, secret=secret, sync=sync, pace=pace,
                                  pace_tolerance=pace_tolerance,
                                  broadcast_length=broadcast_length(agent_factory_for(agent_factory, scenario), scenario))
-    except BaseException as exc:
-        record_abort(rundir, made[0] if made else None, exc)   # as run_distributed
-        raise
     # the agents ran elsewhere: their pids come back in their counters
     for i in sorted(report.results):
         processes.append({"role": "agent", "index": i, "pid": report.results[i].counters.get("pid"),
                           "remote": True})
-    run = assemble_run(scenario, report, endpoint=endpoint, processes=processes,
-                       wall_s=time.monotonic() - t_start)
-    if rundir is not None:
-        finish_rundir(rundir, scenario, run, processes, figures, tol)
-    return run
+    return frame.finish(frame.run(report, endpoint=endpoint, processes=processes), processes, figures, tol)

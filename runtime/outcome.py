@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import signal
+import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+
+from zenform.runtime.errors import RunAborted
 
 from zenform.runtime.keys import Keys
 from zenform.runtime.traffic import build_traffic
@@ -129,3 +135,62 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
         histories={i: r.history for i, r in sorted(report.results.items())},
         trigger_ticks={i: list(r.trigger_ticks) for i, r in sorted(report.results.items())},
         traffic=traffic, wall_s=wall_s, timing=timing, fault_events=events)
+
+
+def sigterm_aborts() -> Callable[[], None]:
+    """Turn SIGTERM into ``RunAborted`` while a run is on (main thread only); the restorer."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def on_term(signum, frame):
+        raise RunAborted(f"terminated by signal {signum}")
+    previous = signal.signal(signal.SIGTERM, on_term)
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+class RunFrame:
+    """What every launch of a distributed run does around it (``run_distributed``,
+    ``run_hosted``, ``coordinate``): the run directory opened with the run's ids (``out_dir``
+    None: none), the wall clock from here, and as a ``with`` block: SIGTERM as ``RunAborted``
+    (``sigterm``), and an abort recorded in the run directory with the survivors' records
+    once a coordinator holds them (``coord``; ``on_abort`` callables run first). ``finish``
+    makes the ``DistributedRun`` and finishes the directory."""
+
+    def __init__(self, scenario, out_dir, *, overwrite: bool, run_id: str, key_prefix: str,
+                 sigterm: bool = True, **manifest):
+        self.t_start = time.monotonic()
+        self.scenario, self.sigterm = scenario, sigterm
+        self.rundir = None
+        if out_dir is not None:
+            from zenform.runtime.rundir import RunDir
+            self.rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
+                                 extra={"run_id": run_id, "key_prefix": key_prefix, **manifest})
+        self.coord = None
+        self.on_abort: list[Callable[[], None]] = []
+        self._restore = lambda: None
+
+    def __enter__(self) -> RunFrame:
+        if self.sigterm:
+            self._restore = sigterm_aborts()
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc is not None:
+                for undo in self.on_abort:
+                    undo()
+                record_abort(self.rundir, self.coord, exc)
+        finally:
+            self._restore()
+
+    def run(self, report, *, endpoint: str, processes: list[dict]) -> DistributedRun:
+        """The ``DistributedRun`` of the coordinator's ``report`` (wall time up to now)."""
+        return assemble_run(self.scenario, report, endpoint=endpoint, processes=processes,
+                            wall_s=time.monotonic() - self.t_start)
+
+    def finish(self, run: DistributedRun, processes: list[dict], figures: bool,
+               tol: float | None) -> DistributedRun:
+        """The run directory finished (``finish_rundir``), if there is one; ``run``."""
+        if self.rundir is not None:
+            finish_rundir(self.rundir, self.scenario, run, processes, figures, tol)
+        return run
