@@ -110,7 +110,7 @@ class Disturbance:
 
 class KernelBuffers(NamedTuple):
     """The arrays the compiled step reads and writes in place (``kernel.agent_step``), for
-    an engine that steps a group of agents in one compiled call (``runtime/reference.py``):
+    an engine that steps a group of agents in one compiled call (``runtime/engine/reference.py``):
     it stacks them, runs, and writes them back with ``restore``."""
 
     packed: tuple          # params.pack(agent_params)

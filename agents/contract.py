@@ -1,8 +1,8 @@
 """The agent contract: what a law must provide for every engine to drive it.
 
 A law is one class, constructed as ``Class(scenario, index)`` for follower ``index``. The
-engines (``runtime/reference.py`` in-process, one OS process per agent under
-``runtime/launcher.py``) call only the four methods of ``Agent``; the delivery rule, faults,
+engines (``runtime/engine/reference.py`` in-process, one OS process per agent under
+``runtime/launch/launcher.py``) call only the four methods of ``Agent``; the delivery rule, faults,
 traffic accounting and the run directory are theirs. A scenario names the class in its
 ``[agent]`` table (``class = "module:attr"`` or a name registered in the ``zenform.agents``
 entry-point group); without the table the paper's ``FollowerAgent`` runs.

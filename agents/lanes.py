@@ -9,11 +9,11 @@ instructions (several lanes per instruction). Every lane does the operations of
 ``kernel.axis_rates`` in the same order (the same ``closed_loop``, the same terms of
 ``formation_error`` and ``feedforward``, the same Euler step), so a run is bit-identical to
 ``group_ticks`` and to ``FollowerAgent.step``, which the distributed agents call
-(tests/test_lanes.py).
+(tests/agents/test_lanes.py).
 
 It covers the paper's case: explicit Euler with fixed substeps, ``sig`` exponents 1/3 and 3
 (the cube root and the cube, ``agents/sign.py``) and the discontinuous ``sgn``; ``applies``
-says when, and ``runtime/reference.py`` falls back to ``group_ticks`` otherwise (a general
+says when, and ``runtime/engine/reference.py`` falls back to ``group_ticks`` otherwise (a general
 ``pow`` or ``tanh`` is a library call, which no vector loop can hold).
 
 The lanes sit in blocks of ``LANES`` slots, and a block's rows are ``LANES`` apart, a

@@ -79,7 +79,7 @@ def held_age(k: int, sent_tick: int, tick: float) -> float:
 def predict_held(xc: np.ndarray, vc: np.ndarray, k: int, sent_tick: int, tick: float,
                  horizon: float) -> np.ndarray:
     """The ``"age"`` predictor's ``x_hat`` in tick ``k``: the one function the receivers
-    (``runtime/faults.py`` Inbox) and the model-based trigger's sender
+    (``runtime/network/faults.py`` Inbox) and the model-based trigger's sender
     (``agents/triggers.py``) both call, so they cannot drift apart."""
     return predict(xc, vc, held_age(k, sent_tick, tick), horizon)
 

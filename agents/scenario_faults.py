@@ -1,6 +1,6 @@
 """The ``[faults]`` schema: per-link loss, Gilbert-Elliott bursts, delays, outages,
 partitions and crashes (applied at the receiving end of each directed link by
-``runtime/faults.py``), and their validation.
+``runtime/network/faults.py``), and their validation.
 
 ``read_faults(reader, n, adjacency, duration)`` parses the table with a ``_Reader``
 (``agents/scenario_reader.py``), reporting every problem on the reader.

@@ -65,7 +65,7 @@ SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
                 "theta": ("pos", 1.0), "eta0": ("float>=0", 0.0), "boundary": ("str", "none"),
                 "boundary_width": ("pos", 1.0), "basis": ("str", "static"),
                 "slope": ("str", "velocity"), "slope_tau": ("pos", 0.02)},
-    # Fault injection (runtime/faults.py): applied at the receiving end of each directed link
+    # Fault injection (runtime/network/faults.py): applied at the receiving end of each directed link
     "faults": FAULT_KEYS,
     # A plug-in law (agents/contract.py): class = "module:attr" or a registered name
     "agent": {"class": ("any", None), "params": ("table", {})},

@@ -152,7 +152,7 @@ def barrier_part(sizes, modes, ticks, repeats, log) -> dict:
 
 def traffic_part(n: int, ticks: int, agent: str, mode: str = "client") -> dict:
     """One short zenform run into a run directory; the figures from its traffic.json."""
-    from zenform.runtime.launcher import run_distributed
+    from zenform.runtime.launch.launcher import run_distributed
     make = bench_runtime.real_scenario if agent == "real" else bench_runtime.dummy_scenario
     scenario, factory = make(n, ticks)
     with tempfile.TemporaryDirectory(prefix="zenform-bench-") as tmp:

@@ -31,7 +31,7 @@ PAPER = ROOT / "scenarios" / "paper.toml"
 def _run(sets: list[str], compiled: bool, lanes: bool = True) -> tuple[float, int]:
     from zenform.agents import lanes as lane_kernel
     from zenform.agents.scenario import load_scenario
-    from zenform.runtime.reference import run_reference
+    from zenform.runtime.engine.reference import run_reference
     sc = load_scenario(PAPER, sets)
     applies = lane_kernel.applies
     if not lanes:
@@ -49,7 +49,7 @@ _COLD = """
 import sys, time
 t0 = time.perf_counter()
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.reference import run_reference
+from zenform.runtime.engine.reference import run_reference
 run_reference(load_scenario(sys.argv[1], sys.argv[2:]))
 print(time.perf_counter() - t0)
 """
@@ -76,7 +76,7 @@ def main(argv=None) -> dict:
     if args.smoke:
         short, full, repeats = 0.005, 0.02, 2
     t_import = time.perf_counter()
-    import zenform.runtime.reference  # noqa: F401  (numba, the kernels' module)
+    import zenform.runtime.engine.reference  # noqa: F401  (numba, the kernels' module)
     t_import = time.perf_counter() - t_import
 
     full_sets = [f"time.duration={full}"] if full else []

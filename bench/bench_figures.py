@@ -39,8 +39,8 @@ def _median(walls: list[float]) -> str:
 def _engine_and_figures(scenario, repeat: int, tmp: Path) -> tuple[list[float], list[float], list[float]]:
     """Engine, figures drawn here, and figures drawn by prewarmed workers (if this
     version of the figures has them; the workers start before the engine, as in sim)."""
-    from zenform.runtime import figures as fig
-    from zenform.runtime.reference import run_reference
+    from zenform.runtime.figures import draw as fig
+    from zenform.runtime.engine.reference import run_reference
 
     engine, here, workers = [], [], []
     for r in range(repeat):
@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from zenform.agents.scenario import load_scenario
-    from zenform.runtime.reference import run_reference
+    from zenform.runtime.engine.reference import run_reference
 
     scenario = load_scenario(args.scenario, args.sets)
     tmp = Path(tempfile.mkdtemp(prefix="zenform-bench-figures-"))

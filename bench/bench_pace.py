@@ -6,7 +6,7 @@
 
 For each N and clock: one unpaced run gives the rate the machine reaches (R_free = ticks/s x
 tick, simulated seconds per wall second); then R is bisected on a log scale in
-[R_free / 16, R_free] (``--steps`` runs, each at the geometric middle): a run with no late tick (``runtime/pacing.py``:
+[R_free / 16, R_free] (``--steps`` runs, each at the geometric middle): a run with no late tick (``runtime/lockstep/pacing.py``:
 a tick ending more than the tolerance past ``t0 + (k+1) tick / R``) raises the floor, one
 with a late tick lowers the ceiling. Prints each run (R, late ticks, largest and mean
 lateness, critical agent), the largest R held, the load average before and after (the
@@ -26,9 +26,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
-sys.path.insert(0, str(ROOT / "tests" / "runtime"))
+sys.path.insert(0, str(ROOT / "tests" / "programs"))
 
-from zenform.runtime.launcher import run_distributed  # noqa: E402
+from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
 
 
 def scenario(n: int, duration: float):

@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = args.run_dir
     if run_dir is None:
         from zenform.agents.scenario import load_scenario
-        from zenform.runtime.jobs import simulate
+        from zenform.runtime.studies.jobs import simulate
 
         run_dir, _ = simulate(scenario=load_scenario(PAPER), out=tmp / "run", figures=False)
 

@@ -12,7 +12,7 @@ Prints a table and then one JSON document. Where a tick's time goes, per agent-t
 over agents): ``wait`` (blocked for the grant and owed states), ``compute`` (``agent.step``),
 ``send`` (encode + put of the state and the ack); ``coord`` is the coordinator's wait for the
 acks per tick. The real agent's reference is the in-process loop of the same agents
-(``zenform.runtime.reference`` when present), giving the distributed/reference ratio.
+(``zenform.runtime.engine.reference`` when present), giving the distributed/reference ratio.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "runtime"))
+sys.path.insert(0, str(ROOT / "tests" / "programs"))
 
-from zenform.runtime.launcher import run_distributed  # noqa: E402
+from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
 
 
 def dummy_scenario(n: int, ticks: int):
@@ -60,7 +60,7 @@ def real_scenario(n: int, ticks: int):
 
 def reference_ticks_per_s(scenario, factory) -> float:
     try:
-        from zenform.runtime import reference
+        from zenform.runtime.engine import reference
         run = getattr(reference, "run_reference", None)
     except ImportError:
         run = None

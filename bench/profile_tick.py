@@ -10,7 +10,7 @@ One run of the paper's law (bench/bench_runtime.py's ``real_scenario``). Prints,
 agent-tick: wall time blocked, computing and sending (the agents' own clocks), and the CPU
 of the agent's main thread (decode, ``agent.step``, encode, put) against its other threads
 (Zenoh's receive / transmit / timer threads and the watchdog), read from
-/proc/self/task by ``zenform.runtime.cpu``; and the coordinator's the same way (per tick).
+/proc/self/task by ``zenform.runtime.lockstep.cpu``; and the coordinator's the same way (per tick).
 The machine's CPU budget per tick is ``cores / ticks_per_s``: when the sum of all CPU per
 tick comes near it, the run is CPU-bound and only less CPU per agent-tick makes it faster.
 
@@ -72,7 +72,7 @@ def hot_lines(raw: Path, top: int = 15) -> list[tuple[float, str]]:
     counts, total = collections.Counter(), 0
     for line in raw.read_text().splitlines():
         stack, _, n = line.rpartition(" ")
-        if "phases (" not in stack:     # the agent node's generator (runtime/node.py)
+        if "phases (" not in stack:     # the agent node's generator (runtime/lockstep/node.py)
             continue
         total += int(n)
         counts[stack.split(";")[-1]] += int(n)

@@ -5,7 +5,7 @@
     python bench/scale.py --graph random_geometric --radius 0.25
     python bench/scale.py --smoke                           # seconds: 6 followers, K = 3, 20 ticks
 
-Scenarios are built in code (``zenform.runtime.graphs``): the paper's law and gains
+Scenarios are built in code (``zenform.runtime.network.graphs``): the paper's law and gains
 (``scenarios/paper.toml``), a rotating polygon of N phases, followers at rest on a circle.
 Prints, per size: processes, ticks/s (the coordinator's, start-up excluded), start-up time,
 state messages, and memory: the peak RSS of each agent process (VmHWM, sampled from /proc
@@ -27,8 +27,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 from zenform.agents.scenario import scenario_from_dict  # noqa: E402
-from zenform.runtime import graphs  # noqa: E402
-from zenform.runtime.launcher import run_distributed  # noqa: E402
+from zenform.runtime.network import graphs  # noqa: E402
+from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
 
 
 def build(n: int, graph: str, *, duration: float, k_graph: int, radius: float, seed: int):

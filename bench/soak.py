@@ -26,10 +26,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "runtime"))     # the dummy agent and the rogue
+sys.path.insert(0, str(ROOT / "tests" / "programs"))     # the dummy agent and the rogue
 
 from zenform.agents.scenario import load_scenario  # noqa: E402
-from zenform.runtime.launcher import run_distributed  # noqa: E402
+from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
 
 PAPER = ROOT / "scenarios" / "paper.toml"
 RING6 = ROOT / "scenarios" / "ring6.toml"

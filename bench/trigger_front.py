@@ -156,7 +156,7 @@ def _sets(condition: str, overrides: dict, duration: float | None) -> list[str]:
 def run_points(todo: list[tuple[str, str, dict, int]], workers: int, duration: float | None) -> None:
     """Run the missing points (condition, label, overrides, seed) in ``workers`` spawned
     processes through the sweep's own point runner; cache each row as it lands."""
-    from zenform.runtime.sweep import run_point
+    from zenform.runtime.studies.sweep import run_point
 
     CACHE.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -72,7 +72,7 @@ def is_zenoh_error(exc: BaseException) -> bool:
 @contextmanager
 def errors_to_exit():
     """Library exceptions become one message and an exit status; nothing else prints."""
-    from zenform.runtime.rundir import RunDirError
+    from zenform.runtime.results.rundir import RunDirError
 
     try:
         yield

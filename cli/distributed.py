@@ -13,7 +13,7 @@ from zenform.cli.common import (EXIT_INPUT, EXIT_RUNTIME, FiguresOpt, OutOpt, Ov
                                 SetOpt, StatusLine, TolOpt, errors_to_exit, fail, faults_line, is_zenoh_error,
                                 load, zenoh_message)
 from zenform.cli.zenoh_opts import ZenohConfigOpt, use_zenoh_config
-from zenform.runtime import protocol
+from zenform.runtime.wire import protocol
 
 ConnectOpt = Annotated[Optional[list[str]], typer.Option(
     "--connect", "-c", help="Zenoh endpoint of a router to join, e.g. tcp/10.0.0.1:7447 (repeatable).")]
@@ -38,7 +38,7 @@ NO_HOST_SECRET = ("the host plane and the runs' keys derive from a public consta
 def _secret(path: Path | None, *, create: bool, missing: str = _NO_SECRET) -> bytes | None:
     """The run secret from ``--secret-file`` (made here if ``create`` and absent) or
     ``$ZENFORM_SECRET``; None (with a warning) when neither is given."""
-    from zenform.runtime import codec
+    from zenform.runtime.wire import codec
 
     try:
         if path is not None:
@@ -86,7 +86,7 @@ PaceTolOpt = Annotated[Optional[float], typer.Option(
 
 
 def _check_pace(pace: float | None, tolerance: float | None) -> None:
-    from zenform.runtime.pacing import check_rate, check_tolerance
+    from zenform.runtime.lockstep.pacing import check_rate, check_tolerance
 
     try:
         check_rate(pace)
@@ -98,14 +98,14 @@ def _check_pace(pace: float | None, tolerance: float | None) -> None:
 
 
 def _pacing_line(run) -> str | None:
-    from zenform.runtime.pacing import describe
+    from zenform.runtime.lockstep.pacing import describe
 
     p = run.traffic.get("pacing")
     return None if p is None else describe(p)
 
 
 def _check_sync(sc, sync: Sync) -> None:
-    from zenform.runtime.protocol import check_sync
+    from zenform.runtime.wire.protocol import check_sync
     try:
         check_sync(sc, sync.value)
     except ValueError as exc:
@@ -113,7 +113,7 @@ def _check_sync(sc, sync: Sync) -> None:
 
 
 def _check_run_id(run_id: str | None) -> str | None:
-    from zenform.runtime.keys import check_run_id
+    from zenform.runtime.wire.keys import check_run_id
 
     if run_id is None:
         return None
@@ -175,7 +175,7 @@ def _summary(path: Path, run, wall_s: float | None = None) -> str:
     n_agents = run.traffic["n_followers"]
     procs = (f"{n_agents} agent processes" if len(hosts) == n_agents
              else f"{n_agents} agents in {len(hosts)} process{'es' if len(hosts) != 1 else ''}")
-    from zenform.runtime.traffic_model import kernel_summary, plane_summary
+    from zenform.runtime.results.traffic_model import kernel_summary, plane_summary
 
     kernel = kernel_summary(t)
     return (f"{path}: convergence {conv_s}, {plane_summary(t)}{', ' + kernel if kernel else ''}; "
@@ -218,10 +218,10 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
     for the same scenario, the same numbers to the bit.
     """
     if hosts is None and not connect:     # agents here: their fork server imports meanwhile
-        from zenform.runtime.agent_server import prestart
+        from zenform.runtime.launch.agent_server import prestart
         prestart()
-    from zenform.runtime.launcher import run_distributed
-    from zenform.runtime.rundir import default_run_dir
+    from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.results.rundir import default_run_dir
 
     mode = "client" if mode is None else mode.value
     if mode == "peer" and connect:
@@ -247,7 +247,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         fail("--hosts: a run on host daemons does not record to rerun yet; drop --rerun/--rerun-connect/--rrd",
              EXIT_INPUT)
     if agents_per_process > 1:
-        from zenform.runtime.launcher import check_agents_per_process
+        from zenform.runtime.launch.launcher import check_agents_per_process
         try:
             check_agents_per_process(sc, agents_per_process)
         except ValueError as exc:
@@ -259,7 +259,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
             fail("--rrd: put the recording outside the run directory", EXIT_INPUT)
         t0 = time.perf_counter()
         if on_hosts:
-            from zenform.runtime.host_launch import run_hosted
+            from zenform.runtime.hosts.launch import run_hosted
             result = run_hosted(sc, hosts=on_hosts, connect=connect, place=_deploy(sc).get("place"), out_dir=path,
                                 run_id=run_id, secret=host_secret,
                                 progress=_progress_line(sc.time.tick, "run "), figures=figures,
@@ -291,7 +291,7 @@ def router(listen: Annotated[list[str], typer.Option(
         "--listen", "-l", help="Endpoint to listen on (repeatable).")] = ["tcp/0.0.0.0:7447"],  # noqa: B006
         zenoh_config: ZenohConfigOpt = None) -> None:
     """Run a Zenoh router for multi-host runs until Ctrl-C."""
-    from zenform.runtime.coordinator import run_router
+    from zenform.runtime.launch.standalone import run_router
 
     use_zenoh_config(zenoh_config)
     listen = _check_endpoints("--listen", listen)
@@ -322,8 +322,8 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
 
     Waits for every agent to join, drives the ticks and writes the run directory.
     """
-    from zenform.runtime.launcher import coordinate, new_run_id
-    from zenform.runtime.rundir import default_run_dir
+    from zenform.runtime.launch.launcher import coordinate, new_run_id
+    from zenform.runtime.results.rundir import default_run_dir
 
     connect = _check_endpoints("--connect", connect)
     listen = _check_endpoints("--listen", listen)
@@ -372,7 +372,7 @@ def agent(scenario: ScenarioArg,
 
     Joins the router, steps when granted and exits at the end of the run.
     """
-    from zenform.runtime.agent_process import run_agent
+    from zenform.runtime.launch.agent_process import run_agent
 
     connect = _check_endpoints("--connect", connect)
     if not connect:

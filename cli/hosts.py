@@ -30,8 +30,8 @@ def host(connect: ConnectOpt = None,
     exits and reaps them when the run ends or the coordinator vanishes. It runs only the code
     it was installed with: the scenario travels, the code does not.
     """
-    from zenform.runtime.host_daemon import serve_host
-    from zenform.runtime.host_wire import check_host_name
+    from zenform.runtime.hosts.daemon import serve_host
+    from zenform.runtime.hosts.plane import check_host_name
 
     connect = _check_endpoints("--connect", connect)
     if not connect:

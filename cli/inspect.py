@@ -21,7 +21,7 @@ def _is_num(v) -> bool:
 
 
 def _grid(header: tuple, rows: list[tuple], *, show_header: bool) -> list[str]:
-    from zenform.runtime.show import fmt_value
+    from zenform.runtime.results.show import fmt_value
 
     text = [[fmt_value(v) for v in row] for row in rows]
     cols = list(zip(*([list(map(str, header))] if show_header else []) + text)) if text or show_header else []
@@ -38,7 +38,7 @@ def _grid(header: tuple, rows: list[tuple], *, show_header: bool) -> list[str]:
 
 def render(table, width: int | None = None) -> list[str]:
     """A Table as aligned text lines, transposed when that is what fits the terminal."""
-    from zenform.runtime.show import oriented
+    from zenform.runtime.results.show import oriented
 
     width = width or shutil.get_terminal_size((100, 24)).columns
     table = oriented(table)
@@ -65,7 +65,7 @@ def show(run_dir: RunArg) -> None:
     complete or not, wall time), metrics.json, traffic.json and the fault totals. Works on an
     incomplete run directory too (and says so).
     """
-    from zenform.runtime.show import overview
+    from zenform.runtime.results.show import overview
 
     with errors_to_exit():
         o = overview(run_dir)
@@ -117,8 +117,8 @@ def diff(run_a: RunArg, run_b: RunArg,
     (per follower for the triggers). Exit 0 if identical, 1 if not, 2 for bad input. Is the
     distributed run equal to the reference? zenform diff RUN_FROM_SIM RUN_FROM_RUN
     """
-    from zenform.runtime.diff import diff_runs
-    from zenform.runtime.show import Table
+    from zenform.runtime.results.diff import diff_runs
+    from zenform.runtime.results.show import Table
 
     with errors_to_exit():
         r = diff_runs(run_a, run_b, tol=tol)

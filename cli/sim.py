@@ -11,13 +11,13 @@ import typer
 
 from zenform.cli.common import (FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg, SetOpt, StatusLine,
                                 TolOpt, errors_to_exit, faults_line, load, writable_target)
-from zenform.runtime.paper_table import PAPER_TABLE4, ROW_NAMES  # Table 4 lives in runtime/
+from zenform.runtime.studies.paper_table import PAPER_TABLE4, ROW_NAMES  # Table 4 lives in runtime/
 
 
 def _summary(path: Path, metrics: dict, traffic: dict | None = None) -> str:
     """One line: convergence, both traffic planes (the clock plane's as a distributed run
     under the default clock would send it), mean interval between broadcasts."""
-    from zenform.runtime.traffic_model import plane_summary
+    from zenform.runtime.results.traffic_model import plane_summary
 
     conv = metrics["convergence_time"]
     conv_s = "not reached" if conv is None else f"{conv:.3f} s"
@@ -54,9 +54,9 @@ def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol:
     The fixed-time law and the finite-time comparator, each into its own run directory,
     with table4.md, comparison.json and fig7_comparison.png beside them.
     """
-    from zenform.runtime.figures import fig_comparison
-    from zenform.runtime.jobs import simulate
-    from zenform.runtime.rundir import default_run_dir, load_run
+    from zenform.runtime.figures.draw import fig_comparison
+    from zenform.runtime.studies.jobs import simulate
+    from zenform.runtime.results.rundir import default_run_dir, load_run
 
     with errors_to_exit():
         base = list(set_ or [])
@@ -167,7 +167,7 @@ def sweep(scenario: ScenarioArg,
     """
     import sys
 
-    from zenform.runtime.sweep import RUNS, run_sweep
+    from zenform.runtime.studies.sweep import RUNS, run_sweep
 
     tty = sys.stderr.isatty()
 

@@ -78,7 +78,7 @@ def report(run_dir: FolderArg,
         fail(f"{run_dir}: not a folder", EXIT_INPUT)
     writable_target(out if out is not None else run_dir / "report.html", "--out", is_file=True)
     with errors_to_exit():
-        from zenform.runtime.report import write_report
+        from zenform.runtime.studies.report import write_report
 
         path = write_report(run_dir, out)
     typer.echo(f"report: {path}")

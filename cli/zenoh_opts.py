@@ -1,4 +1,4 @@
-"""The ``--zenoh-config FILE`` option every process command takes (``runtime/zenoh_config.py``)."""
+"""The ``--zenoh-config FILE`` option every process command takes (``runtime/transport/zenoh_config.py``)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def use_zenoh_config(path: Path | None) -> None:
     warning names the keys of the file that zenform's settings override."""
     if path is None:
         return
-    from zenform.runtime import zenoh_config
+    from zenform.runtime.transport import zenoh_config
 
     try:
         data = zenoh_config.use(path)

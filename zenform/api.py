@@ -43,7 +43,7 @@ class Run:
     def result(self):
         """The run's ``SimResult``, read from ``timeseries.npz`` when first asked for."""
         if self._result is None:
-            from zenform.runtime.rundir import load_run as load_dir
+            from zenform.runtime.results.rundir import load_run as load_dir
 
             self._result = load_dir(self.path)[1]
         return self._result
@@ -59,7 +59,7 @@ class Run:
 
 def load_run(path: str | Path) -> Run:
     """Read a run directory written by any engine (``zenform sim``/``run``/``simulate``)."""
-    from zenform.runtime.rundir import load_run as load_dir
+    from zenform.runtime.results.rundir import load_run as load_dir
 
     path = Path(path)
     manifest, result = load_dir(path)
@@ -77,11 +77,11 @@ def simulate(scenario, engine: str = "sim", out: str | Path | None = None,
     ``overrides``: ``{"controller.law": "finite_time"}`` (Python values) or a list of
     ``"key=value"`` strings, as ``--set``. ``options`` go to the engine: for ``"sim"``
     ``progress(done, total, broadcasts)`` and ``status(text)``; for ``"distributed"`` those of
-    ``zenform.runtime.launcher.run_distributed`` (``mode``, ``sync``, ``agents_per_process``,
+    ``zenform.runtime.launch.launcher.run_distributed`` (``mode``, ``sync``, ``agents_per_process``,
     ``wait_timeout``, ``progress``, ``recording``...).
     """
-    from zenform.runtime.metrics import DEFAULT_TOL
-    from zenform.runtime.rundir import default_run_dir
+    from zenform.runtime.results.metrics import DEFAULT_TOL
+    from zenform.runtime.results.rundir import default_run_dir
 
     if engine not in ENGINES:
         raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
@@ -89,7 +89,7 @@ def simulate(scenario, engine: str = "sim", out: str | Path | None = None,
     path = Path(out) if out is not None else default_run_dir(sc, engine)
     tol = DEFAULT_TOL if tol is None else float(tol)
     if engine == "sim":
-        from zenform.runtime.jobs import simulate as run_sim
+        from zenform.runtime.studies.jobs import simulate as run_sim
 
         unknown = sorted(set(options) - {"progress", "status"})
         if unknown:
@@ -97,7 +97,7 @@ def simulate(scenario, engine: str = "sim", out: str | Path | None = None,
         run_sim(scenario=sc, out=path, tol=tol, figures=figures, overwrite=overwrite, **options)
     else:
         from zenform.agents.contract import checked_agent_class
-        from zenform.runtime.launcher import run_distributed
+        from zenform.runtime.launch.launcher import run_distributed
 
         checked_agent_class(sc)           # a bad plug-in fails here, before any process starts
         run_distributed(sc, out_dir=path, figures=figures, overwrite=overwrite, tol=tol, **options)

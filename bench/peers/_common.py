@@ -50,7 +50,7 @@ def linked(a, i: int) -> tuple[int, ...]:
 
 def free_port(host: str = "127.0.0.1") -> int:
     """The runtime's choice: free a moment ago, outside the ephemeral range."""
-    from zenform.runtime.transport import free_port as runtime_free_port
+    from zenform.runtime.transport.zenoh_transport import free_port as runtime_free_port
     return runtime_free_port(host)
 
 
@@ -72,7 +72,7 @@ def free_port_pair(host: str = "127.0.0.1", tries: int = 50) -> int:
 def die_with_parent() -> None:
     """Linux: SIGTERM this process when its parent dies (the runtime's own mechanism); Ctrl-C
     is left to the parent, which reaps."""
-    from zenform.runtime.agent_process import die_with_parent as runtime_die_with_parent
+    from zenform.runtime.launch.agent_process import die_with_parent as runtime_die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     runtime_die_with_parent()

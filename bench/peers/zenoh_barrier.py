@@ -88,7 +88,7 @@ def agent_main(i: int, n: int, ticks: int, prefix: str, mode: str, connect, list
 
 
 def _agent(i, n, ticks, prefix, mode, connect, listen, deadline) -> dict:
-    from zenform.runtime import transport
+    from zenform.runtime.transport import zenoh_transport as transport
     a = adjacency(n)
     hears = neighbours(a, i)
     grant_key, ack_key = f"{prefix}/grant", f"{prefix}/ack"
@@ -180,7 +180,7 @@ def _agent(i, n, ticks, prefix, mode, connect, listen, deadline) -> dict:
 
 
 def _open_listening(mode: str):
-    from zenform.runtime import transport
+    from zenform.runtime.transport import zenoh_transport as transport
     from zenform.runtime.errors import TransportError
     try:
         return transport.open_listening(mode)
@@ -190,7 +190,7 @@ def _open_listening(mode: str):
 
 def run_once(n: int, ticks: int, mode: str = "peer", timeout: float = 120.0) -> dict:
     """One run of the barrier; every agent process is reaped. Returns ticks_per_s."""
-    from zenform.runtime import transport
+    from zenform.runtime.transport import zenoh_transport as transport
     if mode not in MODES:
         raise ValueError(f"mode {mode!r} is not one of {MODES}")
     a = adjacency(n)

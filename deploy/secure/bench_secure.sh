@@ -21,7 +21,7 @@ wait_for() {  # file needle seconds
   for ((k = 0; k < $3 * 10; k++)); do grep -q "$2" "$1" 2>/dev/null && return 0; sleep 0.1; done
   echo "bench_secure: '$2' not in $1 after $3 s" >&2; cat "$1" >&2; return 1
 }
-python -c "from zenform.runtime.secret import *; write_secret_file('$work/secret', new_secret())"
+python -c "from zenform.runtime.wire.secret import *; write_secret_file('$work/secret', new_secret())"
 sync_args=(); [[ -n $sync ]] && sync_args=(--sync "$sync")
 
 # the two routers and their daemons, started once and kept for every round

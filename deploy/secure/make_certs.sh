@@ -5,7 +5,7 @@
 # DIR/coordinator.{pem,key} (CN=coordinator), DIR/agent-<i>.{pem,key} (CN=agent-<i>) and,
 # for each name of the comma-separated HOST_NAMES (the `zenform host --name`s), DIR/host-<name>.{pem,key}
 # (CN=host-<name>: the daemon and the agents it starts). N_AGENTS may be 0 for a run on daemons only.
-# The common names are what the router's access control matches (runtime/security.py).
+# The common names are what the router's access control matches (runtime/transport/security.py).
 set -euo pipefail
 dir=$1; n=$2; host=${3:-localhost}; hosts=${4:-}
 mkdir -p "$dir"; cd "$dir"

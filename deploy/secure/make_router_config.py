@@ -10,7 +10,7 @@ configs for `--zenoh-config`; set --connect to the router's address). See deploy
 import argparse
 from pathlib import Path
 
-from zenform.runtime.security import client_config, dumps, router_config
+from zenform.runtime.transport.security import client_config, dumps, router_config
 
 ap = argparse.ArgumentParser()
 ap.add_argument("cert_dir", type=Path)

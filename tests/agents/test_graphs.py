@@ -1,10 +1,10 @@
-"""Graph generators and adjacency helpers (agents/graphs.py), and runtime/graphs.py on top."""
+"""Graph generators and adjacency helpers (agents/graphs.py), and runtime/network/graphs.py on top."""
 
 import numpy as np
 import pytest
 
 from zenform.agents import graphs
-from zenform.runtime import graphs as runtime_graphs
+from zenform.runtime.network import graphs as runtime_graphs
 
 
 def _well_formed(adj: np.ndarray, n: int) -> None:

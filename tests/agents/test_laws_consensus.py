@@ -13,8 +13,8 @@ from zenform.agents.contract import check_agent, load_agent_class
 from zenform.agents.errors import ScenarioError
 from zenform.agents.laws.consensus import EventConsensus
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.metrics import compute_metrics
-from zenform.runtime.reference import run_reference
+from zenform.runtime.results.metrics import compute_metrics
+from zenform.runtime.engine.reference import run_reference
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "consensus.toml"
 FAULTS = ["faults.loss=0.3", "faults.tau_max=0.03"]     # loss, and random delays up to 3 ticks
@@ -85,7 +85,7 @@ def test_under_loss_and_delay_the_group_still_agrees():
 @pytest.mark.parametrize("sets", [[], FAULTS], ids=["plain", "loss-delay"])
 def test_run_equals_sim_bit_for_bit(sets, tmp_path):
     from tests.conftest import assert_same_run
-    from zenform.runtime.launcher import run_distributed
+    from zenform.runtime.launch.launcher import run_distributed
 
     sc = load_scenario(SCENARIO, ["time.duration=1.0", *sets])     # the transient: many events
     ref = run_reference(sc)

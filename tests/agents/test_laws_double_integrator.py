@@ -13,8 +13,8 @@ import pytest
 from zenform.agents.contract import check_agent, load_agent_class
 from zenform.agents.laws.double_integrator import EventDoubleIntegrator
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.metrics import compute_metrics
-from zenform.runtime.reference import run_reference
+from zenform.runtime.results.metrics import compute_metrics
+from zenform.runtime.engine.reference import run_reference
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "double_integrator.toml"
 FAULTS = ["faults.loss=0.3", "faults.tau_max=0.03"]
@@ -74,7 +74,7 @@ def test_under_loss_and_delay_the_group_still_agrees():
 @pytest.mark.parametrize("sets", [[], FAULTS], ids=["plain", "loss-delay"])
 def test_run_equals_sim_bit_for_bit(sets, tmp_path):
     from tests.conftest import assert_same_run
-    from zenform.runtime.launcher import run_distributed
+    from zenform.runtime.launch.launcher import run_distributed
 
     sc = load_scenario(SCENARIO, ["time.duration=1.0", *sets])
     ref = run_reference(sc)

@@ -258,9 +258,9 @@ rule = "{rule}"
 
 @pytest.mark.parametrize("rule, sends", [("model", False), ("static", True)])
 def test_perfect_prediction_through_both_engines(tmp_path, rule, sends):
-    from zenform.runtime.inproc import run_in_process
-    from zenform.runtime.outcome import assemble_run
-    from zenform.runtime.reference import run_reference
+    from zenform.runtime.launch.in_process import run_in_process
+    from zenform.runtime.launch.outcome import assemble_run
+    from zenform.runtime.engine.reference import run_reference
 
     path = tmp_path / "linear.toml"
     path.write_text(PLUGIN.format(rule=rule))

@@ -1,0 +1,1 @@
+"""The engine room (face to be written)."""

@@ -1,0 +1,1 @@
+"""The figures room (face to be written)."""

@@ -1,0 +1,52 @@
+"""Drawing each kind of figure once on made-up data, in a figure worker before its run ends.
+
+The first figure a process draws pays for what matplotlib does once: lazy imports, the
+3-D axes' set-up, font loading, and (with ``figure_cache.share``) measuring the strings
+every figure has ("follower 0", "t (s)", the labels and titles, common tick labels). The
+worker does it while the engine runs, on the core the engine leaves idle, so the run's
+own figures start warm. ``steps`` are separate calls, so the worker can stop between two
+when the real figures arrive. Nothing is written (the PNGs go to ``os.devnull``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+
+import numpy as np
+
+from zenform.runtime.figures.layout import Timing, paper_specs, transient_end
+
+#: samples of the made-up series (the real ones are decimated to about this many)
+SAMPLES = 3001
+#: the made-up run converges at this fraction of its duration
+CONVERGES_AT = 0.04
+
+
+def steps(followers: int = 4, duration: float = 30.0, tick: float = 1e-3, tol: float = 0.01) -> list[Callable]:
+    """One call per figure of the paper's set, drawn from arrays shaped like a run's."""
+    from zenform.runtime.figures.paths import fig_trajectories
+    from zenform.runtime.figures.series import fig_series
+    from zenform.runtime.figures.triggers import fig_triggers
+
+    n = max(1, int(followers))
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, duration, SAMPLES)
+    conv = CONVERGES_AT * duration
+    timing = Timing(split=transient_end(duration, tick, conv), convergence=conv, tol=tol, criterion=f"|e| < {tol:g} m")
+    decay = np.exp(-t / (conv / 5))[:, None, None]
+    noise = rng.normal(size=(SAMPLES, n, 3))
+    error = decay * noise + 0.2 * tol * noise
+    u = 5.0 * noise
+    u[0] = 2.6e6
+    x0 = np.stack([np.cos(t), np.sin(t), 0.1 * t], axis=1)
+    x = x0[:, None, :] + error
+    n_ticks = int(round(duration / tick))
+    ticks = [np.sort(rng.choice(n_ticks, size=n_ticks // 2, replace=False)) for _ in range(n)]
+    order = np.arange(n)
+    series = dict(zip((name for name, _ in paper_specs(tol)), (error, 0.5 * error, u)))
+    calls = [lambda name=name, spec=spec: fig_series(t, series[name], spec, timing, os.devnull)
+             for name, spec in paper_specs(tol)]
+    calls.append(lambda: fig_triggers(ticks, tick, duration, os.devnull, timing.split, conv))
+    calls.append(lambda: fig_trajectories(t, x, x0, order, "warm-up", os.devnull, timing.split))
+    return calls

@@ -1,0 +1,1 @@
+"""The hosts room (face to be written)."""

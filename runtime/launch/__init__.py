@@ -1,0 +1,1 @@
+"""The launch room (face to be written)."""

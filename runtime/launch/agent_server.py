@@ -1,0 +1,156 @@
+"""Where agent processes come from: a fork server preloaded with numpy, numba and the kernel.
+
+Every agent used to be a ``multiprocessing`` "spawn" child: a new interpreter importing
+numpy, numba and the kernel and setting up numba's compiler (about 0.5 s of CPU each; four
+agents on two cores: 1.1 s before tick 0). Now ``prestart()`` (early in ``zenform run``)
+starts ``multiprocessing``'s fork server, itself a fresh interpreter (``fork_exec``, as
+spawn), which imports ``agent_preload`` once (numpy, numba, the kernel, numba's compiler
+context and the kernels compiled in numba's cache) while the launcher loads the scenario
+and opens the router; each agent is then a fork of that server, with everything loaded.
+
+The fork server never imports Zenoh and never opens a session (``agent_preload`` blocks
+the import), so the rule "spawn, never fork a process holding a Zenoh session" holds: the
+server holds none, and each agent opens its own after the fork. What a spawned child got
+from its parent at its start, a forked agent gets too (``entry``): the launcher's
+environment (``ZENFORM_ZENOH_CONFIG``, ``ZENOH_RUNTIME``, ...), its stdout and stderr (passed
+as file descriptors), its working directory, ``sys.path`` and ``sys.argv``
+(``multiprocessing``'s preparation data); its atexit handlers run at the end. What the
+server imported at its own start (the code of zenform, numba's settings from ``NUMBA_*``)
+is checked by ``fingerprint``: if it changed since (an edited file, another cache folder),
+the agents are spawned as before; ``ZENFORM_AGENT_START=spawn`` asks for that too.
+
+An agent's parent is the server; the server exits when the launcher does (its "alive" pipe
+closes: each agent closes its copy), and the agents' ``PR_SET_PDEATHSIG`` then ends them.
+"""
+
+from __future__ import annotations
+
+import atexit
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+PRELOAD = "zenform.runtime.launch.agent_preload"
+#: ``ZENFORM_AGENT_START=spawn`` spawns every agent as before (a fresh interpreter each)
+START_ENV = "ZENFORM_AGENT_START"
+#: environment variables read when the preloaded modules are imported
+IMPORT_ENV = ("NUMBA_", "PYTHON", "OMP_", "OPENBLAS_", "MKL_", "LLVM", "XDG_CACHE_HOME", "HOME")
+
+_started: tuple | None = None      # (pid, fingerprint) of the server this process started
+
+
+def available() -> bool:
+    """Whether agents may come from the fork server: the platform has one and
+    ``$ZENFORM_AGENT_START`` is not ``spawn``."""
+    return os.environ.get(START_ENV, "") != "spawn" and "forkserver" in mp.get_all_start_methods()
+
+
+def fingerprint() -> tuple:
+    """What the server's imports depend on: the interpreter, zenform's source files (names,
+    sizes, mtimes) and the environment variables of IMPORT_ENV."""
+    import zenform.agents
+    import zenform.runtime
+
+    files = []
+    for pkg in (zenform.agents, zenform.runtime):
+        for path in sorted(Path(pkg.__file__).parent.glob("*.py")):
+            try:
+                st = path.stat()
+            except OSError:
+                continue
+            files.append((path.name, st.st_size, st.st_mtime_ns))
+    env = sorted((k, v) for k, v in os.environ.items() if k.startswith(IMPORT_ENV))
+    return (sys.executable, tuple(files), tuple(env))
+
+
+def prestart() -> bool:
+    """Start the fork server now (it imports while the caller goes on); True if it runs
+    (or already ran) for this process. False if the platform has none, spawn was asked
+    for, or this process's ``multiprocessing`` fork server was started by other code (its
+    preloads are unknown: the agents are then spawned)."""
+    global _started
+    if not available():
+        return False
+    if _started is not None and _started[0] == os.getpid():
+        return True
+    from multiprocessing import forkserver
+
+    if getattr(forkserver._forkserver, "_forkserver_pid", None) is not None:
+        return False        # started by someone else, with other preloads: not ours to use
+    mp.set_forkserver_preload([PRELOAD])
+    forkserver.ensure_running()
+    _started = (os.getpid(), fingerprint(), time.time())
+    return True
+
+
+def started_at() -> float | None:
+    """The wall time this process started its fork server (None: not started here)."""
+    return _started[2] if _started is not None and _started[0] == os.getpid() else None
+
+
+def context():
+    """The ``multiprocessing`` context for agent processes: the fork server's when it was
+    started by ``prestart`` (done here if not) and its imports are still current, else spawn."""
+    if prestart() and _started[1] == fingerprint():
+        return mp.get_context("forkserver")
+    return mp.get_context("spawn")
+
+
+class Stdio:
+    """The launcher's stdout and stderr, handed to an agent as file descriptors (a forked
+    agent would otherwise write to the server's, which are those of when it started)."""
+
+    def __reduce__(self):
+        from multiprocessing import reduction
+
+        return (_install_stdio, tuple(reduction.DupFd(fd) if _is_open(fd) else None for fd in (1, 2)))
+
+
+def _is_open(fd: int) -> bool:
+    try:
+        os.fstat(fd)
+        return True
+    except OSError:            # a launcher started with its stdout closed: the agent keeps its own
+        return False
+
+
+def _install_stdio(out, err) -> None:
+    for dup, target in ((out, 1), (err, 2)):
+        fd = dup.detach() if dup is not None else target
+        if fd != target:
+            os.dup2(fd, target)
+            os.close(fd)
+
+
+def _close_alive_pipe() -> None:
+    """Drop this agent's copy of the server's "alive" pipe, so that the server sees the
+    launcher go (and the agents' PDEATHSIG fires) even while agents are alive."""
+    try:
+        from multiprocessing import forkserver
+
+        fd = forkserver._forkserver._forkserver_alive_fd     # None in a spawned child
+        if fd is not None:
+            os.close(fd)
+            forkserver._forkserver._forkserver_alive_fd = None
+    except (AttributeError, OSError):
+        pass
+
+
+def entry(target, args: tuple, env: dict, stdio) -> None:
+    """An agent process's first frame, forked or spawned: the launcher's environment
+    (``stdio``: its stdout and stderr, already in place when unpickled), then ``target(*args)``
+    and the atexit handlers (a forked child leaves with ``os._exit``)."""
+    _close_alive_pipe()
+    os.environ.clear()
+    os.environ.update(env)
+    try:
+        target(*args)
+    finally:
+        atexit._run_exitfuncs()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass

@@ -1,0 +1,1 @@
+"""The lockstep room (face to be written)."""

@@ -1,0 +1,1 @@
+"""The network room (face to be written)."""

@@ -1,0 +1,1 @@
+"""The results room (face to be written)."""

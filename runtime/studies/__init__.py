@@ -1,0 +1,1 @@
+"""The studies room (face to be written)."""

@@ -1,0 +1,1 @@
+"""The transport room (face to be written)."""

@@ -1,0 +1,1 @@
+"""The wire room (face to be written)."""
