@@ -16,8 +16,8 @@ import numpy as np
 
 from zenform.agents import kernel, params
 from zenform.agents.errors import DivergenceError
-from zenform.agents.formation import formation_offset, formation_trajectory
-from zenform.agents.leader import leader_state, leader_trajectory
+from zenform.agents.formation import formation_offset
+from zenform.agents.leader import leader_state
 from zenform.agents.predictor import agent_thresholds, forced_broadcast
 from zenform.agents.scenario import Scenario
 from zenform.agents.sign import SGN, TANH
@@ -59,25 +59,26 @@ class AgentState:
 
 def agent_params(scenario: Scenario, index: int) -> params.AgentParams:
     """The kernel's parameter tuple for follower ``index``."""
-    sc, c = scenario, scenario.controller
+    sc, tables = scenario, scenario.paper_tables
+    c, followers, lead, shape = tables.controller, tables.followers, tables.leader, tables.formation
     nbr = np.array(scenario.neighbours(index), dtype=np.int64)
     a = scenario.adjacency[index, nbr].astype(float)
     b = float(scenario.leader_weights[index])
     rows = {name: getattr(c, name) for name in params.VEC_ROWS[:10]}
     if c.observer == "finite_time":          # Remark 3: the finite-time observer has no sig^q term
         rows["k2"] = np.zeros(3)
-    rows.update(drag=sc.followers.drag, gravity=sc.followers.gravity,
-                leader_origin=sc.leader.origin, leader_velocity=sc.leader.velocity)
+    rows.update(drag=followers.drag, gravity=followers.gravity,
+                leader_origin=lead.origin, leader_velocity=lead.velocity)
     vec = np.ascontiguousarray([rows[name] for name in params.VEC_ROWS], dtype=float)
     return params.AgentParams(
         index=index, nbr=nbr, a=a, b=b, degree=float(a.sum() + b), vec=vec,
         tf=c.tf, a_f=c.a, p=c.p, q=c.q, use_q=1.0 if c.law == "fixed_time" else 0.0,
         sign_mode=TANH if c.sign == "tanh" else SGN, width=c.tanh_width,
-        input_gain=1.0 / sc.followers.mass,
-        leader_code=sc.leader.code, leader_r=sc.leader.r, leader_omega=sc.leader.omega,
-        leader_vz=sc.leader.vz,
-        shape_code=sc.formation.code, radius=sc.formation.radius, shape_omega=sc.formation.omega,
-        phases=sc.formation.phases.copy(), offsets=np.ascontiguousarray(sc.formation.offsets),
+        input_gain=1.0 / followers.mass,
+        leader_code=lead.code, leader_r=lead.r, leader_omega=lead.omega,
+        leader_vz=lead.vz,
+        shape_code=shape.code, radius=shape.radius, shape_omega=shape.omega,
+        phases=shape.phases.copy(), offsets=np.ascontiguousarray(shape.offsets),
         tick=sc.time.tick, substeps=sc.time.substeps,
         integrator=params.RK4 if sc.time.integrator == "rk4" else params.EULER,
         adaptive=bool(sc.time.adaptive), stability_factor=sc.time.stability_factor,
@@ -113,7 +114,7 @@ class KernelBuffers(NamedTuple):
     an engine that steps a group of agents in one compiled call (``runtime/engine/reference.py``):
     it stacks them, runs, and writes them back with ``restore``."""
 
-    packed: tuple          # params.pack(agent_params)
+    packed: params.Packed  # params.pack(agent_params)
     state: np.ndarray      # (4, 3) x, v, delta, alpha_f
     last: np.ndarray       # (6,) the last broadcast
     record: np.ndarray     # (5, n_ticks + 1, 3), rows kernel.RECORD_ROWS
@@ -124,8 +125,12 @@ class KernelBuffers(NamedTuple):
 class FollowerAgent:
     """Follower ``index`` of a scenario, stepped one tick at a time."""
 
+    #: its broadcast is ``x, x'`` (B = 6): the runtime may hold it predicted (``contract.CAPABILITIES``)
+    supports_predictor = True
+
     def __init__(self, scenario: Scenario, index: int, *, compiled: bool = True):
         self.scenario = scenario
+        self._tables = tables = scenario.paper_tables
         self.index = index
         self.params = agent_params(scenario, index)
         self.neighbours = scenario.neighbours(index)
@@ -134,21 +139,21 @@ class FollowerAgent:
         self._tick_fn = kernel.agent_tick if compiled else kernel.agent_tick_numpy
         # (11)'s thresholds; tightened by the loss-aware trigger, infinite for the periodic baseline
         self._eps = agent_thresholds(scenario, index)
-        tr = scenario.trigger
+        tr = tables.trigger
         self._forcing = tr.period_ticks > 0 or tr.loss_compensation == "silence"
         # any other family (agents/triggers.py) is decided here after the step, the kernel
         # then told infinite thresholds; the paper's (11) stays inside the compiled call
-        self._trigger = None
+        self._trigger: Trigger | None = None
         self._kernel_eps = self._eps
         self._relative = False
         self._slope_mode = "velocity"
         self.disturbance = Disturbance(disturbance_streams(scenario)[index],
-                                       scenario.followers.disturbance_std, scenario.time.substeps)
+                                       tables.followers.disturbance_std, scenario.time.substeps)
         self._noise = np.empty((0, scenario.time.substeps, 3))
         self._noise_start = 0
         self.state = AgentState(np.zeros((4, 3)))
-        self.state.position[:] = scenario.followers.positions[index]
-        self.state.velocity[:] = scenario.followers.velocities[index]
+        self.state.position[:] = tables.followers.positions[index]
+        self.state.velocity[:] = tables.followers.velocities[index]
         self.state.observer[:] = self.state.velocity   # Pi(0) = 0: W_hat(0) = 0
         self._last = self.initial_broadcast()
         if not tr.paper:
@@ -209,7 +214,7 @@ class FollowerAgent:
 
     def kernel_buffers(self) -> KernelBuffers:
         """The compiled step's in-place arrays (the agent's own, not copies)."""
-        if not self._compiled:
+        if self._packed is None:
             raise ValueError("kernel_buffers needs a compiled agent")
         return KernelBuffers(self._packed, self.state.buffer, self._last, self._rec_buf,
                              self._aux_first, self._aux_last)
@@ -225,7 +230,7 @@ class FollowerAgent:
         held = np.ascontiguousarray(held, dtype=float).reshape(len(self.neighbours), 6)
         buf = self.state.buffer
         self.start(held)
-        if self._compiled:          # tick, record rows and trigger (11) in one compiled call
+        if self._packed is not None:    # compiled: tick, record rows and trigger (11) in one call
             status, refine, fired = kernel.agent_step(
                 *self._packed, k, buf, held, self._noise_for(k), self._aux_first, self._aux_last,
                 self._rec_buf, self._last, *self._kernel_eps)
@@ -253,14 +258,14 @@ class FollowerAgent:
             fired = self._family_decides(k, held)
         if not fired and self._forcing and forced_broadcast(
                 self.scenario, k, self.trigger_ticks[-1] if self.trigger_ticks else -1):
-            family = self._trigger is not None
-            pos = self.broadcast_position() if family else buf[kernel.X]
-            slope = self.slope() if family else buf[kernel.V]
+            trigger = self._trigger
+            pos = self.broadcast_position() if trigger is not None else buf[kernel.X]
+            slope = self.slope() if trigger is not None else buf[kernel.V]
             self._last[:3] = pos                # periodic baseline or silence re-broadcast
             self._last[3:] = slope
             fired = True
-            if family:
-                self._trigger.reset(k, pos, slope)
+            if trigger is not None:
+                trigger.reset(k, pos, slope)
         if fired:
             self.trigger_ticks.append(k)
             return True
@@ -291,6 +296,7 @@ class FollowerAgent:
             self._smooth_x = filtered_slope(self._smooth_x, self.state.position, self._slope_gain)
         x, v = self.broadcast_position(), self.slope()
         local = self.local_error(k, held) if self._relative else None
+        assert self._trigger is not None     # step asks only an agent with a trigger family
         fired = self._trigger.decide(k, x, v, local)
         if fired:
             self._last[:3] = x
@@ -302,7 +308,7 @@ class FollowerAgent:
         thresholds scale with: ``z = sum_j a_ij ((x_i - sigma_i) - (x_hat_j - sigma_j))
         + b_i (x_i - x_0 - sigma_i)``, with the neighbours' held states (and likewise for
         the velocities); the signal of Dimarogonas, Frazzoli, Johansson (2012), formation form."""
-        p, f = self.params, self.scenario.formation
+        p, f = self.params, self._tables.formation
         t = (k + 1) * p.tick
 
         def offset(j):
@@ -313,7 +319,7 @@ class FollowerAgent:
         for r, j in enumerate(self.neighbours):
             z += p.a[r] * (own - (held[r] - offset(j)))
         if p.b > 0:
-            lead = self.scenario.leader
+            lead = self._tables.leader
             x0 = np.array(leader_state(lead.code, lead.r, lead.omega, lead.vz, lead.origin,
                                        lead.velocity, t), dtype=float)
             z += p.b * (own - x0)
@@ -322,10 +328,3 @@ class FollowerAgent:
     def history(self) -> dict[str, np.ndarray]:
         """The recorded rows at tick boundaries t = k*tick, k = 0..n_ticks, each (K, 3)."""
         return {name: arr.copy() for name, arr in self._rec.items()}
-
-
-def formation_error_series(scenario: Scenario, t: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``x_i - x_0 - sigma_i`` over time: (K,) times and (K, N, 3) positions."""
-    x0, _ = leader_trajectory(scenario.leader, t)
-    sigma, _ = formation_trajectory(scenario.formation, t)
-    return x - x0[:, None, :] - sigma

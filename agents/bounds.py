@@ -7,6 +7,7 @@ conditions (23), (27), (29) and ``lmin(k3) > Omega``. ``l_i = lmin(P_i) = 1`` (S
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +34,7 @@ def theorem1_bound(sc: Scenario, n_factor: str = "paper") -> float:
     ``n_factor = "paper"`` reads muV2's factor as ``N^((1-q)/2) 2^((1-q)/2)`` (the
     extracted text); ``"none"`` drops it (a reading that makes the bound smaller).
     """
-    c, n, N = sc.controller, 3, sc.n_followers
+    c, n, N = sc.paper_tables.controller, 3, sc.n_followers
     p, q = c.p, c.q
     k2 = 0.0 if c.observer == "finite_time" else lmin(c.k2)
     mu1 = lmin(c.k1) * 2 ** ((p + 1) / 2)
@@ -52,16 +53,17 @@ def desired_motion_bounds(sc: Scenario, samples: int = 20001) -> tuple[float, fl
     """``L_x >= ||x_j'||`` and ``L_v >= ||x_j''||`` of the desired motion ``x_0 + sigma_j``
     over the run (the motion the followers hold after convergence)."""
     t = np.linspace(0.0, sc.time.duration, samples)
-    _, v0 = leader_trajectory(sc.leader, t)
-    _, sv = formation_trajectory(sc.formation, t)
+    _, v0 = leader_trajectory(sc.paper_tables.leader, t)
+    _, sv = formation_trajectory(sc.paper_tables.formation, t)
     vel = v0[:, None, :] + sv
     acc = np.gradient(vel, t, axis=0)
     return float(np.linalg.norm(vel, axis=2).max()), float(np.linalg.norm(acc, axis=2).max())
 
 
-def check(sc: Scenario) -> dict:
+def check(sc: Scenario) -> dict[str, Any]:
     """Bounds and conditions for the scenario's gains, as plain data."""
-    c, tr = sc.controller, sc.trigger
+    tables = sc.paper_tables
+    c, tr, followers = tables.controller, tables.trigger, tables.followers
     p, q = c.p, c.q
     k2 = 0.0 if c.observer == "finite_time" else lmin(c.k2)
     t_do = observer_settling_bound(lmin(c.k1), k2, p, q) if k2 > 0 else float("inf")
@@ -70,7 +72,7 @@ def check(sc: Scenario) -> dict:
     zeno = min(tr.eps_x / (2 * l_x) if l_x > 0 else float("inf"),
                tr.eps_v / (2 * l_v) if l_v > 0 else float("inf"))
     conditions: list[Condition] = []
-    omega = float(np.linalg.norm(sc.followers.gravity)) + 3 * float(np.linalg.norm(sc.followers.disturbance_std))
+    omega = float(np.linalg.norm(followers.gravity)) + 3 * float(np.linalg.norm(followers.disturbance_std))
     conditions.append(Condition(
         "lmin(k3) > Omega", lmin(c.k3) > omega,
         f"lmin(k3) = {lmin(c.k3):g} against Omega >= ||g|| + 3 sigma_d = {omega:.3g} (Sec. 3.1; drag adds more)"))

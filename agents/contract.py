@@ -1,21 +1,17 @@
 """The agent contract: what a law must provide for every engine to drive it.
 
-A law is one class, constructed as ``Class(scenario, index)`` for follower ``index``. The
-engines (``runtime/engine/reference.py`` in-process, one OS process per agent under
-``runtime/launch/launcher.py``) call only the four methods of ``Agent``; the delivery rule, faults,
-traffic accounting and the run directory are theirs. A scenario names the class in its
-``[agent]`` table (``class = "module:attr"`` or a name registered in the ``zenform.agents``
-entry-point group); without the table the paper's ``FollowerAgent`` runs.
-
-``check_agent`` builds follower 0 on a throwaway instance and steps it once with the initial
-broadcasts held, so a bad class is rejected at load (``AgentContractError``, exit 2 in the
-CLI), never as a hang in the middle of a distributed run; ``checked_agent_class(scenario)``,
-what every engine calls before it starts, resolves the scenario's law and checks it.
+A law is one class, built as ``Class(scenario, index)`` for follower ``index``. The engines
+call only the four methods of ``Agent``; the delivery rule, faults, traffic accounting and
+the run directory are theirs. A scenario names the class in its ``[agent]`` table, and
+without one the paper's ``FollowerAgent`` runs. ``checked_agent_class(scenario)`` resolves
+the law and steps follower 0 once (``check_agent``), so a bad class is rejected at load
+(``AgentContractError``), never mid-run. docs/write-your-own-law.md.
 """
 
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass
 from importlib import metadata
 from typing import Protocol, runtime_checkable
 
@@ -25,8 +21,9 @@ from zenform.agents.errors import Problem, ScenarioError
 
 #: the entry-point group in which installed packages register laws by name
 ENTRY_POINT_GROUP = "zenform.agents"
-#: the paper's law, run when a scenario has no ``[agent]`` table
-DEFAULT_AGENT = "zenform.agents.agent:FollowerAgent"
+#: the paper's law, run when a scenario has no ``[agent]`` table (the one name of it; the
+#: ``paper`` entry point in pyproject.toml registers the same class)
+PAPER_LAW = "zenform.agents.agent:FollowerAgent"
 METHODS = ("initial_broadcast", "step", "broadcast", "history")
 #: the scenario tables the paper's law reads (optional for a plug-in law)
 PAPER_TABLES = ("leader", "formation", "followers", "controller", "trigger")
@@ -55,7 +52,35 @@ class Agent(Protocol):
         entry, if present, feeds the convergence metrics."""
 
     # Optional: ``warm_up(scenario, index)``, a classmethod or staticmethod that triggers any
-    # JIT compilation before a distributed agent declares itself ready.
+    # JIT compilation before a distributed agent declares itself ready; and the capabilities
+    # (``CAPABILITIES``) as class attributes.
+
+
+#: what a law may declare as class attributes, with the contract's defaults (a law that
+#: declares nothing gets these): ``supports_predictor``: its broadcast is a 3-D position
+#: then velocity, so the runtime may hold a neighbour's position predicted from its age
+#: (``controller.predictor``, Section 6); otherwise the raw broadcasts are held
+CAPABILITIES = {"supports_predictor": False}
+
+
+@dataclass(frozen=True)
+class LawInfo:
+    """What the runtime knows of a law before it runs: the broadcast length B (measured on
+    a follower's ``initial_broadcast()``) and the capabilities its class declares."""
+
+    broadcast_length: int
+    supports_predictor: bool = CAPABILITIES["supports_predictor"]
+
+    @classmethod
+    def of(cls, agent) -> LawInfo:
+        """The info of ``agent``'s law (an instance: B is measured on it)."""
+        return cls(broadcast_length=int(np.size(agent.initial_broadcast())), **capabilities(agent))
+
+
+def capabilities(law) -> dict[str, bool]:
+    """What ``law`` (its class or an instance) declares of ``CAPABILITIES``; the contract's
+    defaults for what it does not."""
+    return {name: bool(getattr(law, name, default)) for name, default in CAPABILITIES.items()}
 
 
 class AgentContractError(ScenarioError):
@@ -107,36 +132,27 @@ def load_agent_class(spec: str):
 
 def agent_spec_for(scenario) -> str:
     """The ``[agent] class`` of the scenario, else the paper's law."""
-    spec = getattr(scenario, "agent", None)
-    return spec.cls if spec is not None else DEFAULT_AGENT
+    spec = scenario.agent
+    return spec.cls if spec is not None else PAPER_LAW
 
 
 def agent_params_for(scenario) -> dict:
     """The ``[agent.params]`` table as a dict (empty without one)."""
-    params = getattr(scenario, "agent_params", None)
-    if params is None:
-        spec = getattr(scenario, "agent", None)
-        params = getattr(spec, "params", None) if spec is not None else None
-    return dict(params or {})
+    return dict(scenario.agent_params)
 
 
 def agent_class_for(scenario):
     """The law the scenario runs (its ``[agent]`` table, else ``FollowerAgent``)."""
-    spec = getattr(scenario, "agent", None)
-    if spec is None:
-        from zenform.agents.agent import FollowerAgent
-        return FollowerAgent
-    return load_agent_class(spec.cls)
+    return load_agent_class(agent_spec_for(scenario))
 
 
 def checked_agent_class(scenario):
     """``agent_class_for`` and, for any law but the paper's, ``check_agent``: what an engine
     calls before it starts, so a bad class fails at load (AgentContractError), never mid-run."""
-    from zenform.agents.agent import FollowerAgent
     cls = agent_class_for(scenario)
     spec = agent_spec_for(scenario)
-    if cls is FollowerAgent:
-        missing = [name for name in PAPER_TABLES if getattr(scenario, name, None) is None]
+    if cls is paper_law_class():
+        missing = [name for name in PAPER_TABLES if getattr(scenario, name) is None]
         if missing:
             raise AgentContractError(spec, "the paper's law needs the scenario tables "
                                            + ", ".join(f"[{name}]" for name in missing))
@@ -145,10 +161,22 @@ def checked_agent_class(scenario):
     return cls
 
 
+def paper_law_class():
+    """The paper's law, ``FollowerAgent`` (imported here by its name, ``PAPER_LAW``: the contract
+    does not import the law's compiled kernel)."""
+    return load_agent_class(PAPER_LAW)
+
+
 def is_default_agent(scenario) -> bool:
     """True when the scenario runs the paper's law (no ``[agent]`` or naming it)."""
-    from zenform.agents.agent import FollowerAgent
-    return agent_class_for(scenario) is FollowerAgent
+    return agent_class_for(scenario) is paper_law_class()
+
+
+def names_paper_law(scenario) -> bool:
+    """True when the scenario runs the paper's law by its name (no ``[agent]`` table, or
+    ``PAPER_LAW``), decided without importing any law: a run directory of a plug-in law
+    still reads where the plug-in is not installed."""
+    return scenario.agent is None or scenario.agent.cls == PAPER_LAW
 
 
 def _name(cls) -> str:

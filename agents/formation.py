@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
+from zenform.agents.leader import leader_trajectory
+
 ROTATING_POLYGON = 0
 OFFSETS = 1
 SHAPES = {"rotating_polygon": ROTATING_POLYGON, "offsets": OFFSETS}
@@ -42,6 +44,14 @@ def formation_trajectory(spec, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pos.append(np.stack(out[:3], axis=-1))
         vel.append(np.stack(out[3:], axis=-1))
     return np.stack(pos, axis=-2), np.stack(vel, axis=-2)
+
+
+def formation_error_series(leader, formation, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``x_i - x_0 - sigma_i`` over time: the leader and formation specs, (K,) times and
+    (K, N, 3) positions."""
+    x0, _ = leader_trajectory(leader, t)
+    sigma, _ = formation_trajectory(formation, t)
+    return x - x0[:, None, :] - sigma
 
 
 def polygon_order(spec) -> np.ndarray:

@@ -1,22 +1,17 @@
 """Communication graphs: generators and the few questions asked of an adjacency matrix.
 
-Convention, everywhere in zenform: ``adjacency`` is an (n, n) float64 array with
-``a_ij > 0`` when follower i hears follower j (a directed edge j -> i) and a zero diagonal;
-the leader weights ``b_i > 0`` mark the followers that hear the leader (Section 2, the
-matrices A and B). Every function here is pure and deterministic (seeded generators).
-
-Generators (``GENERATORS``, the ``[graph] type`` of a scenario):
-
-- ``ring(n, k, directed=False)``: follower i hears i +- 1 .. i +- k (mod n), symmetric;
-  with ``directed`` only i - 1 .. i - k (a one-way ring as in ``scenarios/ring6.toml``).
-- ``k_nearest(n, k, seed)``: n points uniform in the unit square; i hears its k nearest
-  other points (directed: j may not hear i).
-- ``random_geometric(n, radius, seed)``: n points uniform in the unit square; i and j hear
-  each other when closer than ``radius`` (symmetric; may be disconnected).
-- ``complete(n)``: everyone hears everyone.
+The convention everywhere in zenform: ``adjacency`` is an (n, n) float64 array with
+``a_ij > 0`` when follower i hears follower j (a directed edge j -> i) and a zero diagonal.
+The leader weights ``b_i > 0`` mark the followers that hear the leader (Section 2, the
+matrices A and B). ``GENERATORS`` are the ``[graph] type`` of a scenario (``ring``,
+``k_nearest``, ``random_geometric``, ``complete``), all pure and seeded.
+docs/scenarios.md, "Scenario files".
 """
 
 from __future__ import annotations
+
+import copy
+import math
 
 import numpy as np
 
@@ -140,3 +135,46 @@ def components(adjacency: np.ndarray) -> list[list[int]]:
         out.append(np.flatnonzero(part).tolist())
         left &= ~part
     return out
+
+
+# ----------------------------------------------------------------------------- swarms built in code
+
+#: the generators a swarm built in code takes its graph from (``bench/scale.py --graph``)
+SWARM_GRAPHS = ("ring", "random_geometric", "k_nearest")
+
+
+def with_leader(adjacency: np.ndarray, leader_every: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(adjacency, leader)``: the leader weights ``b_i`` (weight 1) chosen so that the
+    graph holds a spanning tree rooted at the leader (what ``load_scenario`` requires):
+    every ``leader_every``-th follower (default: follower 0), then the lowest follower the
+    leader does not reach yet along ``j -> i`` edges, until it reaches every one."""
+    n = np.asarray(adjacency).shape[0]
+    leader = np.zeros(n, dtype=np.float64)
+    if n:
+        leader[:: max(1, int(leader_every or n))] = 1.0
+    while True:
+        reached = reached_from(adjacency, np.flatnonzero(leader > 0))
+        if reached.all():
+            return adjacency, leader
+        leader[int(np.flatnonzero(~reached)[0])] = 1.0
+
+
+def swarm_data(base: dict, n: int, adjacency, leader, *, radius: float = 0.5,
+               spacing: float | None = None) -> dict:
+    """A copy of scenario dict ``base`` (e.g. ``tomllib`` of ``scenarios/paper.toml``) for
+    n followers: the graph, a rotating polygon of n phases (``radius``), followers at rest
+    on a circle of radius ``spacing`` (default ``2 * radius``). Build it with
+    ``zenform.agents.scenario.scenario_from_dict``."""
+    data = copy.deepcopy(base)
+    data["graph"] = {"adjacency": np.asarray(adjacency).tolist(), "leader": np.asarray(leader).tolist()}
+    form = data.setdefault("formation", {})
+    form["shape"] = "rotating_polygon"
+    form["radius"] = float(radius)
+    form["phases_deg"] = [360.0 * i / n for i in range(n)]
+    r0 = 2.0 * radius if spacing is None else float(spacing)
+    fol = data.setdefault("followers", {})
+    fol["positions"] = [[r0 * math.cos(2 * math.pi * i / n), r0 * math.sin(2 * math.pi * i / n), 0.0]
+                        for i in range(n)]
+    fol["velocities"] = [[0.0, 0.0, 0.0] for _ in range(n)]
+    data["name"] = f"{data.get('name', 'swarm')}-n{n}"
+    return data

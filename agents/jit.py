@@ -5,12 +5,22 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import types
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar, cast
 
+import numba
 from numba import config as numba_config
 from numba import njit
 from numba.extending import register_jitable
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+#: the file of ``agent_step`` (agents/kernel.py), named rather than imported: kernel.py
+#: imports this module's decorators
+KERNEL_SOURCE = str(Path(__file__).with_name("kernel.py"))
 
 
 def _cache_dir() -> str:
@@ -30,40 +40,32 @@ def _cache_dir() -> str:
 
 def warm_marker(name: str = "agent_step", source: str | None = None) -> Path:
     """A file in the kernel's cache folder saying the compiled function ``name`` (defined
-    in ``source``, default kernel.py) is compiled there, for this numba, this Python and
-    this source file (numba's index checks the file's mtime too): a launcher skips
+    in ``source``, default ``KERNEL_SOURCE``) is compiled there, for this numba, this Python
+    and this source file (numba's index checks the file's mtime too): a launcher skips
     compiling ``agent_step`` once more before it starts the agents, ``zenform sim`` says
     "compiling the kernel (once)" only when its engine's kernel has no marker."""
-    import sys
-
-    import numba
-
-    if source is None:
-        from zenform.agents import kernel
-
-        source = kernel.__file__
-    stamp = Path(source).stat().st_mtime_ns
+    stamp = Path(KERNEL_SOURCE if source is None else source).stat().st_mtime_ns
     return Path(_cache_dir()) / (f"warm-{name}-numba{numba.__version__}"
                                  f"-py{sys.version_info.major}{sys.version_info.minor}-{stamp}")
 
 
-def inlined(fn):
+def inlined(fn: F) -> F:
     """A twin of the jitable ``fn`` (same code) that numba inlines wherever it is called
     (``inline="always"``). The lane kernel needs the closed loop inlined to vectorize it;
-    the scalar kernel is faster calling it (``FollowerAgent.step`` took about 8% longer with
-    it inlined)."""
+    the scalar kernel calls it instead, which is faster there (docs/performance.md, "The
+    kernel")."""
     twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_inlined",
                               fn.__defaults__, fn.__closure__)
     twin.__doc__ = fn.__doc__
-    return register_jitable(inline="always")(twin)
+    return cast(F, register_jitable(inline="always")(twin))
 
 
-def compiled(fn):
+def compiled(fn: F) -> F:
     """``njit(cache=True, nogil=True)`` with the cache in ``_cache_dir()`` (numba's global
     setting is left as it was)."""
-    old = numba_config.CACHE_DIR
-    numba_config.CACHE_DIR = _cache_dir()
+    old = numba_config.CACHE_DIR  # type: ignore[attr-defined]  # set by numba at import, not in its stub
+    numba_config.CACHE_DIR = _cache_dir()  # type: ignore[attr-defined]
     try:
-        return njit(cache=True, error_model="numpy", nogil=True)(fn)
+        return cast(F, njit(cache=True, error_model="numpy", nogil=True)(fn))   # called as fn is
     finally:
-        numba_config.CACHE_DIR = old
+        numba_config.CACHE_DIR = old  # type: ignore[attr-defined]

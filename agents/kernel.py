@@ -1,20 +1,11 @@
-"""One follower's loop over one tick: the compiled kernel and its numpy reference.
+"""One follower's tick: the compiled kernel and its numpy reference, eqs. (1), (4)-(5), (13), (15), (18).
 
-The tick (Section "Time scheme" of the README): the agent integrates its own closed loop
-(1), (4)-(5), (13), (15), (18) over ``substeps`` local steps with its neighbours' last
-broadcasts ``x_j^c, x_j'^c`` held; the leader trajectory and the offsets are evaluated at
-each (sub)step's time; the disturbance ``d_i`` is one Gaussian draw per substep, held over
-the substep. With ``adaptive`` each substep is covered by as many steps as the state's
-stiffness asks for, ``dt = stability_factor / lambda`` from a stiffness estimate
-``lambda`` of the current state (see ``stiffness``), at most ``max_refine`` per substep,
-so the stiff far-from-formation transient stays stable and costs only the steps it needs.
-
-``agent_tick`` (numba, one axis at a time on scalars, no allocation in the loop) and
-``agent_tick_numpy`` (numpy on (3,) vectors, readable) call the same element-wise
-functions of agents/ and are tested equal. The reference engine runs the paper's case on
-lanes instead (``agents/lanes.py``: the same ``closed_loop``, vectorized over followers and
-axes). The parameters a tick takes are ``agents/params.py``; how it is compiled and cached,
-``agents/jit.py``.
+The follower integrates its own closed loop over ``substeps`` local steps, with its
+neighbours' last broadcasts held and one disturbance draw per substep. With ``adaptive``
+each substep takes as many steps as the state's stiffness asks for (``stiffness``, at most
+``max_refine``). ``agent_tick`` (numba, one axis at a time) and ``agent_tick_numpy`` (numpy
+on (3,) vectors) call the same functions of agents/ and are tested equal.
+docs/numerics.md.
 """
 
 from __future__ import annotations
@@ -28,11 +19,28 @@ from zenform.agents.control_law import control_law, feedforward, formation_error
 from zenform.agents.dynamics import acceleration, lumped_disturbance
 from zenform.agents.filter import filter_rate
 from zenform.agents.formation import formation_offset
-from zenform.agents.leader import leader_state
 from zenform.agents.jit import compiled
+from zenform.agents.leader import leader_state
 from zenform.agents.observer import observer_estimate, observer_rate
-from zenform.agents.params import (DRAG, EULER, GAMMA, GRAVITY, K1, K2, K3, K4, K5, K6, K7, K8, K9,
-                                   LEADER_ORIGIN, LEADER_VELOCITY, AgentParams, unpack)
+from zenform.agents.params import (
+    DRAG,
+    EULER,
+    GAMMA,
+    GRAVITY,
+    K1,
+    K2,
+    K3,
+    K4,
+    K5,
+    K6,
+    K7,
+    K8,
+    K9,
+    LEADER_ORIGIN,
+    LEADER_VELOCITY,
+    AgentParams,
+    unpack,
+)
 
 #: status codes of agent_tick
 OK = 0

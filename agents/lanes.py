@@ -1,25 +1,11 @@
 """The reference engine's ticks on lanes: one compiled loop over every (follower, axis) pair.
 
-``kernel.group_ticks`` steps the followers one after the other, each through its three
-axes (``kernel._euler_3axes``). The axes and, within a tick, the followers are independent
-(each holds its neighbours' broadcasts of the tick before), so here every (follower, axis)
-pair is a *lane*: each quantity of the closed loop is one row of a buffer with a slot per
-lane, and a substep is one loop over the lanes, which the compiler turns into vector
-instructions (several lanes per instruction). Every lane does the operations of
-``kernel.axis_rates`` in the same order (the same ``closed_loop``, the same terms of
-``formation_error`` and ``feedforward``, the same Euler step), so a run is bit-identical to
-``group_ticks`` and to ``FollowerAgent.step``, which the distributed agents call
-(tests/agents/test_lanes.py).
-
-It covers the paper's case: explicit Euler with fixed substeps, ``sig`` exponents 1/3 and 3
-(the cube root and the cube, ``agents/sign.py``) and the discontinuous ``sgn``; ``applies``
-says when, and ``runtime/engine/reference.py`` falls back to ``group_ticks`` otherwise (a general
-``pow`` or ``tanh`` is a library call, which no vector loop can hold).
-
-The lanes sit in blocks of ``LANES`` slots, and a block's rows are ``LANES`` apart, a
-distance known when the loop is compiled: that is what lets the compiler prove that the
-loop's loads and stores never overlap. With the rows as separate arrays (runtime strides)
-it needed more overlap checks than it makes and left the loop scalar.
+Within a tick the axes and the followers are independent, so each (follower, axis) pair is a
+lane. Each quantity of the closed loop is a row of one buffer with a slot per lane, and a
+substep is one loop over the lanes, which compiles to vector instructions. Every lane does
+the operations of ``kernel.axis_rates`` in the same order, so a run is bit-identical to
+``group_ticks`` and to ``FollowerAgent.step``. It covers the paper's case only (``applies``).
+docs/numerics.md, "What keeping the bits took".
 """
 
 from __future__ import annotations
@@ -29,8 +15,20 @@ from numba.extending import register_jitable
 
 from zenform.agents.control_law import leader_error, leader_rates, neighbour_error, neighbour_rates
 from zenform.agents.jit import compiled, inlined
-from zenform.agents.kernel import (AF, DELTA, DIVERGED, EXPLODED, OK, V, X, _euler, _table, _tick_times,
-                                   closed_loop, end_group_tick)
+from zenform.agents.kernel import (
+    AF,
+    DELTA,
+    DIVERGED,
+    EXPLODED,
+    OK,
+    V,
+    X,
+    _euler,
+    _table,
+    _tick_times,
+    closed_loop,
+    end_group_tick,
+)
 from zenform.agents.params import EULER, VEC_ROWS, unpack
 from zenform.agents.sign import ONE_THIRD, SGN, is_cube, is_cube_root
 
@@ -71,12 +69,12 @@ def applies(fp: np.ndarray, ip: np.ndarray) -> bool:
 
 
 @register_jitable(inline='always')
-def _gains(w, o, l):
-    """``closed_loop``'s ``k`` of lane ``l`` of the block at ``o``."""
-    return (w[o + GAINS * LANES + l], w[o + (GAINS + 1) * LANES + l], w[o + (GAINS + 2) * LANES + l],
-            w[o + (GAINS + 3) * LANES + l], w[o + (GAINS + 4) * LANES + l], w[o + (GAINS + 5) * LANES + l],
-            w[o + (GAINS + 6) * LANES + l], w[o + (GAINS + 7) * LANES + l], w[o + (GAINS + 8) * LANES + l],
-            w[o + (GAINS + 9) * LANES + l], w[o + (GAINS + 10) * LANES + l], w[o + (GAINS + 11) * LANES + l])
+def _gains(w, o, ln):
+    """``closed_loop``'s ``k`` of lane ``ln`` of the block at ``o``."""
+    return (w[o + GAINS * LANES + ln], w[o + (GAINS + 1) * LANES + ln], w[o + (GAINS + 2) * LANES + ln],
+            w[o + (GAINS + 3) * LANES + ln], w[o + (GAINS + 4) * LANES + ln], w[o + (GAINS + 5) * LANES + ln],
+            w[o + (GAINS + 6) * LANES + ln], w[o + (GAINS + 7) * LANES + ln], w[o + (GAINS + 8) * LANES + ln],
+            w[o + (GAINS + 9) * LANES + ln], w[o + (GAINS + 10) * LANES + ln], w[o + (GAINS + 11) * LANES + ln])
 
 
 @register_jitable(inline='always')
@@ -85,23 +83,23 @@ def _errors(w, o, idx, tv, n, kmax):
     the leader's terms, then each neighbour slot's, in ``formation_error``'s order."""
     if o < 0:               # never; tells the compiler no index below wraps around
         return
-    for l in range(n):
-        c = idx[I_AXIS, l]
-        own = idx[I_OWN, l]
-        w[o + E1 * LANES + l] = leader_error(w[o + S_X * LANES + l], tv[own], tv[c], w[o + B_I * LANES + l])
-        w[o + FF * LANES + l] = leader_rates(w[o + B_I * LANES + l], tv[3 + c], w[o + DEGREE * LANES + l],
+    for ln in range(n):
+        c = idx[I_AXIS, ln]
+        own = idx[I_OWN, ln]
+        w[o + E1 * LANES + ln] = leader_error(w[o + S_X * LANES + ln], tv[own], tv[c], w[o + B_I * LANES + ln])
+        w[o + FF * LANES + ln] = leader_rates(w[o + B_I * LANES + ln], tv[3 + c], w[o + DEGREE * LANES + ln],
                                              tv[own + 3])
     for r in range(kmax):
         base = (NBR + 4 * r) * LANES
-        for l in range(n):
-            j = idx[I_NBR + r, l]
-            e = w[o + E1 * LANES + l] + neighbour_error(w[o + S_X * LANES + l], tv[idx[I_OWN, l]],
-                                                    w[o + base + A_IJ * LANES + l], w[o + base + l], tv[j])
-            f = w[o + FF * LANES + l] + neighbour_rates(w[o + base + A_IJ * LANES + l],
-                                                    w[o + base + HELD_V * LANES + l], tv[j + 3])
-            used = w[o + base + HAS * LANES + l] > 0.0
-            w[o + E1 * LANES + l] = e if used else w[o + E1 * LANES + l]
-            w[o + FF * LANES + l] = f if used else w[o + FF * LANES + l]
+        for ln in range(n):
+            j = idx[I_NBR + r, ln]
+            e = w[o + E1 * LANES + ln] + neighbour_error(w[o + S_X * LANES + ln], tv[idx[I_OWN, ln]],
+                                                    w[o + base + A_IJ * LANES + ln], w[o + base + ln], tv[j])
+            f = w[o + FF * LANES + ln] + neighbour_rates(w[o + base + A_IJ * LANES + ln],
+                                                    w[o + base + HELD_V * LANES + ln], tv[j + 3])
+            used = w[o + base + HAS * LANES + ln] > 0.0
+            w[o + E1 * LANES + ln] = e if used else w[o + E1 * LANES + ln]
+            w[o + FF * LANES + ln] = f if used else w[o + FF * LANES + ln]
 
 
 @register_jitable(inline='always')
@@ -109,31 +107,31 @@ def _substep(w, o, h, n):
     """One Euler substep of ``n`` lanes: ``closed_loop`` (p = 1/3, q = 3, sgn) and the step."""
     if o < 0:               # never; tells the compiler no index below wraps around
         return
-    for l in range(n):
-        x, v = w[o + S_X * LANES + l], w[o + S_V * LANES + l]
-        de, af = w[o + S_DELTA * LANES + l], w[o + S_AF * LANES + l]
+    for ln in range(n):
+        x, v = w[o + S_X * LANES + ln], w[o + S_V * LANES + ln]
+        de, af = w[o + S_DELTA * LANES + ln], w[o + S_AF * LANES + ln]
         vdot, ddot, af_dot, u, w_hat, dist, alpha = _closed_loop(
-            w[o + E1 * LANES + l], w[o + FF * LANES + l], v, de, af, w[o + D * LANES + l], _gains(w, o, l),
-            w[o + DEGREE * LANES + l], w[o + TF * LANES + l], w[o + A_F * LANES + l], w[o + M * LANES + l],
-            ONE_THIRD, 3.0, w[o + USE_Q * LANES + l], SGN, 1.0)
-        w[o + AUX * LANES + l] = u
-        w[o + (AUX + 1) * LANES + l] = w_hat
-        w[o + (AUX + 2) * LANES + l] = dist
-        w[o + (AUX + 3) * LANES + l] = alpha
+            w[o + E1 * LANES + ln], w[o + FF * LANES + ln], v, de, af, w[o + D * LANES + ln], _gains(w, o, ln),
+            w[o + DEGREE * LANES + ln], w[o + TF * LANES + ln], w[o + A_F * LANES + ln], w[o + M * LANES + ln],
+            ONE_THIRD, 3.0, w[o + USE_Q * LANES + ln], SGN, 1.0)
+        w[o + AUX * LANES + ln] = u
+        w[o + (AUX + 1) * LANES + ln] = w_hat
+        w[o + (AUX + 2) * LANES + ln] = dist
+        w[o + (AUX + 3) * LANES + ln] = alpha
         x, v, de, af = _euler(x, v, de, af, (v, vdot, ddot, af_dot), h)
-        w[o + S_X * LANES + l] = x
-        w[o + S_V * LANES + l] = v
-        w[o + S_DELTA * LANES + l] = de
-        w[o + S_AF * LANES + l] = af
+        w[o + S_X * LANES + ln] = x
+        w[o + S_V * LANES + ln] = v
+        w[o + S_DELTA * LANES + ln] = de
+        w[o + S_AF * LANES + ln] = af
         finite = (abs(x) < EXPLODED) & (abs(v) < EXPLODED) & (abs(de) < EXPLODED) & (abs(af) < EXPLODED)
-        w[o + BAD * LANES + l] = w[o + BAD * LANES + l] if finite else 1.0
+        w[o + BAD * LANES + ln] = w[o + BAD * LANES + ln] if finite else 1.0
 
 
 @register_jitable
 def _slot(i, c, block):
     """Index in the flat lane buffer of row 0 of follower i's axis c (lane ``3 i + c``)."""
-    blk, l = divmod(3 * i + c, LANES)
-    return blk * block + l
+    blk, ln = divmod(3 * i + c, LANES)
+    return blk * block + ln
 
 
 @register_jitable
@@ -148,7 +146,7 @@ def _fill(fp, vec, nbr, nbr_start, a, kmax):
     for i in range(N):
         for c in range(3):
             p = _slot(i, c, block)
-            blk, l = divmod(3 * i + c, LANES)       # (p is blk * block + l)
+            blk, ln = divmod(3 * i + c, LANES)       # (p is blk * block + ln)
             for g in range(12):
                 w[p + (GAINS + g) * LANES] = vec[i, _GAIN_ROWS[g], c]
             w[p + B_I * LANES] = fp[i, 0]           # params.FLOAT_FIELDS: b, degree, tf, a_f
@@ -157,13 +155,13 @@ def _fill(fp, vec, nbr, nbr_start, a, kmax):
             w[p + A_F * LANES] = fp[i, 3]
             w[p + USE_Q * LANES] = fp[i, 6]
             w[p + M * LANES] = fp[i, 8]             # input_gain
-            idx[blk, I_OWN, l] = 6 + 6 * i + c
-            idx[blk, I_AXIS, l] = c
+            idx[blk, I_OWN, ln] = 6 + 6 * i + c
+            idx[blk, I_AXIS, ln] = c
             for r in range(nbr_start[i + 1] - nbr_start[i]):
                 base = p + (NBR + 4 * r) * LANES
                 w[base + A_IJ * LANES] = a[nbr_start[i] + r]
                 w[base + HAS * LANES] = 1.0
-                idx[blk, I_NBR + r, l] = 6 + 6 * nbr[nbr_start[i] + r] + c
+                idx[blk, I_NBR + r, ln] = 6 + 6 * nbr[nbr_start[i] + r] + c
     return w, idx, block
 
 

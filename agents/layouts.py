@@ -1,13 +1,9 @@
 """Initial positions of n followers in the plane z = 0, without writing them out.
 
-Every function returns an (n, 3) float64 array (row i: follower i's x, y, z); ``scale`` is
-a length in metres. The ``[followers] layout`` of a scenario (``LAYOUTS``).
-
-- ``circle(n, scale)``: on a circle of radius ``scale``, follower i at angle 2 pi i / n.
-- ``grid(n, scale)``: row by row on a square grid of ``ceil(sqrt(n))`` columns, ``scale``
-  apart, centred on the origin.
-- ``random(n, scale, seed)``: uniform in the square [-scale, scale]^2, from
-  ``default_rng(seed)``.
+Each function returns an (n, 3) float64 array, row i being follower i's x, y, z, and
+``scale`` is a length in metres: ``circle`` (radius ``scale``), ``grid`` (``scale`` apart,
+centred on the origin) and ``random`` (uniform in [-scale, scale]^2, seeded). ``LAYOUTS``
+are the ``[followers] layout`` of a scenario. docs/scenarios.md, "Scenario files".
 """
 
 from __future__ import annotations

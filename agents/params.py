@@ -24,10 +24,10 @@ class AgentParams(NamedTuple):
 
     The (3,)-vectors are rows of one array ``vec`` (names in ``VEC_ROWS``): a tuple
     member that is an array costs an atomic reference count each time the tuple crosses a
-    compiled call, and with fourteen of them that was half the substep's time.
+    compiled call, so the fourteen of them travel as one (docs/performance.md).
     """
 
-    index: int
+    index: int  # type: ignore[assignment]  # the follower's index, named over tuple.index
     nbr: np.ndarray          # (K,) int64 neighbour ids
     a: np.ndarray            # (K,) float a_ij
     b: float                 # leader weight b_i
@@ -69,7 +69,11 @@ INT_FIELDS = ("index", "sign_mode", "leader_code", "shape_code", "substeps", "in
               "adaptive", "max_refine")
 
 
-def pack(P: AgentParams) -> tuple:
+#: ``pack``'s seven arrays
+Packed = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def pack(P: AgentParams) -> Packed:
     """``AgentParams`` as plain arrays ``(fp, ip, vec, nbr, a, phases, offsets)``.
 
     A compiled call unboxes a NamedTuple of 29 members field by field (~10 us); arrays

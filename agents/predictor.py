@@ -1,58 +1,11 @@
 """Section 6 extensions: a state predictor for delayed or missing broadcasts, and a
 loss-aware trigger. The paper names both as future work and gives no formula; these are ours.
 
-Predictor (``controller.predictor``)
-------------------------------------
-A receiver holds neighbour j's newest delivered broadcast ``(x_j^c, x_j'^c)``, sent at the
-broadcast instant ``t_j^c`` (the end of tick ``k_s``, ``t_j^c = (k_s + 1) h``, ``h`` the tick).
-In tick k (start time ``t_k = k h``) it uses in (13)-(14), in place of ``x_j^c``::
-
-    x_hat_j(t_k) = x_j^c + x_j'^c * min(age, H),      age = t_k - t_j^c >= 0
-
-and keeps ``x_j'^c`` (no acceleration is broadcast). ``H = controller.predictor_horizon``
-caps the extrapolation (a crashed or cut-off neighbour is not extrapolated for ever).
-
-- ``"delay"``: ``age`` is the message's delivery delay only (frozen at the tick it is
-  delivered): it bridges exactly the delay ``tau <= tau_max`` of Section 6. Without faults
-  every broadcast is delivered in the tick right after it, ``age = 0``, and the run is the
-  paper's, bit for bit.
-- ``"age"`` (``predictor = true``): ``age`` grows with every tick the message is held: it
-  bridges delays, lost messages and the silence between events. Without faults this is a
-  model-based hold between events (first-order hold instead of zero-order hold); the
-  sender's trigger (11) still compares against its own last broadcast, so it changes the
-  receivers' view, not the number of broadcasts directly; ``trigger.rule = "model"``
-  (``agents/triggers.py``) makes the sender compare against this same hold
-  (``predict_held``, shared by both sides).
-
-Why it helps: with a delay ``tau`` a zero-order hold is off by ``x_j(t) - x_j^c ~ x_j' tau``
-on top of the trigger's ``eps_x``; extrapolating with the broadcast velocity leaves
-``int (x_j' - x_j'^c) dt``, bounded by ``eps_v tau`` while the sender's velocity stays
-within its own threshold: the delay term drops from ``L_x tau`` to ``eps_v tau``.
-
-Loss-aware trigger (``trigger.loss_compensation``)
---------------------------------------------------
-With Bernoulli drops of probability ``p`` on each of a sender's links, the n-th broadcast
-after a delivered one is the first to get through with probability ``(1 - p) p^(n-1)``:
-a receiver waits a geometric number ``G`` of inter-event intervals, ``E[G] = 1 / (1 - p)``.
-
-- ``"linear"`` (``= true``): ``eps' = eps (1 - p)``. Between events the sender's deviation
-  from its broadcast grows about linearly (drift at speed ``L``, one interval = ``eps / L``),
-  so the receiver's deviation before a delivery is ``G eps'`` with mean ``eps' / (1 - p)``:
-  tightening by ``(1 - p)`` restores the fault-free mean deviation ``eps`` at the price of
-  about ``1 / (1 - p)`` times the broadcasts.
-- ``"sqrt"``: ``eps' = eps sqrt(1 - p)``: the same argument for a diffusive deviation
-  (the chattering velocity after settling behaves like a random walk: deviation
-  ``~ sqrt(G)``; ``E[G]`` gives ``eps' = eps sqrt(1 - p)``). Cheaper, weaker.
-- ``"silence"``: thresholds unchanged; a sender re-broadcasts its current state when it has
-  not broadcast for ``trigger.silence_ticks = S`` ticks, so a receiver's staleness stays
-  below ``S / (1 - p)`` ticks in mean even when the trigger itself goes quiet.
-
-``p`` is the nominal loss of the sender's outgoing links (the largest over its listeners;
-Gilbert-Elliott links count with their stationary loss rate): the sender knows its
-channel's statistics, not which message is lost. Outages are not anticipated.
-
-The inter-event bound with a delay (Section 6): ``h - tau_max > 0`` with ``h`` Theorem 2's
-``min(eps1 / (2 L_x), eps2 / (2 L_v))``, and with compensation ``eps`` replaced by ``eps'``.
+``predict_held`` extrapolates a held broadcast, ``x_hat = x^c + x'^c min(age, H)``, for the
+receivers (``controller.predictor``) and for the model-based trigger alike.
+``compensated_thresholds`` tightens the thresholds for the link loss, and
+``forced_broadcast`` is the ``silence`` re-broadcast (``trigger.loss_compensation``). The
+formulas and why they help: docs/studies.md, "Section 6 extensions".
 """
 
 from __future__ import annotations

@@ -84,8 +84,8 @@ def _cbrt(x):
     """glibc 2.36's ``cbrt`` (sysdeps/ieee754/dbl-64/s_cbrt.c), operation for operation.
 
     ``frexp`` and ``ldexp`` become exponent-field arithmetic, so the whole function
-    inlines: in the kernel's loop glibc's call, with its own calls to ``frexp`` and
-    ``scalbn``, was a fifth of the time. Written without branches (the special cases and
+    inlines into the kernel's loop, where glibc's call (with its own calls to ``frexp`` and
+    ``scalbn``) cannot (docs/performance.md). Written without branches (the special cases and
     the subnormal scaling are computed and selected), so a loop of it over an array
     vectorizes (agents/lanes.py); the selected values are glibc's. tests/agents/test_sign.py
     checks every result against ``np.cbrt`` (this machine's libm) bit for bit.

@@ -1,60 +1,11 @@
 """Trigger families: eq. (11) and its extensions, as parts any law can reuse.
 
-Every rule decides, at the end of tick k (state ``x, x'`` at ``t = (k+1) h``), whether the
-agent broadcasts; a broadcast sets ``x^c, x'^c, k^c`` (eq. (10)). The error is
-
-- ``"static"`` (eq. (11), the paper's): ``e_x = x - x^c``, ``e_v = x' - x'^c``;
-- ``"model"``: ``e_x = x - x_hat``, ``x_hat = x^c + x'^c min(age, H)``, the first-order hold
-  the receivers' ``"age"`` predictor computes for the tick the value is used in
-  (``predictor.predict_held``, one function for both sides), ``e_v = x' - x'^c``;
-
-and the thresholds ``eps_x' = eps_x + eps_rel ||z_x||``, ``eps_v' = eps_v + eps_rel ||z_v||``
-mix the absolute term with a relative one (``z`` a local signal the law supplies, e.g. its
-local formation error; Dimarogonas, Frazzoli, Johansson, IEEE TAC 57(5):1291-1297, 2012,
-use ``||e_i|| <= sigma ||z_i||``; the absolute ``eps > 0`` keeps an inter-event bound).
-``g = max(||e_x|| / eps_x', ||e_v|| / eps_v') - 1`` is the normalised excess: (11) fires iff
-``g >= 0``.
-
-- ``"dynamic"`` (Girard, "Dynamic triggering mechanisms for event-triggered control", IEEE
-  TAC 60(7):1992-1997, 2015; multi-agent form Yi, Liu, Dimarogonas, Johansson, IEEE TAC
-  64(8):3300-3307, 2019). Girard: ``eta' = -beta eta + (sigma a(|x|) - |e|)``, trigger when
-  ``theta (|e| - sigma a(|x|)) >= eta``. Adapted here: the static slack ``sigma a - |e|`` is
-  our ``-g`` (dimensionless, both thresholds at once), weighted by ``sigma``, integrated by
-  explicit Euler over the tick ``h`` and clamped at 0 (Girard's ``eta >= 0`` holds in
-  continuous time; the clamp keeps it under Euler)::
-
-      eta_{k+1} = max(0, (1 - beta h) eta_k - h sigma psi(g_k^+)),  eta_0 = eta0
-      fire at tick k  iff  g_k >= 0  and  theta g_k >= eta_k
-
-  ``g_k^+`` is the excess after the decision (``-1`` after a broadcast). ``psi(g) = g``, or
-  with ``boundary = "tanh"`` Remark 5's boundary layer ``psi(g) = w tanh(g / w)``: a
-  noise spike drains the budget at most at rate ``sigma w``. (A monotone layer leaves a
-  pure threshold crossing unchanged, so the loader allows ``"tanh"`` with ``"dynamic"`` only.)
-- periodic checking (Heemels, Donkers, Teel, "Periodic event-triggered control for linear
-  systems", IEEE TAC 58(4):847-861, 2013): with ``check_every = c > 1`` the rule is evaluated
-  only at ticks ``k % c == 0`` (``eta`` is integrated every tick); composes with every rule.
-  ``check_from = t_g`` starts the grid at tick ``ceil(t_g / h)`` (``grid_start``): every tick
-  is checked before, through the stiff start.
-
-Broadcast slope (``slope``, the ``x'^c`` the broadcast carries and the hold extrapolates;
-the agent computes it, ``FollowerAgent.slope``): ``"velocity"`` (the paper's); ``"filtered"``,
-a first-order low pass ``s' = (x' - s) / tau`` of the velocity, exact for ``x'`` held over a
-tick (``s_{k+1} = s_k + a (x'_{k+1} - s_k)``, ``a = 1 - exp(-h / tau)``, ``tau =
-slope_tau``); ``"virtual"``, the filtered virtual control ``alpha_f`` of (15); ``"smoothed"``,
-the filtered slope with the position low-passed the same way and advanced by the filter's lag
-on a ramp (``x^c = x_f + tau s``). The rule's ``x, x'`` are then what would be broadcast.
-
-Inter-event times (no Zeno behaviour; in sampled time at most one broadcast per tick anyway):
-
-- static: Theorem 2, ``min(eps_x / (2 L_x), eps_v / (2 L_v))``; with ``eps_rel > 0`` the
-  thresholds are never below ``eps``, so the same bound holds.
-- model: ``e_x' = e_v`` while the hold extrapolates (``age < H``) and ``||e_v'|| <= 2 L_v``,
-  so ``||e_x|| <= L_v tau^2`` and ``tau >= min(eps_v / (2 L_v), sqrt(eps_x / L_v))`` while
-  that is below ``H``; after ``H`` the hold is frozen and ``e_x`` grows at most at ``L_x``
-  (not a closed bound here).
-- dynamic: ``eta >= 0`` so it fires only where the static rule would (``g >= 0``): the
-  static (or model) bound holds.
-- periodic checking: at least ``c`` ticks between broadcasts by design.
+``Trigger`` decides at the end of each tick whether the agent broadcasts, by the rule of its
+``TriggerConfig``: ``"static"`` (eq. (11), the paper's), ``"model"`` (against the receivers'
+first-order hold) or ``"dynamic"`` (Girard 2015). Periodic checking (``check_every``,
+``check_from``), relative thresholds (``eps_rel``), the broadcast slope (``slope``) and the
+tanh boundary layer (``boundary``) compose with each rule. Each rule's equation,
+inter-event bound and source: docs/triggers.md.
 """
 
 from __future__ import annotations

@@ -50,6 +50,7 @@ import bench_runtime  # noqa: E402
 import helics_lockstep  # noqa: E402
 import zenoh_barrier  # noqa: E402
 from _common import SIZES, summarize  # noqa: E402
+
 from zenform.runtime.errors import RunAborted, TransportError  # noqa: E402
 
 PARTS = ("engine", "zenform", "helics", "barrier", "traffic")
@@ -152,17 +153,20 @@ def barrier_part(sizes, modes, ticks, repeats, log) -> dict:
 
 def traffic_part(n: int, ticks: int, agent: str, mode: str = "client") -> dict:
     """One short zenform run into a run directory; the figures from its traffic.json."""
-    from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.launch.launcher import LOCAL_CLOCK, run_distributed
+    from zenform.runtime.launch.options import Output, Topology
+    from zenform.runtime.lockstep.options import ClockOptions, Timeouts
     make = bench_runtime.real_scenario if agent == "real" else bench_runtime.dummy_scenario
     scenario, factory = make(n, ticks)
+    clock = ClockOptions(timeouts=Timeouts(LOCAL_CLOCK.timeouts.startup, 30.0))
     with tempfile.TemporaryDirectory(prefix="zenform-bench-") as tmp:
         out = Path(tmp) / "run"
         if agent == "real":
-            run_distributed(scenario, agent_factory=factory, out_dir=out, figures=False,
-                            wait_timeout=30.0, mode=mode)
+            run_distributed(scenario, agent_factory=factory, topology=Topology(mode=mode), clock=clock,
+                            output=Output(out, figures=False))
             tr = json.loads((out / "traffic.json").read_text())
         else:  # the dummy scenario is not a Scenario the run directory can describe
-            tr = run_distributed(scenario, agent_factory=factory, wait_timeout=30.0, mode=mode).traffic
+            tr = run_distributed(scenario, agent_factory=factory, topology=Topology(mode=mode), clock=clock).traffic
     k = int(tr["n_ticks"])
     sent, delivered = tr["state_messages_sent"], tr["state_messages_delivered"]
     s = tr["sync"]

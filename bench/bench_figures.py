@@ -39,8 +39,8 @@ def _median(walls: list[float]) -> str:
 def _engine_and_figures(scenario, repeat: int, tmp: Path) -> tuple[list[float], list[float], list[float]]:
     """Engine, figures drawn here, and figures drawn by prewarmed workers (if this
     version of the figures has them; the workers start before the engine, as in sim)."""
-    from zenform.runtime.figures import draw as fig
     from zenform.runtime.engine.reference import run_reference
+    from zenform.runtime.figures import draw as fig
 
     engine, here, workers = [], [], []
     for r in range(repeat):

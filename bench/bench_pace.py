@@ -6,10 +6,10 @@
 
 For each N and clock: one unpaced run gives the rate the machine reaches (R_free = ticks/s x
 tick, simulated seconds per wall second); then R is bisected on a log scale in
-[R_free / 16, R_free] (``--steps`` runs, each at the geometric middle): a run with no late tick (``runtime/lockstep/pacing.py``:
-a tick ending more than the tolerance past ``t0 + (k+1) tick / R``) raises the floor, one
-with a late tick lowers the ceiling. Prints each run (R, late ticks, largest and mean
-lateness, critical agent), the largest R held, the load average before and after (the
+[R_free / 16, R_free] (``--steps`` runs, each at the geometric middle): a run with no late tick
+(``runtime/lockstep/pacing.py``: a tick ending more than the tolerance past ``t0 + (k+1) tick / R``)
+raises the floor, one with a late tick lowers the ceiling. Prints each run (R, late ticks, largest
+and mean lateness, critical agent), the largest R held, the load average before and after (the
 machine is shared: the figures are this machine's at that load), then one JSON document.
 N = 16 is the paper's law widened to a ring (``bench_runtime.real_scenario``).
 """
@@ -29,6 +29,8 @@ sys.path.insert(0, str(ROOT / "bench"))
 sys.path.insert(0, str(ROOT / "tests" / "programs"))
 
 from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
+from zenform.runtime.launch.options import Output  # noqa: E402
+from zenform.runtime.lockstep.options import ClockOptions, Pacing  # noqa: E402
 
 
 def scenario(n: int, duration: float):
@@ -41,7 +43,8 @@ def scenario(n: int, duration: float):
 
 
 def one_run(sc, sync: str, pace: float | None, tolerance: float | None) -> dict:
-    run = run_distributed(sc, figures=False, sync=sync, pace=pace, pace_tolerance=tolerance)
+    run = run_distributed(sc, clock=ClockOptions(sync, pacing=Pacing(rate=pace, tolerance=tolerance)),
+                          output=Output(figures=False))
     p = run.traffic.get("pacing") or {}
     return {"pace": pace, "ticks_s": run.timing["ticks_s"], "ticks_per_s": run.timing["ticks_per_s"],
             "late_ticks": p.get("late_ticks"), "max_late_ms": 1e3 * p.get("max_late_s", 0.0),

@@ -31,9 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = args.run_dir
     if run_dir is None:
         from zenform.agents.scenario import load_scenario
-        from zenform.runtime.studies.jobs import simulate
+        from zenform.runtime.studies.jobs import simulate_to_dir
 
-        run_dir, _ = simulate(scenario=load_scenario(PAPER), out=tmp / "run", figures=False)
+        run_dir, _ = simulate_to_dir(scenario=load_scenario(PAPER), out=tmp / "run", figures=False)
 
     t0 = time.perf_counter()
     from zenform.runtime.recording import replay_run

@@ -30,7 +30,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "programs"))
 
-from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
+from zenform.runtime.launch.launcher import LOCAL_CLOCK, run_distributed  # noqa: E402
+from zenform.runtime.launch.options import Topology  # noqa: E402
+from zenform.runtime.lockstep.options import ClockOptions, Timeouts  # noqa: E402
 
 
 def dummy_scenario(n: int, ticks: int):
@@ -80,8 +82,9 @@ def reference_ticks_per_s(scenario, factory) -> float:
 
 def one(scenario, factory, mode: str = "peer", agents_per_process: int | None = None,
         sync: str = "coordinator") -> dict:
-    run = run_distributed(scenario, agent_factory=factory, wait_timeout=30.0, mode=mode,
-                          agents_per_process=agents_per_process, sync=sync)
+    run = run_distributed(scenario, agent_factory=factory,
+                          topology=Topology(mode=mode, agents_per_process=agents_per_process),
+                          clock=ClockOptions(sync, Timeouts(LOCAL_CLOCK.timeouts.startup, wait=30.0)))
     t = run.timing
     n_ticks = scenario.n_ticks
     per = {k: statistics.fmean(a.get(k, float("nan")) for a in t["agents"].values()) / n_ticks * 1e6
@@ -135,7 +138,8 @@ def main(argv=None) -> dict:
                 row["ratio_to_reference"] = row["median_ticks_per_s"] / row["reference_ticks_per_s"]
             rows.append(row)
             print_row(row, header=len(rows) == 1)
-    out = {"benchmark": "zenform distributed runtime over Zenoh on loopback", "argv": sys.argv[1:] if argv is None else argv,
+    out = {"benchmark": "zenform distributed runtime over Zenoh on loopback",
+           "argv": sys.argv[1:] if argv is None else argv,
            "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]},
            "when": time.strftime("%Y-%m-%dT%H:%M:%S"), "rows": rows}
     print(json.dumps(out, indent=1))

@@ -97,8 +97,10 @@ def main(argv=None) -> None:
         for label, args, target, *env in cases:
             walls = [wall(args, tmp / f"{i}", *env) for i in range(a.repeat)]
             med = statistics.median(walls)
-            verdict = "" if target is None else f"  target < {target:.0f} s: {'met' if med < target else 'MISSED'} ({med / target:.2f} of it)"
-            print(f"{label:32s} {med:6.2f} s median of {len(walls)} (min {min(walls):.2f}, max {max(walls):.2f}){verdict}")
+            verdict = ("" if target is None else
+                       f"  target < {target:.0f} s: {'met' if med < target else 'MISSED'} ({med / target:.2f} of it)")
+            print(f"{label:32s} {med:6.2f} s median of {len(walls)} "
+                  f"(min {min(walls):.2f}, max {max(walls):.2f}){verdict}")
         if a.phases:
             print("status lines of one 1 s zenform run --no-figures:")
             for at, line in phases(tmp / "phases"):

@@ -5,7 +5,7 @@
     python bench/scale.py --graph random_geometric --radius 0.25
     python bench/scale.py --smoke                           # seconds: 6 followers, K = 3, 20 ticks
 
-Scenarios are built in code (``zenform.runtime.network.graphs``): the paper's law and gains
+Scenarios are built in code (``zenform.agents.graphs``): the paper's law and gains
 (``scenarios/paper.toml``), a rotating polygon of N phases, followers at rest on a circle.
 Prints, per size: processes, ticks/s (the coordinator's, start-up excluded), start-up time,
 state messages, and memory: the peak RSS of each agent process (VmHWM, sampled from /proc
@@ -26,19 +26,21 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+from zenform.agents import graphs  # noqa: E402
 from zenform.agents.scenario import scenario_from_dict  # noqa: E402
-from zenform.runtime.network import graphs  # noqa: E402
 from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
+from zenform.runtime.launch.options import Topology  # noqa: E402
+from zenform.runtime.lockstep.options import ClockOptions, Timeouts  # noqa: E402
 
 
 def build(n: int, graph: str, *, duration: float, k_graph: int, radius: float, seed: int):
     base = tomllib.loads((ROOT / "scenarios" / "paper.toml").read_text())
     if graph == "ring":
-        adj, b = graphs.ring(n, k_graph, leader_every=8)
+        adj, b = graphs.with_leader(graphs.ring(n, k_graph), leader_every=8)
     elif graph == "k_nearest":
-        adj, b = graphs.k_nearest(n, k_graph, seed, leader_every=8)
+        adj, b = graphs.with_leader(graphs.k_nearest(n, k_graph, seed), leader_every=8)
     else:
-        adj, b = graphs.random_geometric(n, radius, seed, leader_every=8)
+        adj, b = graphs.with_leader(graphs.random_geometric(n, radius, seed), leader_every=8)
     data = graphs.swarm_data(base, n, adj, b, radius=0.5 + 0.02 * n)
     data["time"]["duration"] = float(duration)
     return scenario_from_dict(data, f"{graph}-{n}")
@@ -87,8 +89,8 @@ def one(n: int, k: int, graph: str, *, duration: float, k_graph: int, radius: fl
 
     t0 = time.monotonic()
     try:
-        run = run_distributed(sc, agents_per_process=k, on_start=started, mode=mode,
-                              startup_timeout=600.0, wait_timeout=60.0)
+        run = run_distributed(sc, topology=Topology(mode=mode, agents_per_process=k),
+                              clock=ClockOptions(timeouts=Timeouts(startup=600.0, wait=60.0)), on_start=started)
     finally:
         sampler.halt.set()
     wall = time.monotonic() - t0
@@ -117,7 +119,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
     ap.add_argument("--k", type=int, default=16, help="agents per process")
-    ap.add_argument("--graph", choices=sorted(graphs.GRAPHS), default="ring")
+    ap.add_argument("--graph", choices=sorted(graphs.SWARM_GRAPHS), default="ring")
     ap.add_argument("--k-graph", type=int, default=2, help="ring: neighbours per side; k_nearest: k")
     ap.add_argument("--radius", type=float, default=0.2, help="random_geometric radius (unit square)")
     ap.add_argument("--seed", type=int, default=0)

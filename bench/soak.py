@@ -30,6 +30,7 @@ sys.path.insert(0, str(ROOT / "tests" / "programs"))     # the dummy agent and t
 
 from zenform.agents.scenario import load_scenario  # noqa: E402
 from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
+from zenform.runtime.lockstep.options import ClockOptions, Progress, Timeouts  # noqa: E402
 
 PAPER = ROOT / "scenarios" / "paper.toml"
 RING6 = ROOT / "scenarios" / "ring6.toml"
@@ -87,8 +88,8 @@ def soak(ticks: int, every: float, dummy: bool = False) -> dict:
 
     t0 = time.monotonic()
     try:
-        run = run_distributed(scenario, agent_factory=factory, on_start=on_start, progress=progress,
-                              progress_interval=0.5)
+        run = run_distributed(scenario, agent_factory=factory, progress=Progress(progress, interval=0.5),
+                              on_start=on_start)
     finally:
         state["stop"].set()
     # only samples taken while the clock was still advancing: after the last tick the
@@ -116,7 +117,7 @@ def soak(ticks: int, every: float, dummy: bool = False) -> dict:
 def many(n: int, ticks: int, dummy: bool = False) -> dict:
     scenario, factory = _scenario(ticks, dummy, n)
     t0 = time.monotonic()
-    run = run_distributed(scenario, agent_factory=factory, startup_timeout=600.0)
+    run = run_distributed(scenario, agent_factory=factory, clock=ClockOptions(timeouts=Timeouts(startup=600.0)))
     return {"command": "many", "followers": n, "ticks": ticks, "wall_s": time.monotonic() - t0,
             "startup_s": run.timing["startup_s"], "ticks_per_s": run.timing["ticks_per_s"],
             "state_messages": run.traffic["state_messages_sent"], "rejected": run.traffic["rejected"]}

@@ -76,7 +76,8 @@ def _configs() -> list[tuple[str, str, dict]]:
                                                   "controller.predictor_horizon": 0.016})]
     out += [("static", "paper eps 0.01", {})]
     out += [("static + check", f"c={c}", {"trigger.check_every": c}) for c in (16, 48)]
-    out += [event("model", ex, rel) for ex, rel in ((0.0001, 0.05), (0.0002, 0.05), (0.0005, 0.05), (0.001, 0.05), (0.002, 0.05), (0.003, 0.05), (0.003, 0.2),
+    out += [event("model", ex, rel) for ex, rel in ((0.0001, 0.05), (0.0002, 0.05), (0.0005, 0.05), (0.001, 0.05),
+                                                    (0.002, 0.05), (0.003, 0.05), (0.003, 0.2),
                                                     (0.004, 0.2), (0.005, 0.2), (0.004, 0.5),
                                                     (0.01, 0.2), (0.02, 0.2))]
     out += [event("model + check", ex, c=c) for ex, c in ((0.002, 4), (0.003, 8), (0.002, 16), (0.002, 32),
@@ -254,7 +255,8 @@ def report(condition: str, summary: list[dict]) -> str:
     lines += ["", "Pareto front (all families, control-plane msgs per agent per s, late error):", ""]
     lines += [f"- {p['family']} {p['label']}: {p['msgs']:.1f} msgs/agent/s, late {p['late']:.2e} m"
               for p in pareto(summary)]
-    lines += ["", "| periodic P (control plane msgs/agent/s, late m) | dominated by (event-triggered, fewest late error) |",
+    lines += ["",
+              "| periodic P (control plane msgs/agent/s, late m) | dominated by (event-triggered, fewest late error) |",
               "|---|---|"]
     for p in sorted((s for s in summary if s["family"] == "periodic"), key=lambda s: s["msgs"]):
         d = dominators(p, event)
@@ -266,7 +268,8 @@ def report(condition: str, summary: list[dict]) -> str:
         ok = [in_budget(r) for r in s["seed_rows"]]
         if s["seed0"] and (in_budget(s["seed0"]) or (s["broadcasts"] or 1e9) <= 1.2 * BUDGET["broadcasts"]):
             cells = "; ".join(f"seed {r['seed']}: {r['triggers_total']} broadcasts, conv "
-                              f"{_f(r['convergence_time'], '{:.3f}')} s, post {_f(r['mean_abs_error_post'], '{:.2e}')} m"
+                              f"{_f(r['convergence_time'], '{:.3f}')} s, "
+                              f"post {_f(r['mean_abs_error_post'], '{:.2e}')} m"
                               for r in s["seed_rows"])
             lines.append(f"- {'IN' if in_budget(s['seed0']) else 'out'} ({sum(ok)}/{len(ok)} seeds) "
                          f"{s['family']} {s['label']}: {cells}")
@@ -313,7 +316,7 @@ def main(argv=None) -> None:
     summaries = {cond: collect(cond, a.seeds, a.duration, CONFIGS) for cond in conds}
     for cond in conds:
         print(report(cond, summaries[cond]))
-    from trigger_front_plot import plot_front   # bench/ is the script's folder: on sys.path
+    from trigger_front_plot import plot_front  # bench/ is the script's folder: on sys.path
 
     if "nominal" in summaries and a.fig:
         plot_front({"nominal": summaries["nominal"]}, a.fig, pareto, ECONOMICAL)

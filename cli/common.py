@@ -9,7 +9,7 @@ import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, NoReturn
 
 import typer
 
@@ -17,10 +17,10 @@ from zenform.agents.errors import DivergenceError, ScenarioError
 
 ScenarioArg = Annotated[Path, typer.Argument(help="Scenario TOML file (e.g. scenarios/paper.toml).",
                                              metavar="SCENARIO")]
-SetOpt = Annotated[Optional[list[str]], typer.Option(
+SetOpt = Annotated[list[str] | None, typer.Option(
     "--set", "-s", metavar="KEY=VALUE",
     help="Override a key, e.g. --set controller.law=finite_time (a TOML value, else a string). Repeatable.")]
-OutOpt = Annotated[Optional[Path], typer.Option(
+OutOpt = Annotated[Path | None, typer.Option(
     "--out", "-o", metavar="DIR", help="Run directory (default runs/<name>-<engine>-<time>).")]
 TolOpt = Annotated[float, typer.Option("--tol", help="Convergence tolerance on the largest |error| component (m).")]
 OverwriteOpt = Annotated[bool, typer.Option("--overwrite", help="Reuse an --out directory that holds a run.")]
@@ -36,7 +36,7 @@ _PATH_ERRNOS = {errno.ENOTDIR, errno.EACCES, errno.EPERM, errno.EROFS, errno.EEX
                 errno.ENOENT, errno.ENAMETOOLONG}
 
 
-def fail(message: str, code: int) -> None:
+def fail(message: str, code: int) -> NoReturn:
     typer.echo(f"zenform: {message}", err=True)
     raise typer.Exit(code)
 
@@ -72,12 +72,15 @@ def is_zenoh_error(exc: BaseException) -> bool:
 @contextmanager
 def errors_to_exit():
     """Library exceptions become one message and an exit status; nothing else prints."""
+    from zenform.runtime.launch.options import OptionError
     from zenform.runtime.results.rundir import RunDirError
 
     try:
         yield
     except ScenarioError as exc:
         fail(scenario_message(exc), EXIT_INPUT)
+    except OptionError as exc:    # options the scenario or each other rule out (they name the option)
+        fail(str(exc), EXIT_INPUT)
     except RunDirError as exc:
         fail(str(exc), EXIT_INPUT)
     except DivergenceError as exc:
@@ -93,6 +96,16 @@ def errors_to_exit():
         if not is_zenoh_error(exc):
             raise
         fail(f"Zenoh: {zenoh_message(exc)}", EXIT_RUNTIME)
+
+
+@contextmanager
+def input_errors(option: str | None = None):
+    """A value an option refuses (``ValueError`` while the options are built) as one line and
+    exit 2, after ``OPTION: `` when given."""
+    try:
+        yield
+    except ValueError as exc:
+        fail(f"{option}: {exc}" if option else str(exc), EXIT_INPUT)
 
 
 def writable_target(path: Path, option: str, *, is_file: bool) -> None:
@@ -122,7 +135,7 @@ def faults_line(totals: dict) -> str:
             f"{len(totals.get('crashed', []))} follower(s) crashed (faults.npz)")
 
 
-class Progress:
+class ProgressLine:
     """A live line on stderr: simulated time, ticks per second, broadcasts so far."""
 
     def __init__(self, tick: float, label: str = ""):
@@ -130,7 +143,7 @@ class Progress:
         self.label = label
         self.t0 = time.perf_counter()
         self.tty = sys.stderr.isatty()
-        self._last_pct = -10
+        self._last_pct: float = -10
 
     def __call__(self, done: int, total: int, sent: int, extra: str = "") -> None:
         wall = time.perf_counter() - self.t0

@@ -5,25 +5,41 @@ from __future__ import annotations
 import time
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
-from zenform.cli.common import (EXIT_INPUT, EXIT_RUNTIME, FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg,
-                                SetOpt, StatusLine, TolOpt, errors_to_exit, fail, faults_line, is_zenoh_error,
-                                load, zenoh_message)
+from zenform.cli.common import (
+    EXIT_INPUT,
+    EXIT_RUNTIME,
+    FiguresOpt,
+    OutOpt,
+    OverwriteOpt,
+    ProgressLine,
+    ScenarioArg,
+    SetOpt,
+    StatusLine,
+    TolOpt,
+    errors_to_exit,
+    fail,
+    faults_line,
+    input_errors,
+    is_zenoh_error,
+    load,
+    zenoh_message,
+)
 from zenform.cli.zenoh_opts import ZenohConfigOpt, use_zenoh_config
 from zenform.runtime.wire import protocol
 
-ConnectOpt = Annotated[Optional[list[str]], typer.Option(
+ConnectOpt = Annotated[list[str] | None, typer.Option(
     "--connect", "-c", help="Zenoh endpoint of a router to join, e.g. tcp/10.0.0.1:7447 (repeatable).")]
-RunIdOpt = Annotated[Optional[str], typer.Option(
+RunIdOpt = Annotated[str | None, typer.Option(
     "--run-id", help="Run id: the key prefix zenform/<run-id>/ (1-24 of letters, digits, _ . -).")]
 WaitOpt = Annotated[float, typer.Option(
     "--wait-timeout", help="Bounded wait (s) for any message owed within a tick; then a clear error.", min=0.1)]
 
 
-SecretOpt = Annotated[Optional[Path], typer.Option(
+SecretOpt = Annotated[Path | None, typer.Option(
     "--secret-file", help="The run secret (hex, a file only you can read, chmod 600); else $ZENFORM_SECRET. "
                           "The coordinator creates the file if it does not exist; copy it to every agent host.")]
 
@@ -40,6 +56,7 @@ def _secret(path: Path | None, *, create: bool, missing: str = _NO_SECRET) -> by
     ``$ZENFORM_SECRET``; None (with a warning) when neither is given."""
     from zenform.runtime.wire import codec
 
+    secret: bytes | None
     try:
         if path is not None:
             if create and not path.exists():
@@ -75,52 +92,69 @@ SyncOpt = Annotated[Sync, typer.Option(
                    "extensions included. A multi-host run's coordinator and agents must all use the same.")]
 
 
-PaceOpt = Annotated[Optional[float], typer.Option(
+PaceOpt = Annotated[float | None, typer.Option(
     "--pace", metavar="R",
     help="Real-time pacing: simulated time advances at R times wall-clock time (1 = real time); "
          "no tick starts before its time, and every tick that ends past its deadline is counted "
          "(traffic.json 'pacing'). Never changes the results. Default: as fast as it goes.")]
-PaceTolOpt = Annotated[Optional[float], typer.Option(
+PaceTolOpt = Annotated[float | None, typer.Option(
     "--pace-tolerance", metavar="S", help="With --pace: seconds past its deadline a tick may end and "
                                           "still be on time (default 0.001).")]
 
+ModeOpt = Annotated[Mode | None, typer.Option(
+    "--mode", help="client (default): every process talks through one router (hosted here "
+                   "unless --connect). peer: every process listens on its own loopback port and "
+                   "connects to those it talks to (states take one hop, more sockets).")]
+RerunOpt = Annotated[bool, typer.Option(
+    "--rerun", help="Stream the run live to a rerun viewer started here (every agent logs its part).")]
+RerunConnectOpt = Annotated[str | None, typer.Option(
+    "--rerun-connect", help="Stream the run live to an open rerun viewer, e.g. "
+                            "rerun+http://127.0.0.1:9876/proxy.")]
+RrdOpt = Annotated[Path | None, typer.Option(
+    "--rrd", help="Save the run as one rerun recording (.rrd) instead, outside the run directory.")]
+RerunStrideOpt = Annotated[int, typer.Option(
+    "--rerun-stride", help="Log 3-D geometry every N-th tick (time series and trigger events: every one).", min=1)]
+PerProcessOpt = Annotated[int, typer.Option(
+    "--agents-per-process", help="Scale mode: host K followers per OS process (one thread and "
+                                 "one Zenoh session each; every follower is still its own "
+                                 "participant on its own keys). 1 (default): one process each.", min=1)]
+HostsOpt = Annotated[str | None, typer.Option(
+    "--hosts", metavar="NAMES",
+    help="Place the followers on these `zenform host` daemons (comma-separated names; round "
+         "robin, or the scenario's [deploy] place) and coordinate from here; needs --connect. "
+         "Default with --connect: the scenario's [deploy] hosts, if any.")]
+RouterListenOpt = Annotated[list[str] | None, typer.Option(
+    "--listen", "-l", help="Be the router yourself, listening here (instead of --connect).")]
+JoinTimeoutOpt = Annotated[float, typer.Option(
+    "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)]
+IndexOpt = Annotated[int, typer.Option("--id", help="Follower index, 0 .. N-1.", min=0)]
+GivenRunIdOpt = Annotated[str, typer.Option("--run-id", help="The run id the coordinator printed.")]
+AgentModeOpt = Annotated[Mode, typer.Option("--mode", help="client (through a router) or peer.")]
+AgentListenOpt = Annotated[list[str] | None, typer.Option(
+    "--listen", "-l", help="Peer mode: the endpoint this agent listens on.")]
+GrantTimeoutOpt = Annotated[float, typer.Option(
+    "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)]
 
-def _check_pace(pace: float | None, tolerance: float | None) -> None:
-    from zenform.runtime.lockstep.pacing import check_rate, check_tolerance
 
-    try:
-        check_rate(pace)
-        check_tolerance(tolerance)
-    except ValueError as exc:
-        fail(str(exc), EXIT_INPUT)
-    if tolerance is not None and pace is None:
+def _clock(sync: Sync, wait_timeout: float, startup_timeout: float, pace: float | None = None,
+           pace_tolerance: float | None = None):
+    """The run's ``ClockOptions`` from the options (exit 2 for a bad pace)."""
+    from zenform.runtime.lockstep.options import ClockOptions, Pacing, Timeouts
+
+    with input_errors():
+        pacing = Pacing(pace, pace_tolerance)
+    if pace_tolerance is not None and pace is None:
         fail("--pace-tolerance: give --pace R too", EXIT_INPUT)
-
-
-def _pacing_line(run) -> str | None:
-    from zenform.runtime.lockstep.pacing import describe
-
-    p = run.traffic.get("pacing")
-    return None if p is None else describe(p)
-
-
-def _check_sync(sc, sync: Sync) -> None:
-    from zenform.runtime.wire.protocol import check_sync
-    try:
-        check_sync(sc, sync.value)
-    except ValueError as exc:
-        fail(f"--sync: {exc}", EXIT_INPUT)
+    return ClockOptions(sync.value, Timeouts(startup_timeout, wait_timeout), pacing)
 
 
 def _check_run_id(run_id: str | None) -> str | None:
     from zenform.runtime.wire.keys import check_run_id
 
-    if run_id is None:
-        return None
-    try:
-        return check_run_id(run_id)
-    except ValueError as exc:
-        fail(f"--run-id: {exc}", EXIT_INPUT)
+    if run_id is not None:
+        with input_errors("--run-id"):
+            check_run_id(run_id)
+    return run_id
 
 
 def _check_endpoints(option: str, endpoints: list[str] | None) -> list[str]:
@@ -130,27 +164,17 @@ def _check_endpoints(option: str, endpoints: list[str] | None) -> list[str]:
     return list(endpoints or [])
 
 
-def _deploy(sc) -> dict:
-    return dict((getattr(sc, "resolved", None) or {}).get("deploy") or {})
+def _recording(rerun: bool, rerun_connect: str | None, rrd: Path | None, stride: int):
+    """The rerun recording the options ask for, or None (exit 2 for more than one)."""
+    from zenform.runtime.recording.options import RecordingOptions
+
+    if not rerun and rerun_connect is None and rrd is None:
+        return None
+    with input_errors():
+        return RecordingOptions(None if rrd is None else str(rrd), rerun, rerun_connect, stride=stride)
 
 
-def _hosts_of(sc, hosts: str | None, connect: list[str]) -> list[str] | None:
-    """The host daemons of this run: ``--hosts``, else with ``--connect`` the scenario's
-    ``[deploy] hosts``; None for a run on this machine."""
-    from zenform.agents.scenario_deploy import check_hosts
-
-    if hosts is None:
-        return list(_deploy(sc).get("hosts") or []) or None if connect else None
-    names = [h.strip() for h in hosts.split(",") if h.strip()]
-    problems = check_hosts(names, "--hosts")
-    if problems:
-        fail(f"--hosts {hosts!r}: {problems[0].reason}", EXIT_INPUT)
-    if not connect:
-        fail("--hosts: give --connect ROUTER_ENDPOINT, the router the host daemons joined", EXIT_INPUT)
-    return names
-
-
-class _RunProgress(Progress):
+class _RunProgress(ProgressLine):
     """The shared live line, with the coordinator's own tick rate (start-up excluded)."""
 
     def update(self, d: dict) -> None:
@@ -159,9 +183,12 @@ class _RunProgress(Progress):
              f", {d['state_bytes']:,} B payload (control plane), {d['sync_messages']:,} clock-plane msgs")
 
 
-def _progress_line(tick: float, label: str):
-    """The coordinator's progress dict -> the live line: simulated time, ticks/s, messages, bytes."""
-    return _RunProgress(tick, label).update
+def _progress(tick: float, label: str, status: StatusLine | None = None):
+    """The coordinator's listeners: its progress dicts as the live line (simulated time,
+    ticks/s, messages, bytes) and its start-up phases as ``status``."""
+    from zenform.runtime.lockstep.options import Progress
+
+    return Progress(_RunProgress(tick, label).update, status=status)
 
 
 def _summary(path: Path, run, wall_s: float | None = None) -> str:
@@ -182,36 +209,32 @@ def _summary(path: Path, run, wall_s: float | None = None) -> str:
             f"{procs}, {tps or 0:.0f} ticks/s, {run.wall_s if wall_s is None else wall_s:.1f} s wall")
 
 
+def _report(path: Path, run, sc, wall_s: float | None = None) -> None:
+    """What a finished run prints: the summary, the pacing, the faults, where the recording went."""
+    from zenform.runtime.lockstep.pacing import describe
+
+    typer.echo(_summary(path, run, wall_s))
+    if run.traffic.get("pacing") is not None:
+        typer.echo(describe(run.traffic["pacing"]))
+    if not sc.plain:
+        typer.echo(faults_line(run.traffic))
+    if run.recording:
+        where = run.recording.get("rrd") or run.recording.get("connect")
+        if run.recording.get("error"):
+            typer.echo(f"zenform: the rerun recording is incomplete: {run.recording['error']}", err=True)
+        elif run.recording.get("rrd"):
+            typer.echo(f"rerun recording: {where} (open it with: rerun {where})")
+        else:
+            typer.echo(f"rerun recording streamed to {where}")
+
+
 def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect: ConnectOpt = None,
-        mode: Annotated[Optional[Mode], typer.Option(
-            "--mode", help="client (default): every process talks through one router (hosted here "
-                           "unless --connect). peer: every process listens on its own loopback port and "
-                           "connects to those it talks to (states take one hop, more sockets).")] = None,
-        run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
-        overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
-        rerun: Annotated[bool, typer.Option(
-            "--rerun", help="Stream the run live to a rerun viewer started here (every agent logs its part).")] = False,
-        rerun_connect: Annotated[Optional[str], typer.Option(
-            "--rerun-connect", help="Stream the run live to an open rerun viewer, e.g. "
-                                    "rerun+http://127.0.0.1:9876/proxy.")] = None,
-        rrd: Annotated[Optional[Path], typer.Option(
-            "--rrd", help="Save the run as one rerun recording (.rrd) instead, outside the run directory.")] = None,
-        rerun_stride: Annotated[int, typer.Option(
-            "--rerun-stride", help="Log 3-D geometry every N-th tick (time series and trigger events: every one).",
-            min=1)] = 10,
-        agents_per_process: Annotated[int, typer.Option(
-            "--agents-per-process", help="Scale mode: host K followers per OS process (one thread and "
-                                               "one Zenoh session each; every follower is still its own "
-                                               "participant on its own keys). 1 (default): one process each.",
-            min=1)] = 1,
-        sync: SyncOpt = Sync(protocol.DEFAULT_SYNC),
-        hosts: Annotated[Optional[str], typer.Option(
-            "--hosts", metavar="NAMES",
-            help="Place the followers on these `zenform host` daemons (comma-separated names; round "
-                 "robin, or the scenario's [deploy] place) and coordinate from here; needs --connect. "
-                 "Default with --connect: the scenario's [deploy] hosts, if any.")] = None,
-        secret_file: SecretOpt = None, zenoh_config: ZenohConfigOpt = None,
-        pace: PaceOpt = None, pace_tolerance: PaceTolOpt = None) -> None:
+        mode: ModeOpt = None, run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
+        overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT, rerun: RerunOpt = False,
+        rerun_connect: RerunConnectOpt = None, rrd: RrdOpt = None, rerun_stride: RerunStrideOpt = 10,
+        agents_per_process: PerProcessOpt = 1, sync: SyncOpt = Sync(protocol.DEFAULT_SYNC), hosts: HostsOpt = None,
+        secret_file: SecretOpt = None, zenoh_config: ZenohConfigOpt = None, pace: PaceOpt = None,
+        pace_tolerance: PaceTolOpt = None) -> None:
     """Run with one OS process per follower over Zenoh.
 
     The followers step in lock-step; the run directory has the layout of zenform sim and,
@@ -220,71 +243,30 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
     if hosts is None and not connect:     # agents here: their fork server imports meanwhile
         from zenform.runtime.launch.agent_server import prestart
         prestart()
-    from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.hosts.launch import launch
+    from zenform.runtime.launch.options import Credentials, Hosts, Output, Topology
+    from zenform.runtime.launch.outcome import DISTRIBUTED
     from zenform.runtime.results.rundir import default_run_dir
 
-    mode = "client" if mode is None else mode.value
-    if mode == "peer" and connect:
-        fail("--mode peer starts its own mesh on this machine; with --connect use --mode client", EXIT_INPUT)
-    connect = _check_endpoints("--connect", connect)
-    run_id = _check_run_id(run_id)
-    _check_pace(pace, pace_tolerance)
-    if sum([bool(rerun), rerun_connect is not None, rrd is not None]) > 1:
-        fail("give one of --rerun, --rerun-connect URL and --rrd FILE", EXIT_INPUT)
-    recording = None
-    if rrd is not None:
-        recording = {"rrd": str(rrd), "stride": rerun_stride}
-    elif rerun_connect is not None:
-        recording = {"connect": rerun_connect, "stride": rerun_stride}
-    elif rerun:
-        recording = {"spawn": True, "stride": rerun_stride}
+    with input_errors():
+        topology = Topology("client" if mode is None else mode.value, tuple(connect or ()),
+                            agents_per_process=agents_per_process)
+    _check_run_id(run_id)
+    clock = _clock(sync, wait_timeout, protocol.LOCAL_STARTUP_TIMEOUT, pace, pace_tolerance)
+    recording = _recording(rerun, rerun_connect, rrd, rerun_stride)
     use_zenoh_config(zenoh_config)
     with errors_to_exit():
         sc = load(scenario, set_)
-    on_hosts = _hosts_of(sc, hosts, connect)
-    host_secret = _secret(secret_file, create=False, missing=NO_HOST_SECRET) if on_hosts else None
-    if on_hosts and recording is not None:
-        fail("--hosts: a run on host daemons does not record to rerun yet; drop --rerun/--rerun-connect/--rrd",
-             EXIT_INPUT)
-    if agents_per_process > 1:
-        from zenform.runtime.launch.launcher import check_agents_per_process
-        try:
-            check_agents_per_process(sc, agents_per_process)
-        except ValueError as exc:
-            fail(f"--agents-per-process: {exc}", EXIT_INPUT)
-    _check_sync(sc, sync)
+    with input_errors():
+        topology = topology.on(sc, None if hosts is None else Hosts.parse(hosts))
+    secret = _secret(secret_file, create=False, missing=NO_HOST_SECRET) if topology.hosts else None
     with errors_to_exit():
-        path = Path(out) if out else default_run_dir(sc, "run")
-        if rrd is not None and path.resolve() in rrd.resolve().parents:
-            fail("--rrd: put the recording outside the run directory", EXIT_INPUT)
+        path = Path(out) if out else default_run_dir(sc, DISTRIBUTED)
         t0 = time.perf_counter()
-        if on_hosts:
-            from zenform.runtime.hosts.launch import run_hosted
-            result = run_hosted(sc, hosts=on_hosts, connect=connect, place=_deploy(sc).get("place"), out_dir=path,
-                                run_id=run_id, secret=host_secret,
-                                progress=_progress_line(sc.time.tick, "run "), figures=figures,
-                                overwrite=overwrite, tol=tol, wait_timeout=wait_timeout,
-                                agents_per_process=agents_per_process, sync=sync.value,
-                                status=StatusLine("run: "), pace=pace, pace_tolerance=pace_tolerance)
-        else:
-            result = run_distributed(sc, out_dir=path, connect=connect or None, run_id=run_id, mode=mode,
-                                     progress=_progress_line(sc.time.tick, "run "), figures=figures,
-                                     overwrite=overwrite, tol=tol, wait_timeout=wait_timeout, recording=recording,
-                                     agents_per_process=agents_per_process, sync=sync.value,
-                                     status=StatusLine("run: "), pace=pace, pace_tolerance=pace_tolerance)
-    typer.echo(_summary(path, result, time.perf_counter() - t0))
-    if (line := _pacing_line(result)) is not None:
-        typer.echo(line)
-    if not sc.plain:
-        typer.echo(faults_line(result.traffic))
-    if result.recording:
-        where = result.recording.get("rrd") or result.recording.get("connect")
-        if result.recording.get("error"):
-            typer.echo(f"zenform: the rerun recording is incomplete: {result.recording['error']}", err=True)
-        elif result.recording.get("rrd"):
-            typer.echo(f"rerun recording: {where} (open it with: rerun {where})")
-        else:
-            typer.echo(f"rerun recording streamed to {where}")
+        result = launch(sc, topology=topology, clock=clock, output=Output(path, overwrite, figures, tol, recording),
+                        progress=_progress(sc.time.tick, "run ", StatusLine("run: ")),
+                        credentials=Credentials(run_id, secret))
+    _report(path, result, sc, time.perf_counter() - t0)
 
 
 def router(listen: Annotated[list[str], typer.Option(
@@ -309,86 +291,71 @@ def router(listen: Annotated[list[str], typer.Option(
 
 
 def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt = None,
-                listen: Annotated[Optional[list[str]], typer.Option(
-                    "--listen", "-l", help="Be the router yourself, listening here (instead of --connect).")] = None,
-                out: OutOpt = None, run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
-                overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
-                startup_timeout: Annotated[float, typer.Option(
-                    "--startup-timeout", help="How long (s) to wait for every agent to join.", min=0.1)] = protocol.MULTIHOST_STARTUP_TIMEOUT,
-                secret_file: SecretOpt = None, sync: SyncOpt = Sync(protocol.DEFAULT_SYNC),
-                zenoh_config: ZenohConfigOpt = None, pace: PaceOpt = None,
-                pace_tolerance: PaceTolOpt = None) -> None:
+                listen: RouterListenOpt = None, out: OutOpt = None, run_id: RunIdOpt = None, tol: TolOpt = 0.01,
+                figures: FiguresOpt = True, overwrite: OverwriteOpt = False,
+                wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
+                startup_timeout: JoinTimeoutOpt = protocol.MULTIHOST_STARTUP_TIMEOUT, secret_file: SecretOpt = None,
+                sync: SyncOpt = Sync(protocol.DEFAULT_SYNC), zenoh_config: ZenohConfigOpt = None,
+                pace: PaceOpt = None, pace_tolerance: PaceTolOpt = None) -> None:
     """The clock of a multi-host run; writes the run directory.
 
     Waits for every agent to join, drives the ticks and writes the run directory.
     """
-    from zenform.runtime.launch.launcher import coordinate, new_run_id
+    from zenform.runtime.launch.options import Credentials, Output, Topology, new_run_id
+    from zenform.runtime.launch.outcome import DISTRIBUTED
+    from zenform.runtime.launch.standalone import coordinate
     from zenform.runtime.results.rundir import default_run_dir
 
-    connect = _check_endpoints("--connect", connect)
-    listen = _check_endpoints("--listen", listen)
-    if not connect and not listen:
+    topology = Topology(connect=tuple(_check_endpoints("--connect", connect)),
+                        listen=tuple(_check_endpoints("--listen", listen)))
+    if not topology.connect and not topology.listen:
         fail("give --connect ROUTER_ENDPOINT (or --listen ENDPOINT to be the router)", EXIT_INPUT)
     run_id = _check_run_id(run_id) or new_run_id()
-    _check_pace(pace, pace_tolerance)
+    clock = _clock(sync, wait_timeout, startup_timeout, pace, pace_tolerance)
     use_zenoh_config(zenoh_config)
     with errors_to_exit():
         sc = load(scenario, set_)
-    _check_sync(sc, sync)
     secret = _secret(secret_file, create=True)
+
+    def started(info):
+        typer.echo(f"zenform coordinator: run id {info['run_id']} (key prefix {info['prefix']}/); "
+                   f"waiting for {sc.n_followers} agents: zenform agent {scenario} --run-id {info['run_id']} "
+                   f"--id I --connect ENDPOINT", err=True)
+
     with errors_to_exit():
-        path = Path(out) if out else default_run_dir(sc, "run")
-
-        def started(info):
-            typer.echo(f"zenform coordinator: run id {info['run_id']} (key prefix {info['prefix']}/); "
-                       f"waiting for {sc.n_followers} agents: zenform agent {scenario} --run-id {info['run_id']} "
-                       f"--id I --connect ENDPOINT", err=True)
-
-        result = coordinate(sc, run_id=run_id, connect=connect or None, listen=listen or None, out_dir=path,
-                            progress=_progress_line(sc.time.tick, "coordinator "), figures=figures,
-                            overwrite=overwrite, tol=tol, wait_timeout=wait_timeout,
-                            startup_timeout=startup_timeout, on_start=started, secret=secret,
-                            sync=sync.value, pace=pace, pace_tolerance=pace_tolerance)
-    typer.echo(_summary(path, result))
-    if (line := _pacing_line(result)) is not None:
-        typer.echo(line)
-    if not sc.plain:
-        typer.echo(faults_line(result.traffic))
+        path = Path(out) if out else default_run_dir(sc, DISTRIBUTED)
+        result = coordinate(sc, credentials=Credentials(run_id, secret), topology=topology, clock=clock,
+                            progress=_progress(sc.time.tick, "coordinator "),
+                            output=Output(path, overwrite, figures, tol), on_start=started)
+    _report(path, result, sc)
 
 
-def agent(scenario: ScenarioArg,
-          index: Annotated[int, typer.Option("--id", help="Follower index, 0 .. N-1.", min=0)],
-          run_id: Annotated[str, typer.Option("--run-id", help="The run id the coordinator printed.")],
-          connect: ConnectOpt = None, set_: SetOpt = None,
-          mode: Annotated[Mode, typer.Option("--mode", help="client (through a router) or peer.")] = Mode.client,
-          listen: Annotated[Optional[list[str]], typer.Option(
-              "--listen", "-l", help="Peer mode: the endpoint this agent listens on.")] = None,
+def agent(scenario: ScenarioArg, index: IndexOpt, run_id: GivenRunIdOpt, connect: ConnectOpt = None,
+          set_: SetOpt = None, mode: AgentModeOpt = Mode.client, listen: AgentListenOpt = None,
           wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
-          startup_timeout: Annotated[float, typer.Option(
-              "--startup-timeout", help="How long (s) to wait for the coordinator's first grant.", min=0.1)] = protocol.MULTIHOST_STARTUP_TIMEOUT,
-          secret_file: SecretOpt = None, sync: SyncOpt = Sync(protocol.DEFAULT_SYNC),
-          zenoh_config: ZenohConfigOpt = None) -> None:
+          startup_timeout: GrantTimeoutOpt = protocol.MULTIHOST_STARTUP_TIMEOUT, secret_file: SecretOpt = None,
+          sync: SyncOpt = Sync(protocol.DEFAULT_SYNC), zenoh_config: ZenohConfigOpt = None) -> None:
     """One follower of a multi-host run.
 
     Joins the router, steps when granted and exits at the end of the run.
     """
     from zenform.runtime.launch.agent_process import run_agent
+    from zenform.runtime.launch.options import Credentials
+    from zenform.runtime.launch.spawn import NodeSpec
 
     connect = _check_endpoints("--connect", connect)
     if not connect:
         fail("give --connect ENDPOINT (the router's, or in peer mode the coordinator's and peers')", EXIT_INPUT)
-    run_id = _check_run_id(run_id)
+    _check_run_id(run_id)
     use_zenoh_config(zenoh_config)
     with errors_to_exit():
         sc = load(scenario, set_)
     if index >= sc.n_followers:
         fail(f"--id {index}: the scenario has followers 0..{sc.n_followers - 1}", EXIT_INPUT)
-    _check_sync(sc, sync)
-    secret = _secret(secret_file, create=False)
+    spec = NodeSpec(index, Credentials(run_id, _secret(secret_file, create=False)), None,
+                    _clock(sync, wait_timeout, startup_timeout), mode.value, connect=connect, listen=listen or None)
     with errors_to_exit():
-        counters = run_agent(sc, index, run_id=run_id, connect=connect, mode=mode.value, listen=listen or None,
-                             secret=secret, sync=sync.value,
-                             wait_timeout=wait_timeout, startup_timeout=startup_timeout)
+        counters = run_agent(sc, spec)
     typer.echo(f"agent {index}: {counters['state_sent']} state messages sent, "
                f"{sum(counters['delivered_from'].values())} delivered to it, {counters['ack_sent']} acks")
 

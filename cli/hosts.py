@@ -6,7 +6,7 @@ import os
 import signal
 import sys
 import threading
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -18,7 +18,7 @@ DEFAULT_CAPACITY = 64
 
 
 def host(connect: ConnectOpt = None,
-         name: Annotated[Optional[str], typer.Option(
+         name: Annotated[str | None, typer.Option(
              "--name", "-n", help="This host's name in --hosts and [deploy] (1-32 of letters, digits, _ . -).")] = None,
          capacity: Annotated[int, typer.Option(
              "--capacity", help="The most followers it hosts at once (all runs together).", min=1)] = DEFAULT_CAPACITY,

@@ -5,12 +5,24 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
-from zenform.cli.common import (FiguresOpt, OutOpt, OverwriteOpt, Progress, ScenarioArg, SetOpt, StatusLine,
-                                TolOpt, errors_to_exit, faults_line, load, writable_target)
+from zenform.cli.common import (
+    FiguresOpt,
+    OutOpt,
+    OverwriteOpt,
+    ProgressLine,
+    ScenarioArg,
+    SetOpt,
+    StatusLine,
+    TolOpt,
+    errors_to_exit,
+    faults_line,
+    load,
+    writable_target,
+)
 from zenform.runtime.studies.paper_table import PAPER_TABLE4, ROW_NAMES  # Table 4 lives in runtime/
 
 
@@ -39,9 +51,9 @@ def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: Tol
     with errors_to_exit():
         sc = load(scenario, set_)
         run = simulate(sc, engine="sim", out=out, tol=tol, figures=figures, overwrite=overwrite,
-                       progress=Progress(sc.time.tick, "sim "), status=StatusLine("sim: "))
+                       progress=ProgressLine(sc.time.tick, "sim "), status=StatusLine("sim: "))
     typer.echo(_summary(run.path, run.metrics, run.traffic))
-    if not sc.plain:                      # the fault totals jobs.simulate merged into traffic.json
+    if not sc.plain:                      # the fault totals simulate_to_dir merged into traffic.json
         typer.echo(faults_line(run.traffic or {}))
 
 
@@ -55,8 +67,8 @@ def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol:
     with table4.md, comparison.json and fig7_comparison.png beside them.
     """
     from zenform.runtime.figures.draw import fig_comparison
-    from zenform.runtime.studies.jobs import simulate
-    from zenform.runtime.results.rundir import default_run_dir, load_run
+    from zenform.runtime.results.rundir import default_run_dir, load_manifest_and_result
+    from zenform.runtime.studies.jobs import simulate_to_dir
 
     with errors_to_exit():
         base = list(set_ or [])
@@ -65,10 +77,11 @@ def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol:
         root = Path(out) if out else default_run_dir(fixed, "compare")
         results = {}
         for label, sc in (("fixed_time", fixed), ("finite_time", finite)):
-            path, metrics = simulate(scenario=sc, out=root / label, tol=tol, overwrite=overwrite,
-                                     progress=Progress(sc.time.tick, f"{label} "))
+            path, metrics = simulate_to_dir(scenario=sc, out=root / label, tol=tol, overwrite=overwrite,
+                                            progress=ProgressLine(sc.time.tick, f"{label} "))
             results[label] = (path, metrics)
-        runs = {f"{label.replace('_', '-')} law": load_run(p)[1] for label, (p, _) in results.items()}
+        runs = {f"{label.replace('_', '-')} law": load_manifest_and_result(p)[1]
+                for label, (p, _) in results.items()}
         fig_comparison(runs, root / "fig7_comparison.png")
         table = table4(results["fixed_time"][1], results["finite_time"][1])
         (root / "table4.md").write_text(table + "\n")
@@ -117,7 +130,8 @@ def check(scenario: ScenarioArg, set_: SetOpt = None,
                f"the paper quotes {r['T_max_paper_quotes']:g} s)")
     typer.echo(f"Minimum inter-event time (Theorem 2):          {r['zeno_bound']:.4f} s  "
                f"(L_x = {r['L_x']:.4f} m/s, L_v = {r['L_v']:.4f} m/s^2 of the desired motion)")
-    typer.echo(f"Ultimate bound on ||e1_i|| (n sum_j a_ij eps1): {', '.join(f'{b:g}' for b in r['ultimate_error_bound'])}")
+    bounds = ", ".join(f"{b:g}" for b in r["ultimate_error_bound"])
+    typer.echo(f"Ultimate bound on ||e1_i|| (n sum_j a_ij eps1): {bounds}")
     ok = "holds" if r["h_minus_tau_max"] > 0 else "FAILS"
     typer.echo(f"Delay bound tau_max (faults.delay_ticks, tau_max): {r['tau_max']:.4f} s  (Section 6)")
     typer.echo(f"Convergence within T_max + tau_max:            {r['T_plus_tau_max']:.4f} s")
@@ -148,15 +162,18 @@ def sweep(scenario: ScenarioArg,
               help="A key and its values, e.g. trigger.eps_x=0.01,0.05 (repeatable: the grid is their product).")],
           set_: SetOpt = None,
           seeds: Annotated[int, typer.Option(help="Seeds per grid point (spread over seeds).", min=1)] = 1,
-          out: Annotated[Optional[Path], typer.Option(
+          out: Annotated[Path | None, typer.Option(
               "--out", "-o", metavar="DIR", help="Sweep folder (default runs/sweep-<keys>).")] = None,
           tol: TolOpt = 0.01,
-          workers: Annotated[Optional[int], typer.Option(
+          workers: Annotated[int | None, typer.Option(
               help="Parallel processes (default: cores; 1 with --distributed).", min=1)] = None,
-          distributed: Annotated[bool, typer.Option("--distributed", help="Run every point through the real runtime "
-                                                    "(router, coordinator, one process per follower).")] = False,
+          distributed: Annotated[bool, typer.Option(
+              "--distributed",
+              help="Run every point through the real runtime (router, coordinator, one process per follower).")
+          ] = False,
           keep_runs: Annotated[bool, typer.Option(
-              "--keep-runs", help="Keep each point's run directory in DIR/runs/ (for zenform replay, report).")] = False,
+              "--keep-runs", help="Keep each point's run directory in DIR/runs/ (for zenform replay, report).")
+          ] = False,
           overwrite: Annotated[bool, typer.Option(
               "--overwrite", help="Replace an earlier sweep in --out (its tables, plot, report and runs).")] = False,
           ) -> None:
@@ -167,7 +184,7 @@ def sweep(scenario: ScenarioArg,
     """
     import sys
 
-    from zenform.runtime.studies.sweep import RUNS, run_sweep
+    from zenform.runtime.studies.sweep import RUNS, Grid, run_sweep
 
     tty = sys.stderr.isatty()
 
@@ -181,9 +198,8 @@ def sweep(scenario: ScenarioArg,
     folder = out or Path("runs") / ("sweep-" + "-".join(v.split("=")[0].split(".")[-1] for v in vary))
     writable_target(folder, "--out", is_file=False)
     with errors_to_exit():
-        run_sweep(scenario_path=str(scenario), overrides=list(set_ or []), vary=list(vary), seeds=seeds,
-                  out=folder, tol=tol, workers=workers, progress=progress, distributed=distributed,
-                  keep_runs=keep_runs, overwrite=overwrite)
+        run_sweep(Grid(str(scenario), tuple(set_ or ()), tuple(vary), seeds), out=folder, tol=tol, workers=workers,
+                  progress=progress, distributed=distributed, keep_runs=keep_runs, overwrite=overwrite)
     typer.echo((folder / "sweep.md").read_text())
     kept = f", a run directory per point in {folder / RUNS}" if keep_runs else ""
     typer.echo(f"sweep.csv, sweep.md, sweep.png in {folder}{kept}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -31,10 +31,12 @@ def _check_run_dir(run_dir: Path) -> None:
 
 
 def replay(run_dir: RunDirArg,
-           rrd: Annotated[Optional[Path], typer.Option("--rrd", help="Write the recording to this .rrd file "
-                                                       "(default RUN_DIR/recording.rrd unless --spawn/--connect).")] = None,
+           rrd: Annotated[Path | None, typer.Option(
+               "--rrd",
+               help="Write the recording to this .rrd file (default RUN_DIR/recording.rrd unless --spawn/--connect).")
+           ] = None,
            spawn: Annotated[bool, typer.Option("--spawn", help="Spawn a rerun viewer and stream to it.")] = False,
-           connect: Annotated[Optional[str], typer.Option(
+           connect: Annotated[str | None, typer.Option(
                "--connect", help="Stream to an open viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")] = None,
            stride: Annotated[int, typer.Option(help="3-D geometry every STRIDE-th tick (every broadcast is kept).",
                                                min=1)] = 10,
@@ -67,7 +69,7 @@ def replay(run_dir: RunDirArg,
 
 
 def report(run_dir: FolderArg,
-           out: Annotated[Optional[Path], typer.Option(
+           out: Annotated[Path | None, typer.Option(
                "--out", "-o", metavar="FILE", help="HTML file (default FOLDER/report.html).")] = None) -> None:
     """Write a self-contained HTML page for a run.
 

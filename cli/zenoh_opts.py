@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
 from zenform.cli.common import EXIT_INPUT, fail
 
-ZenohConfigOpt = Annotated[Optional[Path], typer.Option(
+ZenohConfigOpt = Annotated[Path | None, typer.Option(
     "--zenoh-config", metavar="FILE",
     help="A Zenoh JSON5 configuration (e.g. the mTLS client file deploy/secure writes) under "
          "zenform's own settings: mode, listen/connect endpoints and scouting stay zenform's. "
@@ -21,10 +21,10 @@ def use_zenoh_config(path: Path | None) -> None:
     warning names the keys of the file that zenform's settings override."""
     if path is None:
         return
-    from zenform.runtime.transport import zenoh_config
+    from zenform.runtime.transport import zenoh_config, zenoh_transport
 
     try:
-        data = zenoh_config.use(path)
+        data = zenoh_transport.use_config(path)
     except zenoh_config.ZenohConfigError as exc:
         fail(f"--zenoh-config {exc}", EXIT_INPUT)
     over = zenoh_config.overridden(data)

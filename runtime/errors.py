@@ -5,6 +5,8 @@ Library code raises these; only ``cli/`` turns them into exit codes and one-line
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 
 class TransportError(RuntimeError):
     """Anything that goes wrong moving messages or keeping the processes of a run together."""
@@ -26,7 +28,7 @@ class LockstepTimeout(TransportError):
 class StartupTimeout(TransportError):
     """Not every process of the run was present within the start-up wait."""
 
-    def __init__(self, missing: list[str], waited: float, hinted: list[str] = ()):
+    def __init__(self, missing: Sequence[str], waited: float, hinted: Sequence[str] = ()):
         self.missing = list(missing)
         self.hinted = list(hinted)   # of those, the ones with a liveliness token but no Hello
         note = (f" ({', '.join(self.hinted)}: a liveliness token but no valid Hello; a token"

@@ -92,7 +92,8 @@ def test_bad_engine_and_options_are_refused(tmp_path):
 
 
 def test_import_zenform_is_cheap():
-    code = "import sys, zenform; print(sorted(m for m in ('numpy', 'zenform.api', 'zenform.runtime') if m in sys.modules))"
+    code = ("import sys, zenform; "
+            "print(sorted(m for m in ('numpy', 'zenform.api', 'zenform.runtime') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
     assert callable(zenform.simulate) and "load_run" in dir(zenform)

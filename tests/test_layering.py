@@ -1,5 +1,6 @@
 """The rooms' import layering (pyproject.toml [tool.importlinter]): agents/ imports neither
-runtime/ nor cli/; runtime/ never imports cli/. Lazy imports inside functions count too.
+runtime/ nor cli/; runtime/ never imports cli/; the rooms of runtime/ import only the rooms
+below them (docs/architecture.md). Lazy imports inside functions count too.
 
 The installed package maps ``zenform.agents`` to ``agents/`` (setuptools package-dir), which
 import-linter's scanner cannot follow, so the check runs on a copy laid out as installed."""
@@ -45,7 +46,7 @@ def _lint(tmp_path: Path, extra: dict[str, str] | None = None) -> subprocess.Com
 def test_rooms_keep_their_layering(tmp_path):
     proc = _lint(tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "2 kept, 0 broken" in proc.stdout, proc.stdout
+    assert "3 kept, 0 broken" in proc.stdout, proc.stdout
 
 
 def test_the_check_catches_a_broken_layer(tmp_path):
@@ -54,3 +55,12 @@ def test_the_check_catches_a_broken_layer(tmp_path):
     proc = _lint(tmp_path, {"agents/_bad.py": "def f():\n    from zenform.cli import main\n"})
     assert proc.returncode != 0
     assert "zenform.agents._bad -> zenform.cli" in proc.stdout, proc.stdout
+
+
+def test_the_check_catches_a_room_importing_upwards(tmp_path):
+    """A lower room of runtime/ (wire) importing a higher one (the launcher), even lazily,
+    breaks the layers contract."""
+    bad = "def f():\n    from zenform.runtime.launch.launcher import run_distributed\n"
+    proc = _lint(tmp_path, {"runtime/wire/_bad.py": bad})
+    assert proc.returncode != 0
+    assert "zenform.runtime.wire._bad -> zenform.runtime.launch.launcher" in proc.stdout, proc.stdout

@@ -6,7 +6,7 @@ reads any run directory back (``zenform/api.py``). They are imported on first us
 ``import zenform`` stays cheap.
 """
 
-__version__ = "0.1.0"
+from zenform._version import __version__ as __version__
 
 _API = ("simulate", "load_run", "Run")
 __all__ = ["__version__", *_API]

@@ -1,30 +1,41 @@
 """The Python API: run a scenario from a notebook or a script, read any run back.
 
-```python
-import zenform
-run = zenform.simulate("scenarios/paper.toml", overrides={"controller.law": "finite_time"})
-run.metrics["convergence_time"], run.timeseries["error"].shape       # (K,) ... (K, N, 3)
-again = zenform.load_run(run.path)
-```
-
-``simulate`` writes the same run directory as ``zenform sim`` (``engine="sim"``, the
-in-process reference engine) or ``zenform run`` (``engine="distributed"``: one OS process per
-follower over Zenoh) and returns it as a ``Run``. Errors are the library's exceptions
-(``ScenarioError``, ``AgentContractError``, ``DivergenceError``, ``TransportError``...);
-nothing is printed.
+``simulate(scenario, engine="sim" | "distributed", ...)`` writes the same run directory as
+``zenform sim`` (the in-process reference engine) or ``zenform run`` (one OS process per
+follower over Zenoh) and returns it as a ``Run``. ``load_run(path)`` reads any run directory
+back. Errors are the library's exceptions (``ScenarioError``, ``AgentContractError``,
+``DivergenceError``, ``TransportError``...); nothing is printed. README.md, "Write your own law".
 """
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from zenform.agents.contract import checked_agent_class
+from zenform.agents.scenario import Scenario, apply_overrides, load_scenario, scenario_from_dict
+from zenform.runtime.launch.options import Credentials, Output, Topology
+from zenform.runtime.recording.options import RecordingOptions
+from zenform.runtime.results.metrics import DEFAULT_TOL
+from zenform.runtime.results.result import SimResult
+from zenform.runtime.results.rundir import default_run_dir, load_manifest_and_result
+from zenform.runtime.wire import protocol
+
 ENGINES = ("sim", "distributed")
+#: the options of ``engine="sim"`` (``jobs.simulate_to_dir``'s)
+SIM_OPTIONS = ("progress", "status")
+#: the options of ``engine="distributed"``, the keywords of before the options objects
+DISTRIBUTED_OPTIONS = ("agent_factory", "mode", "connect", "agents_per_process", "sync", "wait_timeout",
+                       "startup_timeout", "pace", "pace_tolerance", "progress", "progress_interval", "status",
+                       "recording", "run_id", "secret", "on_start")
+
+Overrides = Mapping[str, Any] | Sequence[str] | str | None
 
 
 @dataclass
@@ -34,18 +45,16 @@ class Run:
     ``trigger_tick``) and ``result`` (the same as a ``SimResult``: ``run.result.x`` ...)."""
 
     path: Path
-    manifest: dict
-    metrics: dict
-    traffic: dict | None
-    _result: Any = field(default=None, repr=False)
+    manifest: dict[str, Any]
+    metrics: dict[str, Any]
+    traffic: dict[str, Any] | None
+    _result: SimResult | None = field(default=None, repr=False)
 
     @property
-    def result(self):
+    def result(self) -> SimResult:
         """The run's ``SimResult``, read from ``timeseries.npz`` when first asked for."""
         if self._result is None:
-            from zenform.runtime.results.rundir import load_run as load_dir
-
-            self._result = load_dir(self.path)[1]
+            self._result = load_manifest_and_result(self.path)[1]
         return self._result
 
     @property
@@ -59,49 +68,60 @@ class Run:
 
 def load_run(path: str | Path) -> Run:
     """Read a run directory written by any engine (``zenform sim``/``run``/``simulate``)."""
-    from zenform.runtime.results.rundir import load_run as load_dir
-
     path = Path(path)
-    manifest, result = load_dir(path)
+    manifest, result = load_manifest_and_result(path)
     return Run(path=path, manifest=manifest, metrics=_json(path / "metrics.json") or {},
                traffic=_json(path / "traffic.json"), _result=result)
 
 
-def simulate(scenario, engine: str = "sim", out: str | Path | None = None,
-             overrides: dict | list[str] | tuple[str, ...] | None = None, *,
-             tol: float | None = None, figures: bool = True, overwrite: bool = False,
-             **options) -> Run:
+def simulate(scenario: str | Path | Scenario, engine: str = "sim", out: str | Path | None = None,
+             overrides: Overrides = None, *, tol: float | None = None, figures: bool = True,
+             overwrite: bool = False, **options: Any) -> Run:
     """Run ``scenario`` (a TOML path or a ``Scenario``) into the run directory ``out``
     (default ``runs/<name>-<engine>-<time>``, as the CLI) and return it as a ``Run``.
 
     ``overrides``: ``{"controller.law": "finite_time"}`` (Python values) or a list of
     ``"key=value"`` strings, as ``--set``. ``options`` go to the engine: for ``"sim"``
-    ``progress(done, total, broadcasts)`` and ``status(text)``; for ``"distributed"`` those of
-    ``zenform.runtime.launch.launcher.run_distributed`` (``mode``, ``sync``, ``agents_per_process``,
-    ``wait_timeout``, ``progress``, ``recording``...).
+    ``progress(done, total, broadcasts)`` and ``status(text)``; for ``"distributed"``
+    ``DISTRIBUTED_OPTIONS`` (``mode``, ``sync``, ``agents_per_process``, ``wait_timeout``,
+    ``progress(d)``, ``recording={"rrd": FILE}``...), which become the options objects of
+    ``zenform.runtime.hosts.launch.launch``.
     """
-    from zenform.runtime.results.metrics import DEFAULT_TOL
-    from zenform.runtime.results.rundir import default_run_dir
-
     if engine not in ENGINES:
         raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
+    unknown = sorted(set(options) - set(SIM_OPTIONS if engine == "sim" else DISTRIBUTED_OPTIONS))
+    if unknown:
+        raise TypeError(f"engine {engine!r} takes no option(s) {', '.join(unknown)}")
     sc = scenario_of(scenario, overrides)
     path = Path(out) if out is not None else default_run_dir(sc, engine)
     tol = DEFAULT_TOL if tol is None else float(tol)
     if engine == "sim":
-        from zenform.runtime.studies.jobs import simulate as run_sim
+        from zenform.runtime.studies.jobs import simulate_to_dir  # lazy: the reference engine only for "sim"
 
-        unknown = sorted(set(options) - {"progress", "status"})
-        if unknown:
-            raise TypeError(f"engine 'sim' takes no option(s) {', '.join(unknown)}")
-        run_sim(scenario=sc, out=path, tol=tol, figures=figures, overwrite=overwrite, **options)
+        simulate_to_dir(scenario=sc, out=path, tol=tol, figures=figures, overwrite=overwrite, **options)
     else:
-        from zenform.agents.contract import checked_agent_class
-        from zenform.runtime.launch.launcher import run_distributed
-
         checked_agent_class(sc)           # a bad plug-in fails here, before any process starts
-        run_distributed(sc, out_dir=path, figures=figures, overwrite=overwrite, tol=tol, **options)
+        _launch(sc, path, tol, figures, overwrite, options)
     return written_run(path)
+
+
+def _launch(sc: Scenario, path: Path, tol: float, figures: bool, overwrite: bool, options: dict[str, Any]) -> None:
+    """``engine="distributed"``: the options objects built from ``simulate``'s keywords."""
+    # lazy: the distributed runtime (Zenoh, the lock-step core) only for engine="distributed"
+    from zenform.runtime.hosts.launch import launch
+    from zenform.runtime.lockstep.options import ClockOptions, Pacing, Progress, Timeouts
+
+    o = options.get
+    rec = o("recording")
+    clock = ClockOptions(o("sync", protocol.COORDINATOR),
+                         Timeouts(o("startup_timeout", protocol.LOCAL_STARTUP_TIMEOUT),
+                                  o("wait_timeout", protocol.WAIT_TIMEOUT)),
+                         Pacing(o("pace"), o("pace_tolerance")))
+    launch(sc, agent_factory=o("agent_factory"), clock=clock,
+           topology=Topology(o("mode", "client"), o("connect") or (), agents_per_process=o("agents_per_process") or 1),
+           progress=Progress(o("progress"), o("progress_interval", 0.5), o("status")),
+           output=Output(path, overwrite, figures, tol, RecordingOptions(**rec) if isinstance(rec, dict) else rec),
+           credentials=Credentials(o("run_id"), o("secret")), on_start=o("on_start"))
 
 
 def written_run(path: Path) -> Run:
@@ -110,10 +130,8 @@ def written_run(path: Path) -> Run:
                traffic=_json(path / "traffic.json"))
 
 
-def scenario_of(scenario, overrides=None):
+def scenario_of(scenario: str | Path | Scenario, overrides: Overrides = None) -> Scenario:
     """A ``Scenario`` from a path or a ``Scenario``, with the overrides applied."""
-    from zenform.agents.scenario import Scenario, apply_overrides, load_scenario, scenario_from_dict
-
     sets = override_strings(overrides)
     if isinstance(scenario, Scenario):
         if not sets:
@@ -122,7 +140,7 @@ def scenario_of(scenario, overrides=None):
     return load_scenario(scenario, sets)
 
 
-def override_strings(overrides) -> list[str]:
+def override_strings(overrides: Overrides) -> list[str]:
     """``{"a.b": value}`` as ``["a.b=<TOML value>"]``; a list of strings unchanged."""
     if overrides is None:
         return []
@@ -133,7 +151,7 @@ def override_strings(overrides) -> list[str]:
     return [str(item) for item in overrides]
 
 
-def toml_value(value) -> str:
+def toml_value(value: Any) -> str:
     """A Python value as a TOML literal (bool, int, float, str, list, dict, numpy scalars)."""
     if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
@@ -151,5 +169,5 @@ def toml_value(value) -> str:
     raise TypeError(f"override value {value!r} ({type(value).__name__}) has no TOML form")
 
 
-def _json(path: Path):
+def _json(path: Path) -> Any:
     return json.loads(path.read_text()) if path.exists() else None

@@ -1,26 +1,10 @@
-"""Event-triggered average consensus of single integrators.
+"""Event-triggered average consensus of single integrators (Seyboth et al. 2013).
 
-Agent i, ``x_i' = u_i``, broadcasts its state ``x_i`` only at its own events and holds the
-last broadcast ``x_hat_i``; the control uses broadcast values only (Seyboth et al., eq. 5):
-
-    u_i(t) = - sum_j a_ij (x_hat_i(t) - x_hat_j(t))
-
-and agent i broadcasts when its measurement error ``e_i = x_hat_i - x_i`` leaves the threshold
-
-    |e_i(t)| > c0 + c1 exp(-alpha t) + sigma |z_i(t)|,   z_i = sum_j a_ij (x_hat_i - x_hat_j)
-
-``c0 + c1 exp(-alpha t)`` is the time-dependent threshold of Seyboth, Dimarogonas and
-Johansson: on a connected undirected graph with 0 < alpha < lambda_2(L) the disagreement
-from the average converges to the ball ``||delta|| <= ||L|| sqrt(N) c0 / lambda_2`` (to 0
-if c0 = 0). ``sigma |z_i|`` is the state-dependent rule of Dimarogonas, Frazzoli and
-Johansson (sigma < a (1 - a |N_i|) / |N_i| there, 0 < a < 1/|N_i|). The trigger is checked at
-tick ends (the runtime's clock); u_i is constant over a tick, so ``x_i(t + h) = x_i + h u_i``
-is exact.
-
-- G. S. Seyboth, D. V. Dimarogonas, K. H. Johansson, "Event-based broadcasting for
-  multi-agent average consensus", Automatica 49(1), 245-252, 2013.
-- D. V. Dimarogonas, E. Frazzoli, K. H. Johansson, "Distributed event-triggered control for
-  multi-agent systems", IEEE Trans. Automatic Control 57(5), 1291-1297, 2012.
+Agent i, ``x_i' = u_i``, broadcasts its state only at its own events. Its control uses
+broadcast values only, ``u_i = - sum_j a_ij (x_hat_i - x_hat_j)``, and it broadcasts when
+``|x_hat_i - x_i| > c0 + c1 exp(-alpha t) + sigma |z_i|``. ``u_i`` is constant over a tick, so
+the tick is integrated exactly. The law, its convergence and its sources:
+docs/write-your-own-law.md, "The example laws that ship".
 """
 
 from __future__ import annotations

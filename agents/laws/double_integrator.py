@@ -1,27 +1,10 @@
 """Event-triggered consensus of double integrators with model-based broadcast estimates.
 
-Agent i, ``x_i' = v_i, v_i' = u_i``, broadcasts ``(x_i, v_i)`` and the send time ``s_i`` at
-its events. Between events every agent (itself included) estimates i by the open-loop model
-``x_hat_i(t) = x_i(s_i) + (t - s_i) v_i(s_i)``, ``v_hat_i(t) = v_i(s_i)``, and the control is
-the second-order consensus law of Ren and Beard on the estimates:
-
-    u_i(t) = - sum_j a_ij [(x_hat_i - x_hat_j) + gamma (v_hat_i - v_hat_j)]
-
-Agent i broadcasts when its estimation error leaves the time-dependent threshold of Seyboth,
-Dimarogonas and Johansson (their double-integrator case):
-
-    ||(x_hat_i - x_i, v_hat_i - v_i)|| > c0 + c1 exp(-alpha t)
-
-On a connected undirected graph (gamma > 0) positions and velocities converge to (a ball
-around, c0 > 0) the average motion ``x_bar(0) + t v_bar(0), v_bar(0)``. Within a tick the
-estimates are affine in t, so u_i is too: ``u_i = u0 + s tau`` and the tick is integrated
-exactly (v += u0 h + s h^2/2, x += v h + u0 h^2/2 + s h^3/6). The send time in the broadcast
-(B = 2 d + 1) keeps the estimate right when the network delays a message.
-
-- G. S. Seyboth, D. V. Dimarogonas, K. H. Johansson, "Event-based broadcasting for
-  multi-agent average consensus", Automatica 49(1), 245-252, 2013.
-- W. Ren, R. W. Beard, "Distributed Consensus in Multi-vehicle Cooperative Control",
-  Springer, 2008 (the second-order consensus law).
+Agent i, ``x_i' = v_i, v_i' = u_i``, broadcasts ``(x_i, v_i)`` and its send time at its
+events. Between events every agent estimates i by the open-loop model, and the control is
+Ren and Beard's second-order consensus law on the estimates. Agent i broadcasts when its
+estimation error leaves ``c0 + c1 exp(-alpha t)``. The tick is integrated exactly. The law,
+its convergence and its sources: docs/write-your-own-law.md, "The example laws that ship".
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ def free_port_pair(host: str = "127.0.0.1", tries: int = 50) -> int:
 def die_with_parent() -> None:
     """Linux: SIGTERM this process when its parent dies (the runtime's own mechanism); Ctrl-C
     is left to the parent, which reaps."""
-    from zenform.runtime.launch.agent_process import die_with_parent as runtime_die_with_parent
+    from zenform.runtime.launch.spawn import die_with_parent as runtime_die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     runtime_die_with_parent()

@@ -24,8 +24,18 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import (SIZES, STATE_LEN, Children, PeerRunFailed, adjacency,  # noqa: E402
-                     die_with_parent, free_port_pair, neighbours, recv_results, summarize)
+from _common import (  # noqa: E402
+    SIZES,
+    STATE_LEN,
+    Children,
+    PeerRunFailed,
+    adjacency,
+    die_with_parent,
+    free_port_pair,
+    neighbours,
+    recv_results,
+    summarize,
+)
 
 CORES = ("zmq", "ipc", "tcp")
 

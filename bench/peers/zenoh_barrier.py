@@ -38,8 +38,17 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import (SIZES, Children, PeerRunFailed, adjacency, die_with_parent,  # noqa: E402
-                     linked, neighbours, recv_results, summarize)
+from _common import (  # noqa: E402
+    SIZES,
+    Children,
+    PeerRunFailed,
+    adjacency,
+    die_with_parent,
+    linked,
+    neighbours,
+    recv_results,
+    summarize,
+)
 
 MODES = ("peer", "client")
 GRANT = struct.Struct("<i")
@@ -180,8 +189,8 @@ def _agent(i, n, ticks, prefix, mode, connect, listen, deadline) -> dict:
 
 
 def _open_listening(mode: str):
-    from zenform.runtime.transport import zenoh_transport as transport
     from zenform.runtime.errors import TransportError
+    from zenform.runtime.transport import zenoh_transport as transport
     try:
         return transport.open_listening(mode)
     except TransportError as exc:

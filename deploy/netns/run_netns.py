@@ -19,11 +19,11 @@ import argparse
 import os
 import secrets
 import shutil
-import tempfile
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 

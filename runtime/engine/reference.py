@@ -1,24 +1,11 @@
-"""The in-process reference engine: every follower in one process, the same agent code.
+"""The in-process reference engine (``zenform sim``): every follower in one process, one agent code.
 
-Any law keeping the agent contract (``agents/contract.py``) runs here, stepped one tick at
-a time; the compiled grouped path below is the paper's ``FollowerAgent`` only.
-
-Delivery semantics (the README's time scheme, ``runtime/network/delivery.py``): a broadcast made at
-the end of tick k is what its neighbours hold from tick k+1; at t = 0 the initial states
-count as known.
-
-With the compiled kernel the followers' ticks run in one compiled call per disturbance
-chunk (``NOISE_CHUNK`` ticks): ``lanes.lane_ticks`` for the paper's exponents (every
-follower's axes as lanes of one vectorized loop), else ``kernel.group_ticks``; both do the
-operations of ``FollowerAgent.step`` (which the distributed runtime calls), on the agents'
-own parameters, disturbance draws and state, without a Python round trip per tick.
-``compiled=False``, and any plug-in law, steps the agents one tick at a time through ``step``.
-
-A scenario with faults or a Section 6 extension (``not scenario.plain``) runs stepwise too,
-each receiver holding its neighbours through a ``runtime.faults.Inbox`` (the fault
-decisions, delays and the predictor), exactly as each distributed agent process does; a
-crashed follower stops stepping at its crash tick. The fault events are in
-``result.info["faults"]`` (totals) and ``result.fault_events`` ((M, 6), ``faults.EVENT_FIELDS``).
+Any law that keeps the agent contract runs here, stepped one tick at a time through
+``step``, with the delivery rule of every engine (``runtime/network/delivery.py``). The
+paper's law runs its ticks in compiled calls instead: ``lanes.lane_ticks`` for the paper's
+exponents, else ``kernel.group_ticks``, with the operations of ``FollowerAgent.step``. A
+scenario with faults or a Section 6 extension runs stepwise, through the fault buffer of
+each receiver, as a distributed agent does. docs/numerics.md.
 """
 
 from __future__ import annotations
@@ -31,9 +18,10 @@ import numpy as np
 
 from zenform.agents import jit, kernel, lanes
 from zenform.agents.agent import NOISE_CHUNK, FollowerAgent
-from zenform.agents.contract import checked_agent_class
+from zenform.agents.contract import LawInfo, checked_agent_class
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import Scenario
+from zenform.runtime.engine.factory import held_rows
 from zenform.runtime.network import faults
 from zenform.runtime.network.delivery import held_from
 from zenform.runtime.results.result import SimResult
@@ -67,10 +55,11 @@ def run_reference(scenario: Scenario, *, compiled: bool = True,
         ticks = [a.trigger_ticks for a in agents]
     else:
         ticks = _run_stepwise(scenario, agents, progress)
-    info = {}
+    info: dict = {}
     refine = [getattr(a, "max_refine_seen", None) for a in agents]
-    if refine and all(r is not None for r in refine):
-        info["max_refine"] = int(max(refine))
+    known = [r for r in refine if r is not None]
+    if refine and len(known) == len(refine):
+        info["max_refine"] = int(max(known))
     if events is not None:
         info["faults"] = faults.summary(events, scenario)
     result = SimResult.from_histories(scenario, [a.history() for a in agents], ticks, info=info)
@@ -89,12 +78,14 @@ def _report(progress, k: int, n_ticks: int, sent: int, t_last: float) -> float:
 
 
 def _run_faulted(scenario, agents, progress):
-    """Stepwise, every receiver through its ``Inbox``; returns the fault events, what each
+    """Stepwise, every receiver through its ``DelayLine``; returns the fault events, what each
     follower held at the end (raw broadcasts, before the predictor) and the trigger ticks."""
     n, n_ticks = len(agents), scenario.n_ticks
     nbrs = [scenario.neighbours(i) for i in range(n)]
     init = {i: np.asarray(a.initial_broadcast(), dtype=float) for i, a in enumerate(agents)}
-    inboxes = [faults.Inbox(scenario, i, nbrs[i], init) for i in range(n)]
+    law = LawInfo.of(agents[0]) if agents else LawInfo(0)
+    inboxes = [faults.DelayLine(scenario, i, nbrs[i], held_rows(nbrs[i], init, law.broadcast_length),
+                                predictor=law.supports_predictor) for i in range(n)]
     listeners = [[i for i in range(n) if j in inboxes[i].row] for j in range(n)]
     crash = faults.crash_ticks(scenario)
     seq = [0] * n
@@ -143,10 +134,10 @@ def _run_stepwise(scenario, agents, progress) -> list[list[int]]:
 
 def _run_grouped(scenario, agents, progress, status=None) -> None:
     """All agents' ticks in ``lanes.lane_ticks`` (where it applies) or ``kernel.group_ticks``,
-    one compiled call per ``NOISE_CHUNK`` ticks, on the agents' own buffers (``FollowerAgent.kernel_buffers``), which end as
-    ``step`` would have left them. The kernel releases the GIL: the next chunk's
-    disturbance is drawn on a second thread while it runs (double-buffered; the same values
-    as drawing tick by tick)."""
+    one compiled call per ``NOISE_CHUNK`` ticks, on the agents' own buffers
+    (``FollowerAgent.kernel_buffers``), which end as ``step`` would have left them. The kernel
+    releases the GIL: the next chunk's disturbance is drawn on a second thread while it runs
+    (double-buffered; the same values as drawing tick by tick)."""
     from concurrent.futures import ThreadPoolExecutor
 
     n = len(agents)

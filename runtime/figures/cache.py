@@ -1,24 +1,18 @@
 """Text measurements shared by every figure a figure worker draws (matplotlib Agg).
 
-matplotlib caches a string's size and its parsed mathtext per renderer, and every figure
-gets a renderer of its own: each figure measured "follower 0", "t (s)", "$10^{-2}$" and its
-labels afresh (about a fifth of a figure's drawing, measured on the paper's figures). Both
-depend on the string, the font properties and the dpi only, so ``share()`` makes every Agg
-renderer of the process use one cache per dpi (keyed as matplotlib keys its own) and one
-mathtext parser with a larger cache (emptied in a forked child, as matplotlib empties its
-font cache: a parse holds fonts, whose file a fork would share): the same numbers, so the
-same pixels
-(``tests/runtime/figures/test_figures.py`` compares the bytes of a worker's PNGs with figures drawn without it).
-
-It patches two private matplotlib functions, so it is applied only in the figure worker's
-own process (``figure_worker``), never in a process that may draw a user's figures, and
-leaves matplotlib as it is if their names moved (``share()`` then returns False).
+matplotlib caches a string's size and its parsed mathtext per renderer, and each figure has
+a renderer of its own. ``share()`` makes every Agg renderer of the process use one cache per
+dpi and one mathtext parser, which is emptied in a forked child. A size depends only on the
+string, the font and the dpi, so the pixels stay the same. ``share()`` patches two private
+matplotlib functions, so only the figure worker calls it. If their names moved, it changes
+nothing and returns False.
 """
 
 from __future__ import annotations
 
 import functools
 import os
+from typing import Any
 
 #: entries of each shared cache (a figure measures a few hundred strings)
 METRICS_ENTRIES = 16384
@@ -37,14 +31,18 @@ def share() -> bool:
         from matplotlib.backends import backend_agg
         from matplotlib.mathtext import MathTextParser
 
-        metrics_for = mtext._get_text_metrics_function
-        parse_cached = MathTextParser._parse_cached.__wrapped__
-        init = backend_agg.RendererAgg.__init__
+        # typed Any: the private names patched here are not in matplotlib's stubs
+        text_module: Any = mtext
+        parser_class: Any = MathTextParser
+        renderer_class: Any = backend_agg.RendererAgg
+        metrics_for = text_module._get_text_metrics_function
+        parse_cached = parser_class._parse_cached.__wrapped__
+        init = renderer_class.__init__
     except (ImportError, AttributeError):
         return False
 
     class SharedParser(MathTextParser):
-        @functools.lru_cache(MATH_ENTRIES)
+        @functools.lru_cache(MATH_ENTRIES)  # noqa: B019  # one parser for the process, as matplotlib's own
         def _parse_cached(self, s, dpi, prop, antialiased, load_glyph_flags):
             return parse_cached(self, s, dpi, prop, antialiased, load_glyph_flags)
 
@@ -63,8 +61,8 @@ def share() -> bool:
             fn = by_dpi[renderer.dpi] = _metrics(backend_agg.RendererAgg(1, 1, renderer.dpi))
         return fn
 
-    backend_agg.RendererAgg.__init__ = renderer_init
-    mtext._get_text_metrics_function = shared_metrics
+    renderer_class.__init__ = renderer_init
+    text_module._get_text_metrics_function = shared_metrics
     if hasattr(os, "register_at_fork"):
         # a parse holds the FT2Font objects it drew from, and a font reads its file through a
         # descriptor a fork shares with its parent: two forks drawing from one font garbled its

@@ -1,32 +1,11 @@
 """Figures 2-7 of the paper, redrawn from a run (matplotlib Agg, PNG); any law's series too.
 
 ``write_figures`` draws the paper's figures when the result holds the paper law's series
-(x, v, u, error, w_hat, w) and otherwise a generic set: each series against time, per
-follower, and the broadcast figure. Units: positions and errors in m, the lumped
-disturbance W (v' = W + M u, eq. (3)) in m/s^2, the input u in N (M = 1/mass).
-
-Speed (the 30 s paper run is 30,001 samples x 4 followers: 4.1 s of CPU before the
-rework, about 1.7 s now; ``bench/bench_figures.py`` measures it):
-- no line is drawn from more samples than it has pixels for: the transient panel (two
-  convergence times) from every sample, the settled panel from per-pixel-column min/max
-  bands (``figure_layout.envelope``: every sample lies inside its column's band, so the
-  band paints what the full line would) and means; Figure 2's paths from every sample of
-  the transient and about 3,000 after it; Figure 6 from rasters of two 200-tick windows,
-  rates and a histogram instead of 58,000 stems;
-- fixed margins instead of a layout engine (its text-measuring pass was a third of the
-  time; Figure 2 keeps the margins ``tight_layout`` chose), no minor ticks on log axes,
-  and PNGs at zlib level 3 (``figure_style.PNG_COMPRESS``);
-- in parallel, when asked and a core is idle: ``prewarm()`` starts one fresh worker process
-  (``figure_pool``; not a fork of this one, which could hold a Zenoh session) that imports
-  matplotlib while the engine runs and then forks into two drawing loops; each figure is
-  one job for them, the longest first (``job_cost``); this process then never imports
-  matplotlib. Given the scenario (``zenform sim``), the worker also draws each kind of
-  figure once on made-up data and builds the run's figures and axes while the engine
-  runs (``figure_warm``, ``figure_frames``), and shares its text measurements across
-  figures (``figure_cache``): the same bytes, about a third less CPU after the data. ``start_figures`` hands the jobs over and returns, so the caller can write
-  the npz while they draw; ``wait()`` collects the paths. Without ``prewarm`` (or for runs
-  under PREWARM_SAMPLES, where a worker's start costs more than it saves) everything draws
-  here, one figure after another.
+(``PAPER_SERIES``), and otherwise each series against time per follower and the broadcasts.
+``prewarm()`` starts a figure worker while the engine runs, when a core is idle. Each figure
+is then a job for the worker's drawing loops, the longest first (``job_cost``).
+``start_figures`` hands the jobs over and returns; ``wait()`` collects the paths. Without a
+worker the figures are drawn in this process. Units and figures: docs/studies.md.
 """
 
 from __future__ import annotations
@@ -38,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from zenform.agents.formation import polygon_order
+from zenform.agents.leader import leader_trajectory
 from zenform.runtime.figures import pool as figure_pool
 from zenform.runtime.figures.layout import SeriesSpec, Timing, paper_specs, transient_end
 from zenform.runtime.results.metrics import DEFAULT_TOL, convergence_index
@@ -75,9 +55,8 @@ def prewarm(n_samples: int | None = None, *, busy: bool = False, scenario=None, 
 
 def spare_core(load: float | None, cpus: int) -> bool:
     """Whether at least one core is idle: ``load`` (the machine's, see ``_load_average``)
-    at most ``cpus - 1`` (unknown load: assume so). Measured on 2 shared cores at load 3-5,
-    the workers made ``zenform sim`` slower, not faster; on an idle machine they hide most
-    of the drawing."""
+    at most ``cpus - 1`` (unknown load: assume so). On a busy machine the workers' own
+    imports cost more than they hide (docs/performance.md, "Figures")."""
     return load is None or load <= cpus - 1
 
 
@@ -117,7 +96,7 @@ def _running_now() -> float | None:
 
 def series_of(result) -> dict[str, np.ndarray]:
     """The result's named series: ``result.series`` if it has one, else the paper's
-    attributes (a SimResult from before series were generic)."""
+    attributes (a SimResult without ``series``)."""
     series = getattr(result, "series", None)
     if isinstance(series, dict):
         return dict(series)
@@ -143,8 +122,8 @@ class PendingFigures:
 
 
 def job_cost(job) -> float:
-    """A figure's drawing time, roughly, in rows of panels (measured: about 0.1 s of CPU
-    per row of two panels; Figure 6 as three rows, Figure 2 as two)."""
+    """A figure's drawing time, roughly, in rows of panels of two (Figure 6 counts as three
+    rows, Figure 2 as two)."""
     name, args = job
     if name == FIG_SERIES:
         y, spec = args[1], args[2]
@@ -185,11 +164,9 @@ def figure_jobs(folder: str | Path, scenario, r, *, tol: float = DEFAULT_TOL) ->
 
 
 def _paper_jobs(folder: Path, scenario, t, series: dict, timing: Timing) -> list:
-    from zenform.agents.leader import leader_trajectory
-
     x0, _ = leader_trajectory(scenario.leader, t)
     values = (series["error"], series["w"] - series["w_hat"], series["u"])
-    jobs = [(FIG_PATHS, (t, np.asarray(series["x"]), x0, polygon_order(scenario), scenario.name,
+    jobs: list = [(FIG_PATHS, (t, np.asarray(series["x"]), x0, polygon_order(scenario), scenario.name,
                                 folder / "fig2_trajectories.png", timing.split))]
     jobs += [(FIG_SERIES, (t, np.asarray(y), spec, timing, folder / name))
              for (name, spec), y in zip(paper_specs(timing.tol), values)]
@@ -197,7 +174,8 @@ def _paper_jobs(folder: Path, scenario, t, series: dict, timing: Timing) -> list
 
 
 def _generic_jobs(folder: Path, t, series: dict, timing: Timing, info: dict) -> list:
-    units = info.get("units") if isinstance(info.get("units"), dict) else {}
+    given = info.get("units")
+    units: dict = given if isinstance(given, dict) else {}
     jobs = []
     for name, arr in series.items():
         arr = np.asarray(arr)
@@ -217,7 +195,7 @@ def _generic_jobs(folder: Path, t, series: dict, timing: Timing, info: dict) -> 
 
 def fig_comparison(runs: dict, path: str | Path, t_max: float | None = None) -> Path:
     """Figure 7: formation-error norm per follower, one line per law."""
-    from zenform.runtime.figures.style import DPI, plt
+    from zenform.runtime.figures.style import DPI, plt  # lazy: matplotlib only in a process that draws here
 
     first = next(iter(runs.values()))
     n = first.n_followers

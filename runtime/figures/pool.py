@@ -1,17 +1,11 @@
-"""Figures drawn in worker processes, started early so their imports overlap the engine.
+"""Figures drawn in worker processes, started early so that their imports overlap the engine.
 
-``prewarm()`` starts one fresh interpreter (``python -m zenform.runtime.figures.worker``: a
-new process, never a fork of one that may hold a Zenoh session or numba's threads, and
-unlike multiprocessing's spawn it never re-imports the caller's ``__main__``) that imports
-matplotlib and the figure modules while the engine runs, then forks itself into up to
-MAX_WORKERS drawing loops: one import for all of them (each fresh worker used to import
-matplotlib itself, 0.5 s of CPU each). ``submit`` then feeds the loops the figure jobs, one
-at a time to whichever is free, from one thread per loop, and returns; ``collect`` waits
-for the paths. A job is ``("module:function", args)``, a figure function of plain arrays
-named by a string, so this process imports matplotlib only if it draws a job itself (the
-job is pickled over the loop's own pipe; the answer comes back on another). Without
-workers, or for any job a worker could not finish, the job runs in this process, so a real
-error surfaces here.
+``prewarm()`` starts one fresh interpreter (``python -m zenform.runtime.figures.worker``),
+never a fork of a process that may hold a Zenoh session or numba's threads. It imports
+matplotlib and the figure modules, then forks into up to ``MAX_WORKERS`` drawing loops.
+``submit`` feeds the loops the jobs, ``("module:function", args)``, each to whichever loop is
+free, and ``collect`` waits for the paths. A job that no worker finished runs in this
+process, so a real error surfaces here.
 """
 
 from __future__ import annotations

@@ -19,8 +19,20 @@ from matplotlib.ticker import NullLocator
 
 from zenform.runtime.figures import frames as figure_frames
 from zenform.runtime.figures.layout import SYMLOG_LINSCALE, SeriesSpec, Timing, axis_choice, envelope
-from zenform.runtime.figures.style import (TIME_LABEL, figure, follower_handles, follower_styles, grid, legend_below,
-                                          legend_height, panel_title, place, save, title)
+from zenform.runtime.figures.style import (
+    TIME_LABEL,
+    Margins,
+    figure,
+    follower_handles,
+    follower_styles,
+    grid,
+    legend_below,
+    legend_height,
+    panel_title,
+    place,
+    save,
+    title,
+)
 
 #: pixel columns of the settled panel's envelope (about its width at the figure's DPI)
 SETTLED_COLUMNS = 600
@@ -109,7 +121,7 @@ def fig_series(t: np.ndarray, y: np.ndarray, spec: SeriesSpec, timing: Timing, p
     if frame is None:
         frame = series_frame(rows, height, top=top, bottom=bottom, gap=gap)
     else:
-        place(frame[0], frame[1], WIDTH, height, top=top, bottom=bottom, hgap=gap)
+        place(frame[0], frame[1], WIDTH, height, Margins(top, bottom, hgap=gap))
     fig, _, flat = frame
     axes = np.array(flat).reshape(rows, 2)
     decimated = False
@@ -121,7 +133,8 @@ def fig_series(t: np.ndarray, y: np.ndarray, spec: SeriesSpec, timing: Timing, p
         if choice.note:
             panel_title(left, choice.note, 7.5)
     if spec.tol is not None:
-        _worst_row(*axes[-1], t, y, timing, spec.tol, spec)
+        last_left, last_right = axes[-1]
+        _worst_row(last_left, last_right, t, y, timing, spec.tol, spec)
     for left, right in axes:
         for ax, lo, hi in ((left, 0.0, timing.split), (right, timing.split, float(t[-1]))):
             ax.set_xlim(lo, hi)
@@ -144,7 +157,7 @@ def series_frame(rows: int, height: float | None = None, *, top: float = 0.62, b
     if height is None:
         height = top + bottom + AXES_HEIGHT * rows + gap * (rows - 1)
     fig = figure(WIDTH, height)
-    gs = grid(fig, rows, 2, top=top, bottom=bottom, hgap=gap, width_ratios=[1, 2])
+    gs = grid(fig, rows, 2, Margins(top, bottom, hgap=gap), width_ratios=[1, 2])
     return fig, gs, [fig.add_subplot(gs[r, c]) for r in range(rows) for c in range(2)]
 
 
@@ -159,12 +172,13 @@ def _column_titles(axes, timing: Timing, decimated: bool) -> None:
 
 
 def _markers(spec: SeriesSpec, timing: Timing) -> list:
-    handles = []
+    handles: list = []
     if timing.convergence is not None:
         handles.append(Line2D([], [], color="k", ls=":", lw=1.1,
                               label=f"convergence, t = {timing.convergence:.3f} s (all {timing.criterion} after)"))
     elif timing.criterion:
-        handles.append(Line2D([], [], color="none", label=f"not converged ({timing.criterion} does not hold to the end)"))
+        handles.append(Line2D([], [], color="none",
+                              label=f"not converged ({timing.criterion} does not hold to the end)"))
     if spec.tol is not None:
         handles.append(Patch(facecolor="0.55", alpha=0.25, edgecolor="0.3", ls="--",
                              label=f"tolerance band, |${spec.symbol}$| < {spec.tol:g} {spec.unit}"))

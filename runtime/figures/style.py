@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -41,28 +42,38 @@ def figure(width: float, height: float):
     return plt.figure(figsize=(width, height))
 
 
-def grid(fig, rows: int, cols: int, *, top: float, bottom: float, left: float = 0.85, right: float = 0.2,
-         hgap: float = 0.55, wgap: float = 0.75, width_ratios=None, height_ratios=None):
-    """A GridSpec with its margins and the gaps between axes given in inches."""
-    margins = _fractions(fig.get_size_inches(), rows, cols, top, bottom, left, right, hgap, wgap)
-    return fig.add_gridspec(rows, cols, **margins, width_ratios=width_ratios, height_ratios=height_ratios)
+@dataclass(frozen=True)
+class Margins:
+    """A figure's margins and the gaps between its axes, in inches."""
+
+    top: float
+    bottom: float
+    left: float = 0.85
+    right: float = 0.2
+    hgap: float = 0.55
+    wgap: float = 0.75
+
+    def fractions(self, size, rows: int, cols: int) -> dict:
+        """The GridSpec parameters for a figure of ``size`` (w, h) inches with rows x cols axes."""
+        w, h = size
+        ax_h = (h - self.top - self.bottom - self.hgap * (rows - 1)) / rows
+        ax_w = (w - self.left - self.right - self.wgap * (cols - 1)) / cols
+        return dict(left=self.left / w, right=1 - self.right / w, top=1 - self.top / h, bottom=self.bottom / h,
+                    hspace=self.hgap / ax_h, wspace=self.wgap / ax_w)
 
 
-def place(fig, gs, width: float, height: float, *, top: float, bottom: float, left: float = 0.85,
-          right: float = 0.2, hgap: float = 0.55, wgap: float = 0.75) -> None:
+def grid(fig, rows: int, cols: int, margins: Margins, *, width_ratios=None, height_ratios=None):
+    """A GridSpec with its ``margins`` and the gaps between axes given in inches."""
+    return fig.add_gridspec(rows, cols, **margins.fractions(fig.get_size_inches(), rows, cols),
+                            width_ratios=width_ratios, height_ratios=height_ratios)
+
+
+def place(fig, gs, width: float, height: float, margins: Margins) -> None:
     """Resize a figure built ahead (``figure_frames``) and move its grid's axes to where
-    ``figure(width, height)`` and ``grid(...)`` with these margins would have put them."""
+    ``figure(width, height)`` and ``grid(...)`` with these ``margins`` would have put them."""
     fig.set_size_inches(width, height)
     rows, cols = gs.get_geometry()
-    gs.update(**_fractions((width, height), rows, cols, top, bottom, left, right, hgap, wgap))
-
-
-def _fractions(size, rows: int, cols: int, top, bottom, left, right, hgap, wgap) -> dict:
-    w, h = size
-    ax_h = (h - top - bottom - hgap * (rows - 1)) / rows
-    ax_w = (w - left - right - wgap * (cols - 1)) / cols
-    return dict(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
-                hspace=hgap / ax_h, wspace=wgap / ax_w)
+    gs.update(**margins.fractions((width, height), rows, cols))
 
 
 def save(fig, path: Path) -> Path:

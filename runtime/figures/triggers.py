@@ -17,8 +17,21 @@ from matplotlib.ticker import NullLocator
 
 from zenform.runtime.figures import frames as figure_frames
 from zenform.runtime.figures.layout import broadcast_rate, nice_ceil, raster_windows
-from zenform.runtime.figures.style import (HATCHES, TIME_LABEL, figure, follower_handles, follower_styles, grid,
-                                          legend_below, legend_height, panel_title, place, save, title)
+from zenform.runtime.figures.style import (
+    HATCHES,
+    TIME_LABEL,
+    Margins,
+    figure,
+    follower_handles,
+    follower_styles,
+    grid,
+    legend_below,
+    legend_height,
+    panel_title,
+    place,
+    save,
+    title,
+)
 
 #: intervals of this many ticks or more share the last bar
 MAX_INTERVAL_BARS = 12
@@ -96,15 +109,15 @@ def _height(n: int, bottom: float) -> float:
     return TOP + _raster_height(n) + ROW_GAP + RATE_HEIGHT + bottom
 
 
-def _margins(bottom: float) -> dict:
-    return dict(top=TOP, bottom=bottom, left=0.95, hgap=ROW_GAP, wgap=0.7)
+def _margins(bottom: float) -> Margins:
+    return Margins(top=TOP, bottom=bottom, left=0.95, hgap=ROW_GAP, wgap=0.7)
 
 
 def triggers_frame(n: int, windows: int = 2, bottom: float = 0.75) -> tuple:
     """(figure, grid, axes) of Figure 6 for ``n`` followers: a raster per window (one or
     two), then the rate and the intervals; the default ``bottom``: two legend rows."""
     fig = figure(WIDTH, _height(n, bottom))
-    gs = grid(fig, 2, 6, **_margins(bottom), height_ratios=[_raster_height(n), RATE_HEIGHT])
+    gs = grid(fig, 2, 6, _margins(bottom), height_ratios=[_raster_height(n), RATE_HEIGHT])
     spans = [slice(0, 6)] if windows == 1 else [slice(0, 3), slice(3, 6)]
     axes = [fig.add_subplot(gs[0, span]) for span in spans]
     return fig, gs, axes + [fig.add_subplot(gs[1, 0:4]), fig.add_subplot(gs[1, 4:6])]
@@ -129,7 +142,7 @@ def fig_triggers(trigger_ticks: list[np.ndarray], tick: float, duration: float, 
     if frame is None:
         frame = triggers_frame(n, len(windows), bottom)
     else:
-        place(frame[0], frame[1], WIDTH, _height(n, bottom), **_margins(bottom))
+        place(frame[0], frame[1], WIDTH, _height(n, bottom), _margins(bottom))
     fig, _, axes = frame
     later = "settled" if convergence is not None and windows[-1][0] >= convergence else "later"
     for j, (ax, window, what) in enumerate(zip(axes, windows, ("first ticks", later))):

@@ -1,23 +1,11 @@
-"""A figure worker (``python -m zenform.runtime.figures.worker [--warm=N,DURATION,TICK,TOL]
-JOBS_FD,ANSWERS_FD ...``, started by figure_pool).
+"""A figure worker process, started by ``pool``: one import of matplotlib, then drawing loops.
 
-Imports what drawing needs at once, then forks into one drawing loop per pair of pipes
-given (the first loop stays in this process, which waits for the others at the end): each
-reads pickled ``("module:function", args)`` jobs from its jobs pipe until it closes,
-answering each on its answers pipe with ``(True, path)`` or ``(False, error text)``.
-Anything the libraries print goes to stderr, never into the answers. The fork is of a
-process that imported only numpy, matplotlib and the figure modules (no Zenoh, no numba,
-no threads of its own).
-
-Every renderer of this process shares its text measurements (``figure_cache``). With
-``--warm`` (N followers, the run's duration and tick, the tolerance) it first draws each
-kind of figure once on made-up data (``figure_warm``) and builds the figures and axes the
-run's figures will need (``figure_frames``), stopping as soon as a job arrives, so the
-forks start with everything matplotlib does once already done; it warms up at a lower
-priority (WARM_NICE: the engine's threads share the cores), and freezes the collector
-before it forks (the forks never scan, so never copy, the pages they inherit). It ends
-with ``os._exit`` once its loops are done: the interpreter's own teardown (collecting
-matplotlib's objects) took 0.1-0.6 s that the command waited for.
+``python -m zenform.runtime.figures.worker [--warm=N,DURATION,TICK,TOL] JOBS_FD,ANSWERS_FD ...``
+imports what drawing needs, then forks into one loop per pair of pipes. Each loop reads
+pickled ``("module:function", args)`` jobs until its pipe closes, and answers each with
+``(True, path)`` or ``(False, error text)``. With ``--warm`` the worker first draws each kind
+of figure once on made-up data and builds the run's frames (``warm``, ``frames``), at a lower
+priority, until a job arrives. It leaves with ``os._exit``.
 """
 
 from __future__ import annotations
@@ -27,18 +15,19 @@ import os
 import pickle
 import select
 import sys
+from collections.abc import Sequence
 
+from zenform.runtime.figures import cache as figure_cache
+from zenform.runtime.figures import warm as figure_warm
 from zenform.runtime.figures.pool import run_here
+from zenform.runtime.figures.style import plt
 
 
-def _warm(plan: tuple | None = None, jobs_fds: list[int] = ()) -> int:
-    """Import and load what drawing needs; with ``plan`` (followers, duration, tick, tol)
-    also draw each kind of figure once and build the frames of the run's figures
-    (``figure_frames``), until a job is waiting on ``jobs_fds``. Returns how many of
-    those steps were done."""
-    from zenform.runtime.figures import cache as figure_cache, paths as figure_paths, series as figure_series, triggers as figure_triggers  # noqa: F401
-    from zenform.runtime.figures.style import plt
-
+def _warm(plan: tuple | None = None, jobs_fds: Sequence[int] = ()) -> int:
+    """Load what drawing needs (fonts, the mathtext parser; the imports are this module's);
+    with ``plan`` (followers, duration, tick, tol) also draw each kind of figure once and
+    build the frames of the run's figures (``figure_warm.frame_steps``), until a job is
+    waiting on ``jobs_fds``. Returns how many of those steps were done."""
     figure_cache.share()
     fig = plt.figure(figsize=(1, 1))          # loads the fonts and the mathtext parser
     fig.text(0.5, 0.5, "$e_{i,x}$ (m)")
@@ -46,12 +35,10 @@ def _warm(plan: tuple | None = None, jobs_fds: list[int] = ()) -> int:
     plt.close(fig)
     if plan is None:
         return 0
-    from zenform.runtime.figures import frames as figure_frames, warm as figure_warm
-
     done = 0
     before = _lower_priority()                 # the engine's threads come first
     try:                                       # made-up figures first: they would take the frames
-        for step in figure_warm.steps(*plan) + figure_frames.steps(*plan):
+        for step in figure_warm.steps(*plan) + figure_warm.frame_steps(*plan):
             if jobs_fds and select.select(list(jobs_fds), [], [], 0)[0]:
                 break                          # the run's figures are here
             step()
@@ -104,7 +91,7 @@ def serve(inp, out) -> None:
         out.flush()
 
 
-def _loop(pair: tuple[int, int], others: list[tuple[int, int]]) -> None:
+def _loop(pair: tuple[int, ...], others: list[tuple[int, ...]]) -> None:
     for fd in (fd for p in others for fd in p):
         os.close(fd)
     with os.fdopen(pair[0], "rb") as inp, os.fdopen(pair[1], "wb") as out:

@@ -1,25 +1,11 @@
 """``zenform host``: one long-running daemon per machine that hosts the followers of runs.
 
-The split is dora-rs's coordinator/daemon one (``dora daemon --machine-id``): the daemon
-joins the router as a Zenoh client, declares ``zenform/_hosts/<name>/alive`` and waits.
-For each ``Assign`` (``runtime/hosts/plane.py``) it checks that the launcher runs the same
-zenform version and agent code (``runtime/hosts/identity.py``; otherwise ``Refused`` and a
-line in its log), that it has room (``capacity``) and that the run id is new, rebuilds the
-scenario from the resolved scenario that came with it (the code never travels), compiles
-the kernel once (on a worker thread), and spawns the agent processes as ``zenform run``
-does on one machine (``children.AgentProcesses``; K followers per process in scale mode;
-from the loop's thread, which lives as long as the daemon, and as the daemon's own
-children), every one a client of the same router with the run's derived secret; then
-answers ``Accepted`` with their pids.
-
-While a run lives, an agent process that exits is reported (``Exited``) and a crash fault is
-a real SIGKILL on request (``Kill`` -> ``Killed``). The run ends for the daemon when the
-launcher's lease token (``zenform/_hosts/<name>/lease/<run_id>``) goes, at the end of the
-run or because the launcher vanished (Zenoh liveliness): its processes get a grace period
-(the agents leave by themselves once the coordinator's token goes), then SIGTERM, then
-SIGKILL. A lease that never appears (10 s) ends the run too. ``serve`` returning (stop
-set, Ctrl-C, SIGTERM in the CLI) kills every agent of every run first: no orphans; the
-agents also have ``PR_SET_PDEATHSIG``, so a SIGKILL of the daemon takes them down.
+The daemon joins the router as a client, declares ``zenform/_hosts/<name>/alive`` and
+waits. For each ``Assign`` it checks the launcher's version and agent code (``identity``),
+its own capacity and the run id. It then rebuilds the scenario and starts the agent processes
+as ``zenform run`` does on one machine. While a run lives it reports agents that exit and
+performs crash faults. When the launcher's lease token goes, it reaps that run's processes.
+docs/multi-host.md.
 """
 
 from __future__ import annotations
@@ -28,13 +14,33 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from types import SimpleNamespace
 
+from zenform.agents.scenario import scenario_from_dict
+from zenform.runtime.engine.factory import warm_kernel_cache
 from zenform.runtime.hosts import identity as host_identity
+from zenform.runtime.hosts.plane import (
+    Accepted,
+    Assign,
+    Exited,
+    HostCodec,
+    HostKeys,
+    HostRejected,
+    Info,
+    Kill,
+    Killed,
+    Probe,
+    Refused,
+    host_key,
+    run_secret,
+)
+from zenform.runtime.launch.children import TERMINATE_GRACE, AgentProcesses, reap_processes
+from zenform.runtime.launch.launcher import check_agents_per_process
+from zenform.runtime.launch.options import Credentials
+from zenform.runtime.launch.spawn import NodeSpec
+from zenform.runtime.lockstep.options import ClockOptions, Timeouts
+from zenform.runtime.transport.bus import Publisher
+from zenform.runtime.transport.zenoh_transport import ZenohTransport
 from zenform.runtime.wire import protocol
-from zenform.runtime.launch.children import TERMINATE_GRACE, AgentProcesses, _reap
-from zenform.runtime.hosts.plane import (Accepted, Assign, Exited, HostCodec, HostKeys, HostRejected, Info,
-                                       Kill, Killed, Probe, Refused, host_key, run_secret)
 from zenform.runtime.wire.keys import check_run_id
 
 LEASE_WAIT = 10.0     # how long an assigned run may wait for its launcher's lease token
@@ -47,30 +53,6 @@ class HostedProcesses(AgentProcesses):
     #: spawned, not forked from ``agent_server``'s fork server: the daemon's own children,
     #: so that its death (even a SIGKILL) takes them down (``PR_SET_PDEATHSIG``) at once
     fork_server = False
-
-    fork_server = False       # spawned: the daemon's own children (tests/runtime/hosts/test_hosts.py)
-
-    def __init__(self, scenario, connect, per: int, node: dict, indices: list[int]):
-        n = int(scenario.n_followers)
-        top = SimpleNamespace(agent_connect=[connect] * n, agent_listen=[None] * n, processes=[])
-        super().__init__(scenario, top, per, node, None)
-        self.groups = [indices[s:s + per] for s in range(0, len(indices), per)]
-
-    def pids(self) -> dict[int, int]:
-        return {i: p.pid for group, p in zip(self.groups, self.procs) for i in group}
-
-    def kill_crashed(self, a: int, k: int) -> dict:
-        """A crash fault: SIGKILL follower ``a``'s process (one per follower: scale mode
-        refuses crash faults)."""
-        import os
-        import signal
-
-        q = next(q for q, g in enumerate(self.groups) if a in g)
-        p = self.procs[q]
-        self.monitor.expected.add(a)
-        os.kill(p.pid, signal.SIGKILL)
-        p.join(timeout=5.0)
-        return {"pid": p.pid, "signal": "SIGKILL", "exitcode": p.exitcode}
 
     def all_exited(self) -> bool:
         return bool(self.procs) and all(p.exitcode is not None for p in self.procs)
@@ -115,7 +97,7 @@ class HostDaemon:
         self.seen: set[str] = set()        # run ids ever assigned: a replayed Assign is refused
         self.leases: set[str] = set()
         self._lock = threading.Lock()
-        self._out = None
+        self._out: Publisher | None = None
         self._spawn_q: queue.Queue = queue.Queue()     # prepared runs, spawned by the loop's thread
 
     @property
@@ -123,6 +105,7 @@ class HostDaemon:
         return self._identity or host_identity.identity()
 
     def send(self, msg) -> None:
+        assert self._out is not None, "serve() opens the outbox before anything is sent"
         self._out.put(self.codec.encode(msg))
 
     def busy(self) -> int:
@@ -238,22 +221,22 @@ class HostDaemon:
     def _prepare(self, run: HostedRun, msg: Assign) -> None:
         """On a worker thread: build the scenario and compile the kernel once; then the
         loop's thread spawns (``_spawn``), or ``Refused``."""
-        from zenform.agents.scenario import scenario_from_dict
-        from zenform.runtime.engine.factory import warm_kernel_cache
-        from zenform.runtime.launch.launcher import check_agents_per_process
-
         try:
             scenario = scenario_from_dict(msg.scenario, source=f"run {msg.run_id}'s scenario")
             if max(run.indices) >= scenario.n_followers:
                 raise ValueError(f"follower {max(run.indices)} is not in a scenario of {scenario.n_followers}")
             opts = msg.options
             per = check_agents_per_process(scenario, opts.get("agents_per_process"))
-            node = {"run_id": msg.run_id, "mode": "client", "secret": run_secret(self.key, msg.run_id, msg.nonce),
-                    "agent_factory": None, "wait_timeout": float(opts.get("wait_timeout", protocol.WAIT_TIMEOUT)),
-                    "startup_timeout": float(opts.get("startup_timeout", protocol.MULTIHOST_STARTUP_TIMEOUT)),
-                    "sync": protocol.check_sync(scenario, str(opts.get("sync", protocol.DEFAULT_SYNC)))}
+            credentials = Credentials(msg.run_id, run_secret(self.key, msg.run_id, msg.nonce))
+            clock = ClockOptions(str(opts.get("sync", protocol.DEFAULT_SYNC)),
+                                 Timeouts(float(opts.get("startup_timeout", protocol.MULTIHOST_STARTUP_TIMEOUT)),
+                                          float(opts.get("wait_timeout", protocol.WAIT_TIMEOUT))))
+
+            def spec(i: int) -> NodeSpec:
+                return NodeSpec(i, credentials, None, clock, "client", connect=self.connect)
+
             warm_kernel_cache(None, scenario)
-            self._spawn_q.put((run, HostedProcesses(scenario, self.connect, per, node, run.indices)))
+            self._spawn_q.put((run, HostedProcesses(scenario, per, spec, [], run.indices)))
         except Exception as exc:  # noqa: BLE001 - a bad assignment is refused, the daemon goes on
             self._refuse(run, exc)
 
@@ -319,7 +302,7 @@ class HostDaemon:
         for run in runs:
             if run.procs is not None and run.procs.monitor is not None:
                 run.procs.monitor.stop.set()
-        _reap(procs, grace=0.0)
+        reap_processes(procs, grace=0.0)
         if procs:
             self.log(f"stopped {len(procs)} agent process(es) within {TERMINATE_GRACE:.0f} s")
 
@@ -345,8 +328,6 @@ def serve_host(*, name: str, connect, capacity: int, secret: bytes | None = None
 def _open_until(connect, stop: threading.Event):
     """A client transport on ``connect``, or None if ``stop`` is set first (the opening
     thread is then left to Zenoh; it holds nothing of ours)."""
-    from zenform.runtime.transport.zenoh_transport import ZenohTransport
-
     box: dict = {}
     done = threading.Event()
 

@@ -9,8 +9,11 @@ relative path, a NUL, its bytes, a NUL) and refuse to work together when they di
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
+
+from zenform._version import __version__
 
 
 @dataclass(frozen=True)
@@ -23,9 +26,11 @@ def code_hash(root: str | None = None) -> str:
     """SHA-256 (hex) of the agent sources under ``root`` (default: the installed package).
     Computed afresh each time (a few ms): an editable install's agents import the files as
     they are now, so that is what a daemon must report."""
-    if root is None:
-        import zenform.agents
-        root = str(Path(zenform.agents.__file__).parent)
+    if root is None:                  # found, not imported: the daemon need not import the laws
+        spec = importlib.util.find_spec("zenform.agents")
+        if spec is None or spec.origin is None:
+            raise RuntimeError("zenform.agents is not installed beside zenform.runtime")
+        root = str(Path(spec.origin).parent)
     base = Path(root)
     h = hashlib.sha256()
     for path in sorted(base.rglob("*.py"), key=lambda p: p.relative_to(base).as_posix()):
@@ -35,7 +40,6 @@ def code_hash(root: str | None = None) -> str:
 
 
 def identity() -> Identity:
-    from zenform import __version__
     return Identity(__version__, code_hash())
 
 

@@ -1,22 +1,11 @@
-"""``zenform run SCENARIO --connect ENDPOINT --hosts a,b``: the followers on host daemons,
-the coordinator and the run directory here.
+"""``zenform run SCENARIO --connect ENDPOINT --hosts a,b``: the followers run on host daemons,
+the coordinator and the run directory stay here.
 
-1. ``HostPlane.probe``: wait (bounded, ``host_timeout``) for each daemon's liveliness token
-   and its ``Info`` (answer to a ``Probe``); a host that is not there is named
-   (``HostsMissing``); a daemon with another zenform version or agent code is refused
-   (``HostRefused``), as the daemon refuses such a launcher.
-2. ``placement.place``: the followers over the hosts (round robin or ``[deploy] place``)
-   within each daemon's free capacity (``ScenarioError`` otherwise).
-3. A lease token per host (``zenform/_hosts/<name>/lease/<run_id>``), then one ``Assign``
-   each: the resolved scenario (``Scenario.resolved``), the followers, the run's options and
-   a nonce from which both sides derive the run secret (``host_wire.run_secret``). Every
-   daemon answers ``Accepted`` (pids) or ``Refused`` (bounded: ``startup_timeout``).
-4. The coordinator on this process's session (``coordinator.Coordinator``), exactly as for a
-   local run. A daemon's token going mid-run, or an agent process it reports gone, fails the
-   run at once; an agent loss is reported as the loss of its host when that host's daemon is
-   gone too (``HostLost``: the host and the followers it held). Crash faults are SIGKILLs
-   the daemon performs (``Kill``).
-5. The leases go (the daemons reap what is left); the run directory is written here.
+``run_hosted`` probes the daemons, places the followers (``placement.place``), takes a
+lease token per host and sends each daemon its ``Assign``. It then runs the coordinator on
+this process's session, as for a local run. A daemon that goes, or an agent that a daemon
+reports gone, fails the run at once (``HostLost``). ``launch`` is the one entry point of a
+distributed run, on host daemons or on this machine (``run_distributed``). docs/multi-host.md.
 """
 
 from __future__ import annotations
@@ -27,20 +16,38 @@ import threading
 import time
 from collections.abc import Callable
 
-from zenform.runtime.hosts import identity as host_identity
-from zenform.runtime.wire import protocol
-from zenform.runtime.transport import zenoh_transport as transport
-from zenform.runtime.lockstep.options import ClockOptions, CoordinatorHooks, Pacing, Progress, Timeouts
-from zenform.runtime.lockstep.coordinator import Coordinator
-from zenform.runtime.errors import AgentLost, TransportError
 from zenform.runtime.engine.factory import agent_factory_for, broadcast_length
-from zenform.runtime.hosts.plane import (ALL_ALIVE, Accepted, Assign, Exited, HostCodec, HostKeys, HostLost,
-                                       HostRefused, HostRejected, HostsMissing, Info, Kill, Killed, Probe,
-                                       Refused, host_key, host_of_alive, run_secret)
-from zenform.runtime.wire.keys import Keys, check_run_id
+from zenform.runtime.errors import AgentLost, TransportError
+from zenform.runtime.hosts import identity as host_identity
+from zenform.runtime.hosts.placement import place as place_followers
+from zenform.runtime.hosts.plane import (
+    ALL_ALIVE,
+    Accepted,
+    Assign,
+    Exited,
+    HostCodec,
+    HostKeys,
+    HostLost,
+    HostRefused,
+    HostRejected,
+    HostsMissing,
+    Info,
+    Kill,
+    Killed,
+    Probe,
+    Refused,
+    host_key,
+    host_of_alive,
+    run_secret,
+)
+from zenform.runtime.launch.launcher import LOCAL_CLOCK, QUIET, check_launch, run_distributed
+from zenform.runtime.launch.options import NEW_RUN, NO_RUN_DIR, THIS_MACHINE, Credentials, OptionError, Output, Topology
 from zenform.runtime.launch.outcome import DistributedRun, RunFrame
+from zenform.runtime.lockstep.coordinator import Coordinator
+from zenform.runtime.lockstep.options import ClockOptions, CoordinatorHooks, Progress
+from zenform.runtime.transport import zenoh_transport as transport
+from zenform.runtime.wire.keys import Keys
 
-HOST_TIMEOUT = 30.0       # how long to wait for the hosts to be present and answer
 KILL_TIMEOUT = 10.0       # a crash fault's SIGKILL, done by the daemon
 LOSS_GRACE = 2.0          # after an agent loss: how long to look for its daemon's token going
 PROBE_EVERY = 0.5
@@ -229,76 +236,104 @@ def _processes(pids: dict[int, tuple], per: int) -> list[dict]:
     return out
 
 
-def run_hosted(scenario, *, hosts: list[str], connect, place: dict | None = None, out_dir=None,
-               run_id: str | None = None, secret: bytes | None = None,
-               progress: Callable[[dict], None] | None = None, figures: bool = True, overwrite: bool = False,
-               tol: float | None = None, wait_timeout: float = protocol.WAIT_TIMEOUT,
-               startup_timeout: float = protocol.LOCAL_STARTUP_TIMEOUT, host_timeout: float = HOST_TIMEOUT,
-               agents_per_process: int | None = None, sync: str = protocol.COORDINATOR,
-               status: Callable[[str], None] | None = None,
-               identity: host_identity.Identity | None = None, pace: float | None = None,
-               pace_tolerance: float | None = None) -> DistributedRun:
-    """Run ``scenario`` with its followers on the daemons ``hosts`` (see the module docstring).
+def launch(scenario, *, agent_factory: Callable | str | None = None, topology: Topology = THIS_MACHINE,
+           clock: ClockOptions = LOCAL_CLOCK, progress: Progress = QUIET, output: Output = NO_RUN_DIR,
+           credentials: Credentials = NEW_RUN,
+           on_start: Callable[[dict], None] | None = None) -> DistributedRun:
+    """A distributed run of ``scenario``: its followers on the host daemons ``topology.hosts``
+    names (``run_hosted``; they run the scenario's own law), else on this machine
+    (``run_distributed``, as for its options)."""
+    if topology.hosts is None:
+        return run_distributed(scenario, agent_factory=agent_factory, topology=topology, clock=clock,
+                               progress=progress, output=output, credentials=credentials, on_start=on_start)
+    if agent_factory is not None:
+        raise OptionError("--hosts: the host daemons run the scenario's own law ([agent]), not agent_factory")
+    return run_hosted(scenario, topology=topology, clock=clock, progress=progress, output=output,
+                      credentials=credentials, on_start=on_start)
 
-    ``connect``: the router's endpoint(s), shared with the daemons. ``secret``: the host key
-    the daemons were started with (``--secret-file``), None for the insecure public one.
-    ``place``: ``{host: [followers]}`` (default round robin). Raises ``HostsMissing``,
-    ``HostRefused``, ``HostLost`` (``TransportError`` subclasses), ``ScenarioError`` for a
-    placement that does not fit; ``KeyboardInterrupt`` / ``RunAborted`` as a local run.
-    ``identity``: the version and code hash this side states (default: the installed ones). The
-    run directory (``out_dir``) is written as for ``run_distributed``, a failed run's with
-    the error and the survivors' records (``partial.npz``). ``pace``, ``pace_tolerance``: as
-    in ``run_distributed``; the daemons' agents learn the pace from the first grant."""
-    from zenform.runtime.launch.launcher import check_agents_per_process, new_run_id
-    from zenform.runtime.hosts.placement import place as place_followers
 
-    run_id = check_run_id(run_id or new_run_id())
-    per = check_agents_per_process(scenario, agents_per_process)
-    protocol.check_sync(scenario, sync)
-    keys, key = Keys(run_id), host_key(secret)
-    say = status or (lambda text: None)
-    endpoint = connect if isinstance(connect, str) else list(connect)[0]
+def run_hosted(scenario, *, topology: Topology, clock: ClockOptions = LOCAL_CLOCK, progress: Progress = QUIET,
+               output: Output = NO_RUN_DIR, credentials: Credentials = NEW_RUN,
+               identity: host_identity.Identity | None = None,
+               on_start: Callable[[dict], None] | None = None) -> DistributedRun:
+    """Run ``scenario`` with its followers on the daemons ``topology.hosts`` (see the module
+    docstring), through the router ``topology.connect`` the daemons joined.
+
+    ``credentials``: the run id (None: a new one) and the host key the daemons were started
+    with (``--secret-file``; None: the insecure public one), from which both sides derive the
+    run's secret. ``identity``: the version and code hash this side states (default: the
+    installed ones). Raises ``HostsMissing``, ``HostRefused``, ``HostLost`` (``TransportError``
+    subclasses), ``ScenarioError`` for a placement that does not fit, ``OptionError`` before
+    anything starts; ``KeyboardInterrupt`` / ``RunAborted`` as a local run. The run directory
+    (``output``) is written as for ``run_distributed``; ``on_start(info)`` once every daemon
+    has started its agents."""
+    per = check_launch(scenario, topology, output)
+    if topology.hosts is None:
+        raise OptionError("--hosts: give the host daemons that run the followers")
+    credentials = credentials.named()
+    run_id, hosts = credentials.id, list(topology.hosts.names)
+    endpoint = topology.connect[0]
     processes = [{"role": "coordinator", "pid": os.getpid(), "host": socket.gethostname()}]
-    frame = RunFrame(scenario, out_dir, overwrite=overwrite, run_id=run_id, key_prefix=keys.prefix,
-                     router_endpoint=endpoint, transport_mode="client", sync=sync, hosts=list(hosts),
-                     processes=processes)
-    rundir = frame.rundir
-    with frame:
-        with transport.open_client(connect) as session:
-            bus = transport.ZenohTransport(session)
-            plane = HostPlane(bus, hosts, key)
-            try:
-                say(f"waiting for hosts {', '.join(hosts)}")
-                me = identity or host_identity.identity()
-                free = check_hosts(plane.probe(host_timeout, connect), me)
-                placement = {h: ix for h, ix in place_followers(int(scenario.n_followers), list(hosts), free,
-                                                                place).items() if ix}
-                holder = {i: h for h, ix in placement.items() for i in ix}
-                nonce = os.urandom(16)
-                leases = [bus.token(HostKeys(h).lease(run_id)) for h in placement]
-                try:
-                    frame.coord = coord = Coordinator(
-                        session, scenario, run_id=run_id, secret=run_secret(key, run_id, nonce),
-                        clock=ClockOptions(sync, Timeouts(startup_timeout, wait_timeout), Pacing(pace, pace_tolerance)),
-                        progress=Progress(progress, status=status),
-                        hooks=CoordinatorHooks(on_crash=lambda a, k: plane.kill(holder[a], run_id, a, k)),
-                        broadcast_length=broadcast_length(agent_factory_for(None, scenario), scenario))
-                    _watch(plane, coord, placement)
-                    say(f"assigning {len(holder)} followers to {len(placement)} hosts")
-                    pids = plane.assign(run_id, placement, startup_timeout, nonce=nonce, version=me.version,
-                                        code_hash=me.code_hash, scenario=scenario.resolved,
-                                        options={"agents_per_process": per, "wait_timeout": wait_timeout,
-                                                 "startup_timeout": startup_timeout, "sync": sync})
-                    processes.extend(_processes(pids, per))
-                    if rundir is not None:
-                        rundir.write_manifest(processes=processes, placement=placement)
-                    report = _drive(coord, plane, placement)
-                finally:
-                    for t in leases:
-                        t.undeclare()
-            finally:
-                plane.close()
-    return frame.finish(frame.run(report, endpoint=endpoint, processes=processes), processes, figures, tol)
+    frame = RunFrame(scenario, output, run_id=run_id, router_endpoint=endpoint, transport_mode="client",
+                     sync=clock.sync, hosts=hosts, processes=processes)
+
+    def started(procs: list[dict]) -> None:
+        if on_start is not None:
+            on_start({"run_id": run_id, "prefix": Keys(run_id).prefix, "endpoint": endpoint,
+                      "processes": [dict(p) for p in procs]})
+
+    with frame, transport.open_client(list(topology.connect)) as session:
+        plane = HostPlane(transport.ZenohTransport(session), hosts, host_key(credentials.secret))
+        try:
+            progress.say(f"waiting for hosts {', '.join(hosts)}")
+            me = identity or host_identity.identity()
+            free = check_hosts(plane.probe(topology.hosts.timeout, list(topology.connect)), me)
+            placement = {h: ix for h, ix in place_followers(int(scenario.n_followers), hosts, free,
+                                                            topology.hosts.place).items() if ix}
+            hosted = _Hosted(plane, scenario, credentials, placement, per)
+            report = hosted.run(frame, session, clock, progress, me, processes, started)
+        finally:
+            plane.close()
+    return frame.finish(frame.run(report, endpoint=endpoint, processes=processes), processes)
+
+
+class _Hosted:
+    """One run's followers on their daemons: leases, the coordinator, the ``Assign``s
+    (``credentials``: the run id and the host key)."""
+
+    def __init__(self, plane: HostPlane, scenario, credentials: Credentials, placement: dict[str, list[int]],
+                 per: int):
+        self.plane, self.scenario, self.placement, self.per = plane, scenario, placement, per
+        self.run_id, self.key = credentials.id, host_key(credentials.secret)
+        self.holder = {i: h for h, ix in placement.items() for i in ix}
+
+    def run(self, frame: RunFrame, session, clock: ClockOptions, progress: Progress,
+            me: host_identity.Identity, processes: list[dict], started: Callable[[list[dict]], None]):
+        """Lease every host, start the coordinator, assign the followers and drive the run;
+        the coordinator's report."""
+        plane, run_id, placement, key = self.plane, self.run_id, self.placement, self.key
+        nonce = os.urandom(16)
+        leases = [plane.bus.token(HostKeys(h).lease(run_id)) for h in placement]
+        try:
+            frame.coord = coord = Coordinator(
+                session, self.scenario, run_id=run_id, secret=run_secret(key, run_id, nonce), clock=clock,
+                progress=progress,
+                hooks=CoordinatorHooks(on_crash=lambda a, k: plane.kill(self.holder[a], run_id, a, k)),
+                broadcast_length=broadcast_length(agent_factory_for(None, self.scenario), self.scenario))
+            _watch(plane, coord, placement)
+            progress.say(f"assigning {len(self.holder)} followers to {len(placement)} hosts")
+            pids = plane.assign(run_id, placement, clock.timeouts.startup, nonce=nonce, version=me.version,
+                                code_hash=me.code_hash, scenario=self.scenario.resolved,
+                                options={"agents_per_process": self.per, "wait_timeout": clock.timeouts.wait,
+                                         "startup_timeout": clock.timeouts.startup, "sync": clock.sync})
+            processes.extend(_processes(pids, self.per))
+            if frame.rundir is not None:
+                frame.rundir.write_manifest(processes=processes, placement=placement)
+            started(processes)
+            return _drive(coord, plane, placement)
+        finally:
+            for t in leases:
+                t.undeclare()
 
 
 def _watch(plane: HostPlane, coord: Coordinator, placement: dict[str, list[int]]) -> None:

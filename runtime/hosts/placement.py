@@ -10,8 +10,11 @@ all, an index out of range, more followers on a host than its capacity.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 from zenform.agents.errors import Problem, ScenarioError
-from zenform.agents.scenario_deploy import check_hosts, check_place
+from zenform.agents.scenario.deploy import check_hosts, check_place
 
 
 def round_robin(n: int, hosts: list[str], capacity: dict[str, int]) -> dict[str, list[int]]:
@@ -31,7 +34,7 @@ def round_robin(n: int, hosts: list[str], capacity: dict[str, int]) -> dict[str,
 
 
 def place(n: int, hosts: list[str], capacity: dict[str, int] | None = None,
-          place: dict | None = None) -> dict[str, list[int]]:
+          place: Mapping[str, Any] | None = None) -> dict[str, list[int]]:
     """``{host: followers}`` for ``n`` followers on ``hosts`` (see the module docstring)."""
     capacity = dict(capacity or {})
     problems = check_hosts(list(hosts))
@@ -39,7 +42,7 @@ def place(n: int, hosts: list[str], capacity: dict[str, int] | None = None,
         raise ScenarioError(problems, "placement")
     if place is None:
         return round_robin(n, hosts, capacity)
-    out, problems = check_place(n, hosts, place)
+    out, problems = check_place(n, hosts, dict(place))
     for h, indices in out.items():
         if h in capacity and len(indices) > capacity[h]:
             problems.append(Problem(f"deploy.place.{h}", indices, f"{len(indices)} followers on host {h}, "

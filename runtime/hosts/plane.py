@@ -1,33 +1,11 @@
 """The host plane: the keys, messages and errors between ``zenform run --hosts`` and the
 ``zenform host`` daemons.
 
-The daemons are not part of any run, so their keys live outside every run's prefix, under
-``zenform/_hosts/<name>`` (a run id never starts with ``_``, so no run's key matches them):
-
-=======================================  ==============================  ======================
-key expression                           publisher -> subscriber          payload
-=======================================  ==============================  ======================
-``zenform/_hosts/<name>/alive``          liveliness token of the daemon   -
-``zenform/_hosts/<name>/in``             launcher -> daemon               ``Probe``, ``Assign``,
-                                                                          ``Kill``
-``zenform/_hosts/<name>/out``            daemon -> launcher               ``Info``, ``Accepted``,
-                                                                          ``Refused``, ``Exited``,
-                                                                          ``Killed``
-``zenform/_hosts/<name>/lease/<run_id>`` liveliness token of the launcher -: while present, the
-                                                                          run's agents may live
-=======================================  ==============================  ======================
-
-A payload is ``body || tag`` like every message of a run (``runtime/wire/codec.py``): ``body`` a
-msgpack array ``[2, type, host, ...]`` (types 32..39), ``tag`` keyed BLAKE2b-128 with the
-*host key* (the shared secret of ``--secret-file`` / ``$ZENFORM_SECRET`` on the launcher
-and on every daemon; without one, a key derived from a public constant, which rejects
-garbage, not a forger). ``HostCodec.decode`` checks size, version, tag, layout, and that
-the message is about this host (``host``); a rejected message is counted and ignored.
-
-The run's own secret never travels: the launcher sends a fresh 16-byte ``nonce`` in each
-``Assign`` and both sides derive ``run_secret = BLAKE2b(key=host key, "zenform-run/" +
-run_id + nonce)`` (``run_secret``), so a daemon's agents seal their messages with a key
-that is new for every run, and an eavesdropper on the router learns nothing usable.
+The host plane's keys live under ``zenform/_hosts/<name>``, outside every run's prefix. Its
+messages (types 32-39) are sealed like a run's, with the host key of ``--secret-file``, and
+``HostCodec`` checks them. ``run_secret`` derives each run's secret from the host key and
+the ``Assign``'s nonce, so the secret itself never travels. docs/multi-host.md, "The host
+plane".
 """
 
 from __future__ import annotations
@@ -39,8 +17,8 @@ from dataclasses import dataclass, fields
 
 import msgpack
 
-from zenform.runtime.wire.codec import MAC_SIZE, SCHEMA_VERSION
 from zenform.runtime.errors import TransportError
+from zenform.runtime.wire.codec import MAC_SIZE, SCHEMA_VERSION
 from zenform.runtime.wire.keys import ROOT
 
 HOSTS_ROOT = f"{ROOT}/_hosts"

@@ -1,1 +1,103 @@
-"""The launch room (face to be written)."""
+"""The launch room: starting a distributed run on this machine and collecting what it produced.
+
+``launcher`` (routers, the coordinator, the agents), ``children``, ``spawn``,
+``agent_process``, ``agent_server`` and ``agent_preload`` (the agent processes and their
+fork server), ``outcome`` and ``live`` (the run directory and the live recording),
+``in_process`` (the same parts on in-process transports), ``standalone`` (the processes of
+a swarm across machines) and ``options``. It imports ``lockstep`` and the rooms below it.
+docs/runtime.md.
+"""
+
+# The face: written by .ci/faces.py (python .ci/faces.py --write).
+# Lazy (PEP 562): a name's module is imported on first use, so importing one module of
+# the room never imports another's heavy packages.
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .agent_process import agent_main as agent_main
+    from .agent_process import run_agent as run_agent
+    from .agent_server import prestart as prestart
+    from .children import TERMINATE_GRACE as TERMINATE_GRACE
+    from .children import AgentProcesses as AgentProcesses
+    from .children import reap_processes as reap_processes
+    from .in_process import run_in_process as run_in_process
+    from .launcher import LOCAL_CLOCK as LOCAL_CLOCK
+    from .launcher import QUIET as QUIET
+    from .launcher import Sessions as Sessions
+    from .launcher import check_agents_per_process as check_agents_per_process
+    from .launcher import check_launch as check_launch
+    from .launcher import run_distributed as run_distributed
+    from .options import NEW_RUN as NEW_RUN
+    from .options import NO_RUN_DIR as NO_RUN_DIR
+    from .options import THIS_MACHINE as THIS_MACHINE
+    from .options import Credentials as Credentials
+    from .options import Hosts as Hosts
+    from .options import OptionError as OptionError
+    from .options import Output as Output
+    from .options import Topology as Topology
+    from .options import new_run_id as new_run_id
+    from .outcome import DISTRIBUTED as DISTRIBUTED
+    from .outcome import DistributedRun as DistributedRun
+    from .outcome import RunFrame as RunFrame
+    from .outcome import assemble_run as assemble_run
+    from .spawn import NodeSpec as NodeSpec
+    from .spawn import ProcessSpec as ProcessSpec
+    from .spawn import die_with_parent as die_with_parent
+    from .standalone import coordinate as coordinate
+    from .standalone import run_coordinator as run_coordinator
+    from .standalone import run_router as run_router
+
+_MODULE_OF = {
+    "AgentProcesses": "children",
+    "Credentials": "options",
+    "DISTRIBUTED": "outcome",
+    "DistributedRun": "outcome",
+    "Hosts": "options",
+    "LOCAL_CLOCK": "launcher",
+    "NEW_RUN": "options",
+    "NO_RUN_DIR": "options",
+    "NodeSpec": "spawn",
+    "OptionError": "options",
+    "Output": "options",
+    "ProcessSpec": "spawn",
+    "QUIET": "launcher",
+    "RunFrame": "outcome",
+    "Sessions": "launcher",
+    "TERMINATE_GRACE": "children",
+    "THIS_MACHINE": "options",
+    "Topology": "options",
+    "agent_main": "agent_process",
+    "assemble_run": "outcome",
+    "check_agents_per_process": "launcher",
+    "check_launch": "launcher",
+    "coordinate": "standalone",
+    "die_with_parent": "spawn",
+    "new_run_id": "options",
+    "prestart": "agent_server",
+    "reap_processes": "children",
+    "run_agent": "agent_process",
+    "run_coordinator": "standalone",
+    "run_distributed": "launcher",
+    "run_in_process": "in_process",
+    "run_router": "standalone",
+}
+__all__ = [
+    "DISTRIBUTED", "LOCAL_CLOCK", "NEW_RUN", "NO_RUN_DIR", "QUIET", "TERMINATE_GRACE", "THIS_MACHINE",
+    "AgentProcesses", "Credentials", "DistributedRun", "Hosts", "NodeSpec", "OptionError", "Output", "ProcessSpec",
+    "RunFrame", "Sessions", "Topology", "agent_main", "assemble_run", "check_agents_per_process", "check_launch",
+    "coordinate", "die_with_parent", "new_run_id", "prestart", "reap_processes", "run_agent", "run_coordinator",
+    "run_distributed", "run_in_process", "run_router",
+]
+
+
+def __getattr__(name: str) -> object:
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

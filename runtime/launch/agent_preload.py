@@ -1,13 +1,10 @@
 """What the agents' fork server imports once, before it forks any agent (``agent_server``).
 
-An agent process spends most of its start-up importing numpy, numba and the kernel and
-setting up numba's compiler context (about 0.5 s of CPU each, measured on the 2-core
-machine); the fork server does it once and every agent forked from it starts with it done.
-
-The fork server must never hold a Zenoh session or Zenoh's threads (a fork of a process with
-a session is unsafe: "spawn, never fork"). This module therefore imports with ``zenoh``
-blocked: a module here that imported Zenoh would fail to import (and be left out) instead
-of bringing it in; the agents import Zenoh themselves, after the fork.
+The server imports the modules an agent process needs (``MODULES``: numpy, numba, the agent
+and the spawn target) once, and sets up numba's compiler context and the cached kernels. So
+every agent forked from the server starts with them loaded. The imports run with ``zenoh``
+blocked (``BLOCKED``): a module that would import Zenoh is left out, so the server never
+holds a Zenoh session or Zenoh's threads. docs/runtime.md, "Where agent processes come from".
 """
 
 from __future__ import annotations
@@ -18,9 +15,13 @@ import os
 import select
 import signal
 import sys
+from types import FrameType
+from typing import Any
 
 #: the modules an agent process needs, in import order (none of them may import zenoh)
 MODULES = ("numpy", "numba", "zenform.agents.agent", "zenform.runtime.launch.spawn")
+#: the module whose numba dispatchers ``_load_cached_kernels`` fills from the on-disk cache
+KERNEL = "zenform.agents.kernel"
 #: modules kept out of the fork server
 BLOCKED = ("zenoh",)
 
@@ -30,7 +31,7 @@ def _import_blocked(names, blocked, gone=lambda: False) -> list[str]:
     once (``os._exit``) if ``gone()`` says, between two imports, that no one needs them."""
     saved = {b: sys.modules.get(b) for b in blocked}
     for b in blocked:
-        sys.modules[b] = None           # ``import zenoh`` raises ImportError meanwhile
+        sys.modules[b] = None  # type: ignore[assignment]  # None: ``import zenoh`` raises ImportError meanwhile
     done = []
     try:
         for name in names:
@@ -73,9 +74,10 @@ def _load_cached_kernels() -> int:
         from numba.core.compiler_lock import global_compiler_lock
         from numba.core.dispatcher import Dispatcher
 
-        from zenform.agents import kernel
-
-        for disp in [v for v in vars(kernel).values() if isinstance(v, Dispatcher)]:
+        kernel = importlib.import_module(KERNEL)
+        # numba's private cache API (``_cache``, ``targetctx.codegen``), which its types leave out
+        dispatchers: list[Any] = [v for v in vars(kernel).values() if isinstance(v, Dispatcher)]
+        for disp in dispatchers:
             cache = disp._cache
             index = getattr(getattr(cache, "_cache_file", None), "_load_index", None)
             if index is None:
@@ -98,9 +100,9 @@ def _load_cached_kernels() -> int:
     return loaded
 
 
-def _server_frame():
+def _server_frame() -> FrameType | None:
     """The frame of ``multiprocessing.forkserver.main`` if it is importing this module."""
-    frame = sys._getframe(1)
+    frame: FrameType | None = sys._getframe(1)
     while frame is not None:
         if frame.f_code.co_name == "main" and frame.f_globals.get("__name__") == "multiprocessing.forkserver":
             return frame
@@ -148,7 +150,7 @@ def _leave_at_once(pid: int) -> None:
 _SERVER = _server_frame()
 if _SERVER is not None:
     # Ctrl-C reaches the whole process group: the server leaves it to the launcher (it
-    # ignores SIGINT once serving; so do the agents, spawn.agent_main)
+    # ignores SIGINT once serving; so do the agents, agent_process.agent_main)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 PRELOADED = _import_blocked(MODULES, BLOCKED, gone=lambda server=_SERVER: _launcher_gone(server))
 if "numba" in PRELOADED:

@@ -1,36 +1,42 @@
-"""One follower in its own OS process: the entry points around ``runtime/lockstep/node.py``.
+"""One follower in its own OS process, on Zenoh: ``run_agent`` (``zenform agent --id I``) and
+``agent_main``, the target of the launcher's agent processes (``spawn.ProcessSpec``).
 
-``run_agent(scenario, index, ...)`` runs follower ``index`` on a Zenoh session until the
-coordinator stops it (``zenform agent --id I``); ``run_agent_group`` runs several in one
-thread (scale mode); ``spawn.agent_main`` is the target of the launcher's processes. The
-protocol's rules are in ``runtime/wire/protocol.py``, the node in ``runtime/lockstep/node.py``.
+The node itself is ``runtime/lockstep/node.py``; the protocol's rules ``runtime/wire/protocol.py``.
 """
 
 from __future__ import annotations
 
-from zenform.runtime.engine.factory import (DEFAULT_FACTORY, agent_factory_for, initial_broadcasts,  # noqa: F401
-                                     resolve_factory, warm_up)
-from zenform.runtime.engine.factory import listeners_of  # noqa: F401
-from zenform.runtime.lockstep.node import DECLARED, PUBLISHED, READY, TICK, AgentNode  # noqa: F401
-from zenform.runtime.wire.protocol import (COORDINATOR, NEIGHBOURS, PROGRESS_EVERY, SYNCS,  # noqa: F401
-                                      check_sync, progress_due)
-from zenform.runtime.launch.spawn import NodeSpec, ProcessSpec, agent_main, die_with_parent, run_nodes  # noqa: F401
+import signal
+import sys
+
+from zenform.runtime.errors import TransportError
+from zenform.runtime.launch.spawn import NodeSpec, ProcessSpec, die_with_parent, run_nodes
+from zenform.runtime.transport.zenoh_transport import open_planes
 
 
-def run_agent(scenario, index: int, *, run_id: str, **options) -> dict:
-    """Run follower ``index`` of a distributed run until the coordinator stops it; returns
-    the agent's counters. ``options``: the fields of ``spawn.NodeSpec`` (``connect``,
-    ``listen``, ``mode``, ``secret``, ``agent_factory``, ``wait_timeout``,
-    ``startup_timeout``, ``recording``, ``sync``)."""
-    return NodeSpec(int(index), run_id, **options).node(scenario).run()
+def zenoh_planes(spec: NodeSpec):
+    """What opens ``spec``'s sessions: one Zenoh session per traffic plane (``bus.Planes``)."""
+    return lambda: open_planes(spec.mode, listen=spec.listen, connect=spec.connect)
 
 
-def run_agent_group(scenario, nodes: list[NodeSpec]) -> dict[int, dict]:
-    """Scale mode: several followers in this process, each a full participant (its own
-    Zenoh session, tokens, subscriptions and publishers), driven round-robin by this thread
-    (``spawn.run_nodes``). Returns each agent's counters."""
-    return run_nodes(scenario, [n.node(scenario) for n in nodes])
+def run_agent(scenario, spec: NodeSpec) -> dict:
+    """Run follower ``spec.index`` of a distributed run on Zenoh until the coordinator stops
+    it; returns the agent's counters."""
+    return spec.node(scenario, zenoh_planes(spec)).run()
 
 
-#: the target of a spawned scale-mode process (one ``spawn.ProcessSpec`` with several nodes)
-agent_group_main = agent_main
+def agent_main(spec: ProcessSpec) -> None:
+    """Target of a spawned agent process: its nodes on Zenoh, until the coordinator stops
+    them (several: round robin in this thread, ``spawn.run_nodes``)."""
+    if spec.die_with_parent:
+        die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher decides; it terminates us
+    try:
+        nodes = [n.node(spec.scenario, zenoh_planes(n)) for n in spec.nodes]
+        if len(nodes) == 1:
+            nodes[0].run()
+        else:
+            run_nodes(spec.scenario, nodes)
+    except TransportError as exc:
+        print(f"zenform agent: {exc}", file=sys.stderr)
+        sys.exit(3)

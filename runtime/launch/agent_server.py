@@ -1,26 +1,11 @@
 """Where agent processes come from: a fork server preloaded with numpy, numba and the kernel.
 
-Every agent used to be a ``multiprocessing`` "spawn" child: a new interpreter importing
-numpy, numba and the kernel and setting up numba's compiler (about 0.5 s of CPU each; four
-agents on two cores: 1.1 s before tick 0). Now ``prestart()`` (early in ``zenform run``)
-starts ``multiprocessing``'s fork server, itself a fresh interpreter (``fork_exec``, as
-spawn), which imports ``agent_preload`` once (numpy, numba, the kernel, numba's compiler
-context and the kernels compiled in numba's cache) while the launcher loads the scenario
-and opens the router; each agent is then a fork of that server, with everything loaded.
-
-The fork server never imports Zenoh and never opens a session (``agent_preload`` blocks
-the import), so the rule "spawn, never fork a process holding a Zenoh session" holds: the
-server holds none, and each agent opens its own after the fork. What a spawned child got
-from its parent at its start, a forked agent gets too (``entry``): the launcher's
-environment (``ZENFORM_ZENOH_CONFIG``, ``ZENOH_RUNTIME``, ...), its stdout and stderr (passed
-as file descriptors), its working directory, ``sys.path`` and ``sys.argv``
-(``multiprocessing``'s preparation data); its atexit handlers run at the end. What the
-server imported at its own start (the code of zenform, numba's settings from ``NUMBA_*``)
-is checked by ``fingerprint``: if it changed since (an edited file, another cache folder),
-the agents are spawned as before; ``ZENFORM_AGENT_START=spawn`` asks for that too.
-
-An agent's parent is the server; the server exits when the launcher does (its "alive" pipe
-closes: each agent closes its copy), and the agents' ``PR_SET_PDEATHSIG`` then ends them.
+``prestart()`` starts ``multiprocessing``'s fork server, a fresh interpreter that imports
+``agent_preload`` while the launcher loads the scenario and opens the routers. Each agent is
+then a fork of that server, which never imports Zenoh. ``entry`` gives a forked agent what a
+spawned child gets from its parent: the environment, stdio, working directory and ``sys.path``.
+``fingerprint`` detects stale preloaded code, and then the agents are spawned instead.
+docs/runtime.md, "Where agent processes come from".
 """
 
 from __future__ import annotations
@@ -31,9 +16,13 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
+
+import zenform.agents
+import zenform.runtime
 
 PRELOAD = "zenform.runtime.launch.agent_preload"
-#: ``ZENFORM_AGENT_START=spawn`` spawns every agent as before (a fresh interpreter each)
+#: ``ZENFORM_AGENT_START=spawn`` spawns every agent instead (a fresh interpreter each)
 START_ENV = "ZENFORM_AGENT_START"
 #: environment variables read when the preloaded modules are imported
 IMPORT_ENV = ("NUMBA_", "PYTHON", "OMP_", "OPENBLAS_", "MKL_", "LLVM", "XDG_CACHE_HOME", "HOME")
@@ -49,18 +38,17 @@ def available() -> bool:
 
 def fingerprint() -> tuple:
     """What the server's imports depend on: the interpreter, zenform's source files (names,
-    sizes, mtimes) and the environment variables of IMPORT_ENV."""
-    import zenform.agents
-    import zenform.runtime
-
+    sizes, mtimes, every room's) and the environment variables of IMPORT_ENV."""
     files = []
     for pkg in (zenform.agents, zenform.runtime):
-        for path in sorted(Path(pkg.__file__).parent.glob("*.py")):
+        root = Path(pkg.__path__[0])            # the package's folder
+
+        for path in sorted(root.rglob("*.py")):
             try:
                 st = path.stat()
             except OSError:
                 continue
-            files.append((path.name, st.st_size, st.st_mtime_ns))
+            files.append((str(path.relative_to(root)), st.st_size, st.st_mtime_ns))
     env = sorted((k, v) for k, v in os.environ.items() if k.startswith(IMPORT_ENV))
     return (sys.executable, tuple(files), tuple(env))
 
@@ -93,7 +81,7 @@ def started_at() -> float | None:
 def context():
     """The ``multiprocessing`` context for agent processes: the fork server's when it was
     started by ``prestart`` (done here if not) and its imports are still current, else spawn."""
-    if prestart() and _started[1] == fingerprint():
+    if prestart() and _started is not None and _started[1] == fingerprint():
         return mp.get_context("forkserver")
     return mp.get_context("spawn")
 
@@ -130,10 +118,11 @@ def _close_alive_pipe() -> None:
     try:
         from multiprocessing import forkserver
 
-        fd = forkserver._forkserver._forkserver_alive_fd     # None in a spawned child
+        server: Any = forkserver._forkserver        # its private state, which typeshed leaves out
+        fd = server._forkserver_alive_fd            # None in a spawned child
         if fd is not None:
             os.close(fd)
-            forkserver._forkserver._forkserver_alive_fd = None
+            server._forkserver_alive_fd = None
     except (AttributeError, OSError):
         pass
 

@@ -1,12 +1,10 @@
-"""The agent processes of a run on this machine: spawned from typed specs, watched, reaped.
+"""The agent processes of a run on this machine: started from typed specs, watched, reaped.
 
-Every follower (or, in scale mode, every group of K followers) runs in its own process
-whose target is ``spawn.agent_main``: a fork of the agents' fork server, which imported
-numpy, numba and the kernel once and never Zenoh (``agent_server``; ``prestart()`` starts
-it early), or else a fresh interpreter (``multiprocessing`` "spawn"); never a fork of a
-process holding a Zenoh session. A process that exits before the run is over
-is reported to the coordinator (``AgentLost``); at the end every process is reaped: a grace
-period, then SIGTERM, then SIGKILL.
+Every follower runs in its own process, or in scale mode every group of K followers does.
+The process target is ``agent_process.agent_main``, in a fork of the agents' fork server
+(``agent_server``) or else a spawned interpreter. A process that exits before the run is
+over is reported to the coordinator (``AgentLost``). At the end every process is reaped: a
+grace period, then SIGTERM, then SIGKILL.
 """
 
 from __future__ import annotations
@@ -17,10 +15,12 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 
-from zenform.runtime.launch import agent_server
 from zenform.runtime.errors import AgentLost
-from zenform.runtime.launch.spawn import NodeSpec, ProcessSpec, agent_main
+from zenform.runtime.launch import agent_server
+from zenform.runtime.launch.agent_process import agent_main
+from zenform.runtime.launch.spawn import NodeSpec, ProcessSpec
 
 TERMINATE_GRACE = 2.0   # SIGTERM -> SIGKILL; with the final join this stays within 5 s
 REAP_GRACE = 3.0        # after a clean run, how long the agents get to exit by themselves
@@ -45,7 +45,7 @@ def prestart() -> bool:
     return agent_server.prestart()
 
 
-def _reap(procs: list, *, grace: float) -> None:
+def reap_processes(procs: list, *, grace: float) -> None:
     """Wait up to ``grace`` s for the processes to exit, then SIGTERM, then SIGKILL."""
     deadline = time.monotonic() + grace
     for p in procs:
@@ -94,52 +94,53 @@ class AgentProcesses:
     #: spawn them, so that they are this process's own children
     fork_server = True
 
-    def __init__(self, scenario, top, per: int, node: dict, live):
-        """``top``: the launcher's topology (``agent_connect``, ``agent_listen``,
-        ``processes``); ``node``: the ``NodeSpec`` fields all agents share."""
-        self.scenario, self.top, self.per, self.node, self.live = scenario, top, per, node, live
-        n = int(scenario.n_followers)
-        self.groups = [list(range(s, min(s + per, n))) for s in range(0, n, per)]
+    def __init__(self, scenario, per: int, spec: Callable[[int], NodeSpec], processes: list[dict],
+                 indices: list[int] | None = None):
+        """``per`` followers in each process (of ``indices``; default all), follower i's node
+        as ``spec(i)``; each process started is listed in ``processes`` (the manifest's)."""
+        self.scenario, self.per, self.spec, self.processes = scenario, per, spec, processes
+        indices = list(range(int(scenario.n_followers))) if indices is None else list(indices)
+        self.groups = [indices[s:s + per] for s in range(0, len(indices), per)]
         self.procs: list = []
         self.monitor: ChildMonitor | None = None
-
-    def spec(self, i: int) -> NodeSpec:
-        rec = self.live.agent_spec(i) if self.live is not None else None
-        return NodeSpec(i, connect=self.top.agent_connect[i], listen=self.top.agent_listen[i],
-                        recording=rec, **self.node)
 
     def start(self, coord) -> None:
         ctx = agent_server.context() if self.fork_server else mp.get_context("spawn")
         env = dict(os.environ)
         for group in self.groups:
             name = f"zenform-agent-{group[0]}" if self.per == 1 else f"zenform-agents-{group[0]}-{group[-1]}"
-            spec = ProcessSpec(self.scenario, [self.spec(i) for i in group])
-            p = ctx.Process(target=agent_server.entry, args=(agent_main, (spec,), env, agent_server.Stdio()),
-                            name=name)
+            specs = [self.spec(i) for i in group]
+            p = ctx.Process(target=agent_server.entry, name=name,
+                            args=(agent_main, (ProcessSpec(self.scenario, specs),), env, agent_server.Stdio()))
             p.start()
             self.procs.append(p)
-            self.top.processes.append(self.entry(group, p.pid))
+            self.processes.append(self.entry(specs, p.pid))
         self.monitor = ChildMonitor(self.procs, coord, self.groups)
         self.monitor.start()
 
-    def entry(self, group: list[int], pid: int) -> dict:
-        listen = self.top.agent_listen
+    def entry(self, specs: list[NodeSpec], pid: int | None) -> dict:
+        """The manifest's entry for the process of ``specs`` (with their listening endpoints)."""
         if self.per == 1:
-            i = group[0]
-            return {"role": "agent", "index": i, "pid": pid, **({"endpoint": listen[i]} if listen[i] else {})}
-        entry = {"role": "agents", "indices": group, "pid": pid}
-        if listen[group[0]] is not None:
-            entry["endpoints"] = [listen[i] for i in group]
+            s = specs[0]
+            return {"role": "agent", "index": s.index, "pid": pid, **({"endpoint": s.listen} if s.listen else {})}
+        entry: dict[str, object] = {"role": "agents", "indices": [s.index for s in specs], "pid": pid}
+        if specs[0].listen is not None:
+            entry["endpoints"] = [s.listen for s in specs]
         return entry
+
+    def pids(self) -> dict[int, int]:
+        """Each follower's process id."""
+        return {i: p.pid for group, p in zip(self.groups, self.procs, strict=True) for i in group}
 
     def kill_crashed(self, a: int, k: int) -> dict:
         """Fault injection: the agent's crash is a real SIGKILL of its process (one process
         per agent: scale mode refuses crash faults)."""
-        p = self.procs[a]
+        p = self.procs[next(q for q, group in enumerate(self.groups) if a in group)]
+        assert self.monitor is not None, "a crash comes while the run is on: after start()"
         self.monitor.expected.add(a)
         os.kill(p.pid, signal.SIGKILL)
         join(p, 5.0)                        # the child monitor may be reading it too
-        for entry in self.top.processes:
+        for entry in self.processes:
             if entry.get("role") == "agent" and entry.get("index") == a:
                 entry.update(crashed=True, killed_at_tick=k, signal="SIGKILL")
         return {"pid": p.pid, "signal": "SIGKILL", "exitcode": p.exitcode}
@@ -147,4 +148,4 @@ class AgentProcesses:
     def reap(self, ok: bool) -> None:
         if self.monitor is not None:
             self.monitor.stop.set()
-        _reap(self.procs, grace=REAP_GRACE if ok else 0.0)
+        reap_processes(self.procs, grace=REAP_GRACE if ok else 0.0)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import threading
 
 from zenform.runtime.engine.factory import agent_factory_for, broadcast_length
+from zenform.runtime.launch.options import Credentials
 from zenform.runtime.launch.spawn import NodeSpec, run_nodes
 from zenform.runtime.lockstep.coordinator import Coordinator
 from zenform.runtime.lockstep.options import ClockOptions, Timeouts
@@ -23,16 +24,16 @@ def run_in_process(scenario, *, run_id: str = "inproc", agent_factory=None, sync
     Returns the coordinator's report (``outcome.assemble_run`` makes it a run)."""
     hubs = {CONTROL: Hub(), CLOCK: Hub()} if hubs is None else hubs
     n = int(scenario.n_followers)
-    specs = [NodeSpec(i, run_id, agent_factory=agent_factory, wait_timeout=wait_timeout,
-                      startup_timeout=startup_timeout, sync=sync) for i in range(n)]
+    clock = ClockOptions(sync, Timeouts(startup_timeout, wait_timeout))
+    specs = [NodeSpec(i, Credentials(run_id), agent_factory, clock) for i in range(n)]
     errors: list[BaseException] = []
     b = broadcast_length(agent_factory_for(agent_factory, scenario), scenario)
+
     def open_planes():
         return Planes(hubs[CONTROL].transport(), hubs[CLOCK].transport())
 
     with hubs[CLOCK].transport() as bus:
-        coord = Coordinator(bus, scenario, run_id=run_id,
-                            clock=ClockOptions(sync, Timeouts(startup_timeout, wait_timeout)), broadcast_length=b)
+        coord = Coordinator(bus, scenario, run_id=run_id, clock=clock, broadcast_length=b)
 
         def drive(share):
             try:

@@ -2,16 +2,32 @@
 
 from __future__ import annotations
 
+import io
 import signal
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from zenform.runtime.errors import RunAborted
-
-from zenform.runtime.wire.keys import Keys
+from zenform.runtime.figures.draw import start_figures
+from zenform.runtime.launch.options import Output
+from zenform.runtime.lockstep.pacing import summarise
+from zenform.runtime.network import faults
+from zenform.runtime.results.result import SimResult
+from zenform.runtime.results.rundir import RunDir, atomic_write_bytes
 from zenform.runtime.results.traffic import build_traffic
+from zenform.runtime.wire.keys import Keys
+
+if TYPE_CHECKING:
+    from zenform.runtime.lockstep.coordinator import Coordinator
+
+#: the engine of a distributed run, in its run directory's manifest and its default name
+#: (``runs/<name>-distributed-<time>``, from ``zenform run`` and ``zenform.simulate`` alike)
+DISTRIBUTED = "distributed"
 
 
 @dataclass
@@ -20,7 +36,7 @@ class DistributedRun:
 
     run_id: str
     prefix: str
-    endpoint: str
+    endpoint: str | None                 # the router's (None where none was given)
     processes: list[dict]
     histories: dict[int, dict] = field(repr=False)
     trigger_ticks: dict[int, list[int]] = field(repr=False)
@@ -29,27 +45,27 @@ class DistributedRun:
     timing: dict = field(default_factory=dict)
     metrics: dict | None = field(default=None, repr=False)
     fault_events: object = field(default=None, repr=False)   # (M, 6) faults.EVENT_FIELDS or None
-    recording: dict | None = None        # where the rerun recording went (``recording=``)
+    recording: dict | None = None        # where the rerun recording went (``Output.recording``)
 
     def sim_result(self, scenario):
         """The histories as a ``SimResult`` (the same type the reference engine returns)."""
-        from zenform.runtime.results.result import SimResult
         n = len(self.histories)
         return SimResult.from_histories(scenario, [self.histories[i] for i in range(n)],
                                         [self.trigger_ticks[i] for i in range(n)],
-                                        info={"engine": "distributed", "run_id": self.run_id})
+                                        info={"engine": DISTRIBUTED, "run_id": self.run_id})
 
 
-def finish_rundir(rundir, scenario, run: "DistributedRun", processes: list[dict], figures: bool,
-                   tol: float | None) -> None:
-    """The end of a distributed run's directory: processes, results, traffic, faults."""
-    from zenform.runtime.results.metrics import DEFAULT_TOL
-
+def finish_rundir(rundir, scenario, run: DistributedRun, processes: list[dict], output: Output) -> None:
+    """The end of a distributed run's directory: processes, results, traffic, faults, and
+    the figures (``output.figures``)."""
     rundir.write_manifest(processes=processes)
-    run.metrics = rundir.finish(run.sim_result(scenario), traffic=run.traffic, figures=figures,
-                                tol=DEFAULT_TOL if tol is None else tol,
-                                info={"timing": run.timing, "wall_s": run.wall_s})
-    write_faults(rundir.path, scenario, run)
+    tol = output.tol
+    result = run.sim_result(scenario)
+    drawing = start_figures(rundir.figures_dir, scenario, result, tol=tol) if output.figures else None
+    if run.fault_events is not None:     # the fault totals in traffic.json; the crashes as the coordinator saw them
+        run.traffic.update(faults.summary(run.fault_events, scenario) | {"crashed": run.traffic.get("crashed", [])})
+    run.metrics = rundir.finish(result, traffic=run.traffic, fault_events=run.fault_events, tol=tol,
+                                drawing=drawing, info={"timing": run.timing, "wall_s": run.wall_s})
 
 
 def record_abort(rundir, coord, exc: BaseException) -> None:
@@ -66,11 +82,6 @@ def write_partial(rundir, coord) -> None:
     """The records the agents handed over when the run was aborted: ``partial.npz`` holds
     ``<field>.<i>`` (each agent's history arrays, NaN past its last tick) and
     ``trigger_ticks.<i>``; the manifest (still ``complete: false``) says what is there."""
-    import io
-
-    import numpy as np
-
-    from zenform.runtime.results.rundir import atomic_write_bytes
     arrays = {}
     for i, r in sorted(coord.partial.items()):
         for name, a in r.history.items():
@@ -87,17 +98,7 @@ def write_partial(rundir, coord) -> None:
                      **{f"agent {i}": r.counters.get("rejected", {}) for i, r in sorted(coord.partial.items())}}})
 
 
-def write_faults(path, scenario, run: DistributedRun) -> None:
-    """``faults.npz`` and the fault totals in ``traffic.json`` (faulted runs only)."""
-    if run.fault_events is None:
-        return
-    from zenform.runtime.network import faults
-    totals = faults.write_record(path, scenario, run.fault_events,
-                                 extra={"crashed": run.traffic.get("crashed", [])})
-    run.traffic.update(totals)
-
-
-def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
+def assemble_run(scenario, report, *, endpoint: str | None, processes: list[dict],
                  wall_s: float) -> DistributedRun:
     """A ``DistributedRun`` (histories, trigger ticks, traffic, timing) from the coordinator's
     report; also what a multi-host ``zenform coordinator`` uses after ``run_coordinator``."""
@@ -106,7 +107,6 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
     late = [c.pop("pace_late") for _, c in sorted(counters.items()) if "pace_late" in c]
     traffic = build_traffic(scenario, run_id, counters, report.counters, report.kernel)
     if "pace" in report.counters:       # --pace R: the late ticks (``pacing.summarise``)
-        from zenform.runtime.lockstep.pacing import summarise
         mine = report.counters.pop("pace_late", None)
         traffic["pacing"] = summarise(report.counters.pop("pace"), late + ([mine] if mine else []),
                                       scenario.n_ticks)
@@ -122,8 +122,7 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
                    for i, c in sorted(counters.items())},
     }
     events = None
-    if not getattr(scenario, "plain", True):
-        from zenform.runtime.network import faults
+    if not scenario.plain:
         flat = [v for i in sorted(counters) for v in counters[i].get("fault_events", [])]
         events = faults.event_array(faults.crash_events(scenario) + [tuple(flat[r:r + 6])
                                                                      for r in range(0, len(flat), 6)])
@@ -137,7 +136,7 @@ def assemble_run(scenario, report, *, endpoint: str, processes: list[dict],
         traffic=traffic, wall_s=wall_s, timing=timing, fault_events=events)
 
 
-def sigterm_aborts() -> Callable[[], None]:
+def sigterm_aborts() -> Callable[[], object]:
     """Turn SIGTERM into ``RunAborted`` while a run is on (main thread only); the restorer."""
     if threading.current_thread() is not threading.main_thread():
         return lambda: None
@@ -150,24 +149,22 @@ def sigterm_aborts() -> Callable[[], None]:
 
 class RunFrame:
     """What every launch of a distributed run does around it (``run_distributed``,
-    ``run_hosted``, ``coordinate``): the run directory opened with the run's ids (``out_dir``
-    None: none), the wall clock from here, and as a ``with`` block: SIGTERM as ``RunAborted``
+    ``run_hosted``, ``coordinate``): the run directory of ``output`` opened with the run's ids
+    (``output.out_dir`` None: none), the wall clock from here, and as a ``with`` block: SIGTERM as ``RunAborted``
     (``sigterm``), and an abort recorded in the run directory with the survivors' records
     once a coordinator holds them (``coord``; ``on_abort`` callables run first). ``finish``
     makes the ``DistributedRun`` and finishes the directory."""
 
-    def __init__(self, scenario, out_dir, *, overwrite: bool, run_id: str, key_prefix: str,
-                 sigterm: bool = True, **manifest):
+    def __init__(self, scenario, output: Output, *, run_id: str, sigterm: bool = True, **manifest):
         self.t_start = time.monotonic()
-        self.scenario, self.sigterm = scenario, sigterm
+        self.scenario, self.output, self.sigterm = scenario, output, sigterm
         self.rundir = None
-        if out_dir is not None:
-            from zenform.runtime.results.rundir import RunDir
-            self.rundir = RunDir(out_dir, scenario, "distributed", overwrite=overwrite,
-                                 extra={"run_id": run_id, "key_prefix": key_prefix, **manifest})
-        self.coord = None
-        self.on_abort: list[Callable[[], None]] = []
-        self._restore = lambda: None
+        if output.out_dir is not None:
+            self.rundir = RunDir(output.out_dir, scenario, DISTRIBUTED, overwrite=output.overwrite,
+                                 extra={"run_id": run_id, "key_prefix": Keys(run_id).prefix, **manifest})
+        self.coord: Coordinator | None = None
+        self.on_abort: list[Callable[[], object]] = []
+        self._restore: Callable[[], object] = lambda: None
 
     def __enter__(self) -> RunFrame:
         if self.sigterm:
@@ -183,14 +180,13 @@ class RunFrame:
         finally:
             self._restore()
 
-    def run(self, report, *, endpoint: str, processes: list[dict]) -> DistributedRun:
+    def run(self, report, *, endpoint: str | None, processes: list[dict]) -> DistributedRun:
         """The ``DistributedRun`` of the coordinator's ``report`` (wall time up to now)."""
         return assemble_run(self.scenario, report, endpoint=endpoint, processes=processes,
                             wall_s=time.monotonic() - self.t_start)
 
-    def finish(self, run: DistributedRun, processes: list[dict], figures: bool,
-               tol: float | None) -> DistributedRun:
+    def finish(self, run: DistributedRun, processes: list[dict]) -> DistributedRun:
         """The run directory finished (``finish_rundir``), if there is one; ``run``."""
         if self.rundir is not None:
-            finish_rundir(self.rundir, self.scenario, run, processes, figures, tol)
+            finish_rundir(self.rundir, self.scenario, run, processes, self.output)
         return run

@@ -1,4 +1,4 @@
-"""Typed spawn specs and the targets of the launcher's agent processes.
+"""Typed spawn specs of the launcher's agent processes, and the loop of a process with several.
 
 A ``NodeSpec`` is everything one follower's node needs besides the scenario; a
 ``ProcessSpec`` is what one spawned process runs: one node (one process per follower) or
@@ -11,46 +11,42 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
-import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
-from zenform.runtime.wire import protocol
 from zenform.runtime.errors import TransportError
+from zenform.runtime.launch.options import Credentials
 from zenform.runtime.lockstep.node import AgentNode
+from zenform.runtime.lockstep.options import ClockOptions, NodeOptions
+from zenform.runtime.recording.options import RecordingOptions
+from zenform.runtime.transport.bus import Planes, Transport
+
+#: where a node meets the others: one endpoint, a list, or a list per traffic plane
+Endpoints = str | list[str] | dict[str, list[str] | str | None] | None
 
 
-@dataclass
+@dataclass(frozen=True)
 class NodeSpec:
-    """One follower of a run: its index, where it connects, and the run's shared options."""
+    """One follower of a run: its ``index``, the run's ``credentials`` (a run id set), law
+    (``agent_factory``; None: the scenario's) and ``clock``; where it meets the others
+    (``mode``, ``connect``, ``listen``) and its part of a rerun recording (``recording``)."""
 
     index: int
-    run_id: str
-    connect: str | list[str] | None = None
-    listen: str | list[str] | None = None
-    mode: str = "client"
-    secret: bytes | None = field(default=None, repr=False)
+    credentials: Credentials
     agent_factory: Callable | str | None = None
-    wait_timeout: float = protocol.WAIT_TIMEOUT
-    startup_timeout: float = protocol.STARTUP_TIMEOUT
-    recording: dict | None = None
-    sync: str = protocol.COORDINATOR
+    clock: ClockOptions = field(default_factory=ClockOptions)
+    mode: str = "client"
+    connect: Endpoints = None
+    listen: Endpoints = None
+    recording: RecordingOptions | None = None
 
-    def node(self, scenario, open_bus: Callable | None = None) -> AgentNode:
-        """The node on ``open_bus()`` (default: a Zenoh session of ``mode``)."""
-        if open_bus is None:
-            from zenform.runtime.transport.zenoh_transport import open_planes
-
-            def open_bus():      # one Zenoh session per traffic plane (``bus.Planes``)
-                return open_planes(self.mode, listen=self.listen, connect=self.connect)
-
-        def recorder():
-            return open_recorder(self.recording, scenario, self.index, self.run_id)
-
-        return AgentNode(scenario, self.index, open_bus, run_id=self.run_id, secret=self.secret,
-                         agent_factory=self.agent_factory, wait_timeout=self.wait_timeout,
-                         startup_timeout=self.startup_timeout, client=self.mode == "client",
-                         recorder=recorder if self.recording else None, sync=self.sync)
+    def node(self, scenario, open_bus: Callable[[], Transport | Planes]) -> AgentNode:
+        """The node on the transports ``open_bus()`` opens (one per traffic plane, ``bus.Planes``)."""
+        run_id, recording = self.credentials.id, self.recording
+        recorder = None if recording is None else (lambda: recording.agent_recorder(scenario, self.index, run_id))
+        options = NodeOptions(self.clock.sync, self.clock.timeouts, self.mode == "client")
+        return AgentNode(scenario, self.index, open_bus, run_id=run_id, secret=self.credentials.secret,
+                         agent_factory=self.agent_factory, options=options, recorder=recorder)
 
 
 @dataclass
@@ -60,36 +56,6 @@ class ProcessSpec:
     scenario: object = field(repr=False)
     nodes: list[NodeSpec]
     die_with_parent: bool = True
-
-    @classmethod
-    def from_options(cls, options: dict) -> ProcessSpec:
-        """From the untyped form ``{"scenario", "index", <NodeSpec fields>, "die_with_parent"}``."""
-        options = dict(options)
-        scenario, die = options.pop("scenario"), options.pop("die_with_parent", False)
-        names = {f.name for f in fields(NodeSpec)}
-        unknown = set(options) - names
-        if unknown:
-            raise TypeError(f"unknown agent option(s): {', '.join(sorted(unknown))}")
-        return cls(scenario, [NodeSpec(**options)], die)
-
-
-def open_recorder(recording: dict | None, scenario, i: int, run_id: str):
-    """An ``AgentRecorder`` for ``recording`` = {"rrd": PART_FILE} or {"connect": URL}
-    (optional "stride", "trail"), or None. Imports rerun only here (analytics off first, by
-    importing ``zenform.runtime.recording``); a failure warns and the agent runs unrecorded."""
-    if not recording:
-        return None
-    try:
-        from zenform.runtime import recording as rec_mod
-        stream = rec_mod.open_stream(run_id, rrd=recording.get("rrd"), connect=recording.get("connect"))
-        return rec_mod.AgentRecorder(stream, scenario, i,
-                                     stride=int(recording.get("stride", rec_mod.DEFAULT_STRIDE)),
-                                     trail=float(recording.get("trail", rec_mod.DEFAULT_TRAIL)),
-                                     flush_timeout=None if recording.get("rrd") else 3.0)
-    except Exception as exc:  # noqa: BLE001 - visualisation never stops a run
-        import warnings
-        warnings.warn(f"agent {i}: rerun recording disabled: {type(exc).__name__}: {exc}", RuntimeWarning)
-        return None
 
 
 def die_with_parent() -> None:
@@ -130,21 +96,3 @@ def run_nodes(scenario, nodes: list[AgentNode]) -> dict[int, dict]:
         errors.sort(key=lambda e: (not isinstance(e[1], TransportError), e[0]))
         raise errors[0][1]
     return out
-
-
-def agent_main(spec: ProcessSpec | dict) -> None:
-    """Target of a spawned agent process: its nodes, until the coordinator stops them."""
-    if isinstance(spec, dict):
-        spec = ProcessSpec.from_options(spec)
-    if spec.die_with_parent:
-        die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher decides; it terminates us
-    try:
-        nodes = [n.node(spec.scenario) for n in spec.nodes]
-        if len(nodes) == 1:
-            nodes[0].run()
-        else:
-            run_nodes(spec.scenario, nodes)
-    except TransportError as exc:
-        print(f"zenform agent: {exc}", file=sys.stderr)
-        sys.exit(3)

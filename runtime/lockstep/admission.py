@@ -1,25 +1,23 @@
-"""The coordinator's start-up and membership (``coordinator.Coordinator``'s base class).
+"""The coordinator's start-up wait and membership: who is admitted, and when a loss counts.
 
-Membership (``protocol`` "Membership"): an agent is admitted by its sealed ``Hello``; the
-liveliness tokens (``alive/agent/<i>``, ``ready/agent/<i>``) are hints only, since anyone on
-the router may declare one. The start-up wait (``_wait_for_agents``) lasts until every agent
-is admitted, or raises ``StartupTimeout`` naming the missing agents and those only a token
-hinted at. Once the run is going, the loss of an admitted agent's ``alive`` token fails it
-(``AgentLost``), unless the agent was scheduled to crash (``dead``).
-
-Bounded under a flood: the Hello key is read ``HELLO_BATCH`` payloads at a time, rejected
-ones included (``read_batch``), with the deadline checked between passes; a full pass is
-followed at once by the next (a flood must not pile up in the channel), a short one by a
-wait of at most 50 ms.
+An agent is admitted by its sealed ``Hello``. Its liveliness tokens are only hints, since
+anyone on the router may declare one. The start-up wait lasts until every agent is admitted,
+or raises ``StartupTimeout`` naming the missing agents. Once the run is going, the loss of an
+admitted agent's ``alive`` token fails the run (``AgentLost``), unless a crash fault is
+scheduled for it. The Hello key is read in batches (``HELLO_BATCH``), so a flood cannot
+stall the wait. docs/runtime.md, "Admission, aborts and partial records".
 """
 
 from __future__ import annotations
 
+import threading
 import time
+from collections.abc import Callable
 
-from zenform.runtime.wire import protocol
-from zenform.runtime.transport.bus import read_batch
 from zenform.runtime.errors import AgentLost, StartupTimeout
+from zenform.runtime.transport.bus import Presence, Subscriber, Transport, Watchdog, read_batch
+from zenform.runtime.wire import codec, protocol
+from zenform.runtime.wire.keys import Keys
 
 #: start-up: the most Hellos (or foreign payloads on their key) read between deadline checks
 HELLO_BATCH = 1024
@@ -29,11 +27,29 @@ DRAIN_BATCH = 1 << 16
 
 
 class Membership:
-    """Start-up and membership of a ``Coordinator`` (which sets ``n``, ``keys``, ``bus``,
-    ``codec``, ``wd``, ``_cond``, the member sets and ``startup_timeout``)."""
+    """Who is in the run of ``keys`` (``n`` agents) on ``bus``: the agents ``admitted`` by a
+    valid Hello (opened by ``cod``), those whose ``alive`` (``present``) and ``ready`` tokens
+    are up, those crashed on schedule (``dead``), and whether the run is going (``running``:
+    from the end of the start-up wait until ``stop``). ``tick()`` names the run's tick in an
+    ``AgentLost``. Token events arrive on the watchdog thread; ``cond`` guards the sets."""
 
-    def _watch_members(self, wd):
-        """The presence watches on every agent's ``alive`` and ``ready`` token (to undeclare)."""
+    def __init__(self, bus: Transport, keys: Keys, cod: codec.Codec, n: int, *,
+                 tick: Callable[[], int | None]):
+        self.bus, self.keys, self.codec, self.n, self.tick = bus, keys, cod, int(n), tick
+        self.admitted: set[int] = set()
+        self.present: set[int] = set()
+        self.ready: set[int] = set()
+        self.dead: set[int] = set()
+        self.running = False
+        self.cond = threading.Condition()
+        self.wd: Watchdog | None = None
+
+    # --- tokens ---------------------------------------------------------------------------
+
+    def watch(self, wd: Watchdog) -> tuple[Presence, Presence]:
+        """Have ``wd`` watch every agent's ``alive`` and ``ready`` token (a loss mid-run fails
+        it); returns the two presence channels (to undeclare)."""
+        self.wd = wd
         live = self.bus.presence(self.keys.all_alive_agents)
         wd.watch(live, self._on_liveliness)
         ready = self.bus.presence(self.keys.all_ready_agents)
@@ -59,15 +75,15 @@ class Membership:
             detail = "its liveliness token disappeared"
             if self._router_lost():
                 detail += " (this process lost the router too)"
-            failure = AgentLost(i, self.tick, detail)
-        with self._cond:
+            failure = AgentLost(i, self.tick(), detail)
+        with self.cond:
             if alive:
                 members.add(i)
             else:
                 members.discard(i)
-                if failure is not None:
+                if failure is not None and self.wd is not None:
                     self.wd.fail(failure)
-            self._cond.notify_all()
+            self.cond.notify_all()
 
     def _router_lost(self) -> bool:
         """Whether this process lost its router too, watched for ``ROUTER_LOSS_GRACE`` (on
@@ -80,16 +96,19 @@ class Membership:
         return True
 
     def _on_liveliness(self, key: str, alive: bool) -> None:
-        self._on_token(key, alive, self._present, lost=True)
+        self._on_token(key, alive, self.present, lost=True)
 
     def _on_ready(self, key: str, alive: bool) -> None:
-        self._on_token(key, alive, self._ready, lost=False)
+        self._on_token(key, alive, self.ready, lost=False)
 
-    def _admit_hellos(self) -> bool:
-        """Admit the agents whose valid ``Hello`` waits (foreign traffic counted; at most
-        ``HELLO_BATCH`` payloads a pass, rejected ones included, so that a flood on the key
-        cannot hide the start-up deadline). True if the pass was full (more may wait)."""
-        valid, read = read_batch(self.hello_sub, self.codec, HELLO_BATCH)
+    # --- admission --------------------------------------------------------------------------
+
+    def admit(self, hellos: Subscriber) -> bool:
+        """Admit the agents whose valid ``Hello`` waits in ``hellos`` (foreign traffic
+        counted; at most ``HELLO_BATCH`` payloads a pass, rejected ones included, so that a
+        flood on the key cannot hide the start-up deadline). True if the pass was full (more
+        may wait)."""
+        valid, read = read_batch(hellos, self.codec, HELLO_BATCH)
         for msg in valid:
             kind = protocol.admit_hello(msg, self.n, self.admitted)
             if kind is None:
@@ -98,35 +117,51 @@ class Membership:
                 self.codec.reject(kind)
         return read >= HELLO_BATCH
 
-    def _drop_hellos(self) -> None:
-        """Admission is over: later (repeated or foreign) Hellos are not read."""
-        if self.hello_sub is not None:
-            self.hello_sub.undeclare()
-            self.hello_sub = None
-
-    def _wait_for_agents(self) -> None:
-        """Until every agent is admitted by its ``Hello`` (bounded; tokens alone never
-        start the run); ``status`` hears the count."""
-        deadline = time.monotonic() + self.startup_timeout
+    def wait_for_agents(self, hellos: Subscriber, wd: Watchdog, timeout: float,
+                        say: Callable[[str], None]) -> None:
+        """Until every agent is admitted by its ``Hello`` in ``hellos`` (tokens alone never
+        start the run), then ``running``; ``StartupTimeout`` after ``timeout`` s naming the
+        missing agents and those only a token hinted at; ``say`` hears the count."""
+        deadline = time.monotonic() + timeout
         told = -1
         while True:
-            more = self._admit_hellos()
+            more = self.admit(hellos)
             if (joined := len(self.admitted)) >= self.n:
                 break
-            if self.status is not None and joined != told:
+            if joined != told:
                 told = joined
-                self.status(f"waiting for agents {joined}/{self.n}")
-            self.wd.check()
+                say(f"waiting for agents {joined}/{self.n}")
+            wd.check()
             left = deadline - time.monotonic()
             if left <= 0:
                 missing = [f"agent {i}" for i in range(self.n) if i not in self.admitted]
-                hinted = sorted(set(missing) & {f"agent {i}" for i in self._present | self._ready})
-                raise StartupTimeout(missing, self.startup_timeout, hinted)
+                hinted = sorted(set(missing) & {f"agent {i}" for i in self.present | self.ready})
+                raise StartupTimeout(missing, timeout, hinted)
             if not more:            # (a full pass: read on at once, a flood must not pile up)
-                with self._cond:
-                    self._cond.wait(min(left, 0.05))
-        with self._cond:
+                with self.cond:
+                    self.cond.wait(min(left, 0.05))
+        with self.cond:
             self.running = True
-        self._drop_hellos()
-        if self.status is not None:
-            self.status("tick 0")
+
+    # --- the run --------------------------------------------------------------------------
+
+    def stop(self) -> None:
+        """The run is over: a lost token no longer fails it."""
+        self.running = False
+
+    def mark_dead(self, agent: int) -> None:
+        """``agent`` crashed on schedule: the loss of its token is no failure."""
+        with self.cond:
+            self.dead.add(agent)
+
+    def wake(self) -> None:
+        """Wake a wait of ``wait_for_agents`` or ``linger`` (a failure was reported)."""
+        with self.cond:
+            self.cond.notify_all()
+
+    def linger(self, seconds: float) -> None:
+        """Until no agent's ``alive`` token is up, or ``seconds`` have passed."""
+        until = time.monotonic() + seconds
+        with self.cond:
+            while self.present and time.monotonic() < until:
+                self.cond.wait(0.05)

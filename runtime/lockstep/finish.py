@@ -1,18 +1,10 @@
 """The end of one agent node's run: its record, the last waits, the hand-over on an abort.
 
-``result_of`` makes the node's ``Result`` (the agent's history, its trigger ticks, its
-counters with the CPU time, the fault inbox's drops, delays and events, a crash tick and
-the pace record). After the last tick the node publishes it and waits for the
-coordinator's ``Stop`` (``EndOfRun.await_stop``); under neighbour sync it first waits for
-``Grant(n_ticks)``, which releases the Results (``await_collect``). A node that crashed on
-schedule has published its record already and waits to be SIGKILLed by the launcher, or
-for the coordinator's Stop when no launcher holds its process (``await_kill``).
-
-On an abort (any exception, a Stop(ok=False) heard mid-wait included: ``on_stop``) a node
-that has not published yet hands over its record so far, which the coordinator keeps in
-the run directory as the partial record, and keeps its session open until the coordinator
-has collected (its token gone) or ``protocol.ABORT_LINGER`` has passed; then, unless the
-coordinator was lost, it says why in a ``Fault`` (``EndOfRun.abort``).
+``result_of`` makes the node's ``Result``: its history, trigger ticks and counters, its CPU
+time, the fault record, a crash tick and the pace record. ``EndOfRun`` publishes it and waits
+for the coordinator's ``Stop``. On an abort it hands over the record so far and waits until
+the coordinator has collected it. A node that crashed on schedule waits to be killed.
+docs/runtime.md, "Admission, aborts and partial records".
 """
 
 from __future__ import annotations
@@ -20,54 +12,60 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from zenform.runtime.wire import codec, protocol
-from zenform.runtime.lockstep import cpu
-from zenform.runtime.transport.bus import Watchdog, find_stop
 from zenform.runtime.errors import CoordinatorLost, LockstepTimeout
+from zenform.runtime.lockstep import cpu
+from zenform.runtime.lockstep.pacing import LateTicks
+from zenform.runtime.lockstep.seat import Seat
 from zenform.runtime.lockstep.stop_watch import StopWatch
+from zenform.runtime.results.traffic import AgentCounters
+from zenform.runtime.transport.bus import Publisher, Subscriber, Transport, Watchdog, find_stop
+from zenform.runtime.wire import codec, protocol
 
 
-def result_of(run_id: str, i: int, agent, triggers, c: dict, *, k: int, cpu_start, inbox, late,
-              rejected: dict, crashed_at: int | None = None) -> codec.Result:
-    """Follower ``i``'s ``Result`` at tick ``k``: ``agent``'s history, ``triggers`` and the
-    counters ``c`` (updated in place: CPU time since ``cpu_start``, the fault ``inbox``'s
-    totals when there is one, ``crashed_at``, the ``pacing.LateTicks`` ``late``), with the
-    codec's ``rejected`` counts."""
-    c.update(cpu.since(cpu_start))
+def final_counts(c: AgentCounters, *, cpu_start, inbox=None, late: LateTicks | None = None,
+                 crashed_at: int | None = None) -> None:
+    """The counts taken at the end, into ``c``: the CPU time since ``cpu_start`` (a
+    ``cpu.thread_split()``), the fault ``inbox``'s totals and events when there is one,
+    ``crashed_at`` (a scheduled crash's tick) and the late ticks ``late`` of a paced run."""
+    split = cpu.since(cpu_start)
+    if split:
+        c.cpu_main_s, c.cpu_other_s = split["cpu_main_s"], split["cpu_other_s"]
     if inbox is not None:
         inbox.finish()
-        c["state_dropped"], c["state_delayed"] = inbox.dropped, inbox.delayed
-        c["fault_events"] = inbox.flat_events()
+        c.state_dropped, c.state_delayed = inbox.dropped, inbox.delayed
+        c.fault_events = inbox.flat_events()
     if crashed_at is not None:
-        c["crashed_at_tick"] = int(crashed_at)
+        c.crashed_at_tick = int(crashed_at)
     if late is not None:
-        c["pace_late"] = late.counters()
-    counters = dict(c)
-    counters["delivered_from"] = {str(j): v for j, v in c["delivered_from"].items()}
-    counters["delivered_bytes_from"] = {str(j): v for j, v in c["delivered_bytes_from"].items()}
-    counters["rejected"] = rejected
-    counters["last_tick"] = int(k)
-    return codec.Result(run_id, int(i), dict(agent.history()), tuple(triggers), counters)
+        c.pace_late = late.counters()
+
+
+def result_of(seat: Seat, agent, triggers, c: AgentCounters, k: int) -> codec.Result:
+    """Follower ``seat.index``'s ``Result`` at tick ``k``: ``agent``'s history, its
+    ``triggers`` and the counters ``c`` with the codec's rejections and ``k``."""
+    c.rejected = seat.codec.counts()
+    c.last_tick = int(k)
+    return codec.Result(seat.run_id, seat.index, dict(agent.history()), tuple(triggers), c.as_dict())
 
 
 class EndOfRun:
-    """Follower ``i`` (``me``) of run ``run_id`` after its ticks, or aborting.
+    """The follower of ``seat`` after its ticks, or aborting.
 
     ``grant_sub``: its subscriber of ``grant_key`` (the coordinator's Grants and Stop);
     ``result_pub``, ``ack_pub``: its Result and Ack publishers (clock plane); ``done()``:
     whether its record is handed over already (published, or at a scheduled crash).
     """
 
-    def __init__(self, me: str, run_id: str, i: int, cod: codec.Codec, wd: Watchdog, grant_sub,
-                 grant_key: str, *, result_pub, ack_pub, n_ticks: int, wait_timeout: float,
-                 done: Callable[[], bool]):
-        self.me, self.run_id, self.i, self.cod, self.reject = me, run_id, int(i), cod, cod.reject
+    def __init__(self, seat: Seat, wd: Watchdog, grant_sub: Subscriber, grant_key: str, *,
+                 result_pub: Publisher, ack_pub: Publisher, done: Callable[[], bool]):
+        self.me, self.run_id, self.i, self.cod = seat.me, seat.run_id, seat.index, seat.codec
+        self.reject = seat.codec.reject
         self.wd, self.grant_sub, self.grant_key = wd, grant_sub, grant_key
         self.result_pub, self.ack_pub = result_pub, ack_pub
-        self.n_ticks, self.wait_timeout, self.done = int(n_ticks), wait_timeout, done
-        self.stop_watch = None
+        self.n_ticks, self.wait_timeout, self.done = seat.n_ticks, seat.wait, done
+        self.stop_watch: StopWatch | None = None
 
-    def watch_stop(self, clock) -> None:
+    def watch_stop(self, clock: Transport) -> None:
         """Neighbour sync: a second grant subscriber on ``clock`` that the watchdog polls
         (``stop_watch``), so that an abort is heard mid-wait (``on_stop``)."""
         self.stop_watch = StopWatch(clock.subscriber(self.grant_key), self.grant_key, self.cod)

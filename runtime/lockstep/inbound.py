@@ -1,50 +1,46 @@
 """The receive side of one agent node: the broadcasts it is owed and what it holds.
 
-Every neighbour j's state key (control plane) and, under neighbour sync, its tick-note key
-(clock plane) feed one queue (``bus.Inbox``), so one wait covers both sessions. A message on
-``agent/<j>/state`` is admitted by ``protocol.admit_state`` (the next seq, of a tick not yet
-past, with the vector length of j's initial broadcast) and kept in ``pending[j]`` (several
-may wait, in seq order) until the tick it is owed for (``delivery.held_from``); then it
-becomes j's held row, through the fault ``Inbox`` when there is a schedule. Under neighbour
-sync ``round`` waits for j's message of the tick before: its State of that tick, or its
-quiet note (``protocol.admit_quiet``, kept in ``quiet[j]``), and stops waiting for j once
-j's scheduled crash tick is past (``protocol.waits_for``); nothing is ordered across the
-planes, so either may come first and j's later messages wait their turn. A broadcast the
-fault schedule delays is still taken off the wire in the tick after it was sent, and the
-fault ``Inbox`` keeps it until it falls due, so the receiver never waits for it.
-
-``drain`` reads what already waits (every tick, either clock): a flood on a key no tick needs
-yet cannot fill the queue, and whatever valid message it holds is kept, not lost.
+Each neighbour's state key, and under neighbour sync its tick-note key, feeds one
+``bus.Inbox``. ``Inbound`` admits each message (``protocol.admit_state``, ``admit_quiet``)
+and keeps the early ones in order. Each owed State becomes the neighbour's held row from the
+tick it is owed for (``delivery.held_from``); under a fault schedule it passes through the
+fault buffer first. ``drain`` reads what already waits, every tick. docs/runtime.md,
+"Inside an agent node".
 """
 
 from __future__ import annotations
 
 from collections import deque
 
-from zenform.runtime.wire import codec, protocol
-from zenform.runtime.transport.bus import Inbox
-from zenform.runtime.network.delivery import held_from
+import numpy as np
+
 from zenform.runtime.errors import LockstepTimeout, TransportError
+from zenform.runtime.lockstep.seat import Recorder, Seat
+from zenform.runtime.network.delivery import held_from
+from zenform.runtime.results.traffic import AgentCounters
+from zenform.runtime.transport.bus import Inbox
+from zenform.runtime.wire import codec, protocol
 
 
 class Inbound:
-    """Follower ``me``'s view of its neighbours ``nbrs`` (held rows in that order).
+    """The follower of ``seat``'s view of its neighbours ``nbrs`` (held rows in that order).
 
-    ``held``: the (K, B) initial broadcasts, updated in place; ``inbox``: a
-    ``faults.Inbox`` or None; ``c``: the node's counters (deliveries are counted here);
-    ``rec``: an ``AgentRecorder`` or None; ``crash``: follower -> scheduled crash tick
+    ``held``: the (K, B) initial broadcasts, updated in place (B: every neighbour's
+    broadcast length); ``inbox``: the fault schedule's ``faults.DelayLine`` or None;
+    ``counters``: the node's counters (deliveries are counted here); ``rec``: an
+    ``AgentRecorder`` or None; ``crash``: follower -> scheduled crash tick
     (``faults.crash_ticks``).
     """
 
-    def __init__(self, me: str, run_id: str, cod: codec.Codec, nbrs, held, lengths: dict[int, int], *,
-                 inbox, counters: dict, rec, n_ticks: int, wait_timeout: float,
-                 crash: dict[int, int] | None = None):
-        self.me, self.run_id, self.cod, self.reject = me, run_id, cod, cod.reject
-        self.nbrs, self.held, self.length = tuple(nbrs), held, lengths
+    def __init__(self, seat: Seat, nbrs, held: np.ndarray, *, inbox, counters: AgentCounters,
+                 rec: Recorder | None = None, crash: dict[int, int] | None = None):
+        self.me, self.run_id, self.cod, self.reject = seat.me, seat.run_id, seat.codec, seat.codec.reject
+        self.nbrs, self.held = tuple(nbrs), held
+        self.length = {j: int(held.shape[1]) for j in self.nbrs}
         self.row = {j: r for r, j in enumerate(self.nbrs)}
-        self.limit = {j: codec.max_state(b) for j, b in lengths.items()}
+        self.limit = {j: codec.max_state(b) for j, b in self.length.items()}
         self.inbox, self.c, self.rec = inbox, counters, rec
-        self.n_ticks, self.wait_timeout = n_ticks, wait_timeout
+        self.n_ticks, self.wait_timeout = seat.n_ticks, seat.wait
         self.crash = dict(crash or {})
         self.last_seq = {j: 0 for j in self.nbrs}
         self.pending: dict[int, deque] = {j: deque() for j in self.nbrs}   # j's next states
@@ -156,7 +152,6 @@ class Inbound:
 
     def take(self, owed, k: int, deadline: float) -> None:
         """Hold every owed broadcast of tick k-1 (through the fault inbox, if any)."""
-        c = self.c
         for j in owed:
             r = self.row.get(j)
             if r is None:
@@ -179,5 +174,4 @@ class Inbound:
                 self.held[r] = st.values
             if self.rec is not None:
                 self.rec.received(j, st.tick, st.values[:3], dropped)
-            c["delivered_from"][j] += 1
-            c["delivered_bytes_from"][j] += codec.state_size(self.run_id, j, st.tick, st.seq, len(st.values))
+            self.c.delivered(j, codec.state_size(self.run_id, j, st.tick, st.seq, len(st.values)))

@@ -1,39 +1,11 @@
-"""One follower of a distributed run: the agent node, on ``bus.Planes`` (or one transport).
+"""One follower of a distributed run: the agent node, on its two planes (``bus.Planes``).
 
-Two planes (``bus.Planes``): its States go out on the control plane, everything else (acks,
-tick notes, its Result, tokens) on the clock plane; grants come in on the clock plane.
-
-Per tick k the node (1) waits for ``Grant(k, B)`` where B is the set of agents that
-broadcast at the end of tick k-1 (under neighbour sync, after tick 0, for each neighbour's
-message of tick k-1 instead, its State or its quiet note: ``protocol``); (2) for every
-neighbour j in B waits for j's ``State`` of tick k-1 and holds it (``inbound.Inbound``,
-``delivery.held_from``); (3) runs ``agent.step(k, held)``; (4) if it triggered, publishes its
-``State`` (tick k) and then (5) its ``Ack(k, broadcast, seq)`` (under neighbour sync only
-when it did not broadcast, and at progress ticks). ``Grant(n_ticks, B)`` ends the run: the
-node drains the last broadcasts, publishes its ``Result`` and waits for ``Stop``.
-
-Before tick 0 the node declares its subscribers, publishers and presence watches, then its
-``alive`` tokens, waits for its listeners' tokens and says ``Hello`` until the first grant
-(``node_presence.Roster``: who it has seen, and when a lost token fails the run). Its
-record, the waits after the last tick and the partial record it hands over on an abort are
-``node_finish``'s; what it is owed and holds is ``inbound.Inbound``'s.
-
-Under a fault schedule (``runtime/network/faults.py``) every owed ``State`` is still received from
-the wire, then handed to the node's ``Inbox``, which drops it, holds it back until its due
-tick, or holds it (with the predictor applied), exactly as in the in-process engine. A node
-scheduled to crash before tick ``k_c`` publishes its ``Result`` (its record up to the crash)
-when it gets ``Grant(k_c)`` (under neighbour sync: when it reaches tick ``k_c``, then its
-crash notice; its listeners stop waiting for it, ``protocol``) and then waits: the
-launcher SIGKILLs it (``node_finish.EndOfRun.await_kill``).
-
-Paced under neighbour sync (``--pace R``, ``runtime/lockstep/pacing.py``): ``Grant(0)`` carries the
-pace (t0, period, tolerance); the node starts no tick k before ``t0 + k * period`` and notes
-each tick's end against its deadline (``pacing.LateTicks``, ``pace_late`` in its Result's
-counters). Under the grant clock the coordinator paces and measures.
-
-``AgentNode.phases()`` runs the node as a generator that pauses where another node of the
-same thread may have to act first (``DECLARED``, ``READY``, ``TICK``, ``PUBLISHED``), so one
-thread can drive several round-robin (scale mode, ``spawn.run_nodes``).
+In tick k the node waits for what it is owed: the grant and the owed States, or under
+neighbour sync each neighbour's message of tick k-1. It then runs ``agent.step(k, held)``,
+publishes its ``State`` if it triggered, and then its ``Ack`` or quiet note. After the last
+tick it sends its ``Result`` and waits for ``Stop``. ``phases()`` runs the node as a
+generator, so that one thread can drive several nodes (scale mode). docs/runtime.md, "Inside
+an agent node"; docs/architecture.md, "One tick".
 """
 
 from __future__ import annotations
@@ -43,17 +15,27 @@ import socket
 import time
 from collections.abc import Callable
 
-from zenform.runtime.wire import codec, protocol
-from zenform.runtime.lockstep import cpu, pacing
-from zenform.runtime.network import faults
-from zenform.runtime.transport.bus import Planes, Transport, Watchdog, as_planes, find_stop
+from zenform.agents.graphs import listeners
+from zenform.runtime.engine.factory import (
+    agent_factory_for,
+    held_rows,
+    initial_broadcasts,
+    law_info,
+    neighbours_of,
+    warm_up,
+)
 from zenform.runtime.errors import CoordinatorLost, LockstepTimeout
-from zenform.runtime.engine.factory import (agent_factory_for, held_rows, initial_broadcasts, listeners_of,
-                                     neighbours_of, warm_up)
+from zenform.runtime.lockstep import cpu, pacing
+from zenform.runtime.lockstep.finish import EndOfRun, final_counts, result_of
 from zenform.runtime.lockstep.inbound import Inbound
-from zenform.runtime.wire.keys import Keys
-from zenform.runtime.lockstep.finish import EndOfRun, result_of
+from zenform.runtime.lockstep.options import NodeOptions
 from zenform.runtime.lockstep.presence import Roster
+from zenform.runtime.lockstep.seat import Recorder, Seat
+from zenform.runtime.network import faults
+from zenform.runtime.results.traffic import AgentCounters
+from zenform.runtime.transport.bus import Planes, Publisher, Token, Transport, Watchdog, as_planes, find_stop
+from zenform.runtime.wire import codec, protocol
+from zenform.runtime.wire.keys import Keys
 
 #: where ``phases`` pauses: alive token declared; ready; a tick done; Result published
 DECLARED, READY, TICK, PUBLISHED = "declared", "ready", "tick", "published"
@@ -64,31 +46,35 @@ class AgentNode:
 
     ``secret``: the run's key for the message tags (None: the insecure key derived from the
     run id). Anything arriving that is not a valid message of this run is rejected, counted
-    by kind and changes nothing. ``recording``: an ``AgentRecorder`` or None. Raises
-    ``TransportError`` subclasses: ``LockstepTimeout`` naming sender, receiver and tick;
-    ``CoordinatorLost``. The counters are the value of ``phases()``.
+    by kind and changes nothing. ``options``: its sync, timeouts and whether it is a client
+    (``options.NodeOptions``). ``recorder()``: an ``AgentRecorder`` (None: unrecorded).
+    Raises ``TransportError`` subclasses: ``LockstepTimeout`` naming sender, receiver and
+    tick; ``CoordinatorLost``. The counters (``AgentCounters.as_dict()``) are the value of
+    ``phases()``.
     """
 
-    def __init__(self, scenario, index: int, open_bus: Callable[[], Transport], *, run_id: str,
-                 secret: bytes | None = None, agent_factory=None,
-                 wait_timeout: float = protocol.WAIT_TIMEOUT,
-                 startup_timeout: float = protocol.STARTUP_TIMEOUT, client: bool = True,
-                 recorder: Callable[[], object] | None = None, sync: str = protocol.COORDINATOR):
-        self.by_neighbours = protocol.check_sync(scenario, sync) == protocol.NEIGHBOURS
+    def __init__(self, scenario, index: int, open_bus: Callable[[], Transport | Planes], *, run_id: str,
+                 secret: bytes | None = None, agent_factory=None, options: NodeOptions | None = None,
+                 recorder: Callable[[], Recorder] | None = None):
+        options = options or NodeOptions()
+        self.by_neighbours = protocol.check_sync(scenario, options.sync) == protocol.NEIGHBOURS
         self.scenario, self.i, self.open_bus = scenario, int(index), open_bus
         self.run_id, self.keys = run_id, Keys(run_id)
         self.cod = codec.Codec(run_id, codec.insecure_secret(run_id) if secret is None else secret)
         self.reject = self.cod.reject
         self.agent_factory, self.recorder = agent_factory, recorder
-        self.wait_timeout, self.startup_timeout, self.client = wait_timeout, startup_timeout, client
+        self.wait_timeout, self.startup_timeout = options.timeouts.wait, options.timeouts.startup
+        self.client = options.client
         self.n_ticks = int(scenario.n_ticks)
-        self.me = f"agent {self.i}"
+        self.seat = Seat(run_id, self.i, self.cod, self.n_ticks, self.wait_timeout)
+        self.me = self.seat.me
         self.k = -1
         self.published = self.crashed = False
         self.tokens: list = []
-        self.ready = None
+        self.ready: Token | None = None
         self.triggers: list[int] = []
-        self.pace = self.late = None         # neighbour sync, paced: from Grant(0) (``pacing``)
+        self.pace: pacing.Pace | None = None         # neighbour sync, paced: from Grant(0) (``pacing``)
+        self.late: pacing.LateTicks | None = None
 
     # --- start-up -------------------------------------------------------------------------
 
@@ -99,23 +85,18 @@ class AgentNode:
         self.agent = factory(sc, i)
         self.nbrs = nbrs = neighbours_of(self.agent, sc, i)
         init = initial_broadcasts(factory, sc, nbrs)
-        held = held_rows(nbrs, init)
+        law = law_info(factory, sc, self.agent)
+        held = held_rows(nbrs, init, law.broadcast_length)
         warm_up(factory, sc, i, held)
         self.rec = self.recorder() if self.recorder is not None else None
-        self.c = {"state_sent": 0, "state_bytes": 0, "ack_sent": 0, "ack_bytes": 0, "note_sent": 0,
-                  "grants_received": 0,
-                  "delivered_from": {j: 0 for j in nbrs}, "delivered_bytes_from": {j: 0 for j in nbrs},
-                  "wait_s": 0.0, "compute_s": 0.0, "send_s": 0.0, "pace_wait_s": 0.0, "pid": os.getpid(),
-                  "host": socket.gethostname()}
+        self.c = AgentCounters.for_neighbours(nbrs, pid=os.getpid(), host=socket.gethostname())
         self.seq = 0
-        faulted = not getattr(sc, "plain", True)
-        self.inbox = faults.Inbox(sc, i, nbrs, init) if faulted else None
+        faulted = not sc.plain
+        self.inbox = faults.DelayLine(sc, i, nbrs, held, predictor=law.supports_predictor) if faulted else None
         self.crash = faults.crash_ticks(sc) if faulted else {}
         self.crash_at = self.crash.get(i)
-        self.cpu_start = None
-        self.inbound = Inbound(self.me, self.run_id, self.cod, nbrs, held,
-                               {j: len(v) for j, v in init.items()}, inbox=self.inbox, counters=self.c,
-                               rec=self.rec, n_ticks=self.n_ticks, wait_timeout=self.wait_timeout,
+        self.cpu_start: tuple[float, float] | None = None
+        self.inbound = Inbound(self.seat, nbrs, held, inbox=self.inbox, counters=self.c, rec=self.rec,
                                crash=self.crash)
         self.roster = Roster(self.keys, self.me, nbrs, self.crash, n_ticks=self.n_ticks,
                              tick=lambda: self.k, client=self.client, clock=self.by_neighbours)
@@ -132,21 +113,20 @@ class AgentNode:
         self.grant_sub = clock.subscriber(self.grant_key)
         self.inbound.bind(planes, keys, wd, notes=self.by_neighbours)
         self.state_pub = control.publisher(keys.state(i))
-        self.note_pub = clock.publisher(keys.note(i)) if self.by_neighbours else None
+        self.note_pub: Publisher | None = clock.publisher(keys.note(i)) if self.by_neighbours else None
         self.ack_pub = clock.publisher(keys.ack(i))
         self.result_pub = clock.publisher(keys.result(i))
         self.hello_pub = clock.publisher(keys.hello(i))
         self.roster.watch(planes, wd)
-        self.end = EndOfRun(self.me, self.run_id, i, self.cod, wd, self.grant_sub, self.grant_key,
-                            result_pub=self.result_pub, ack_pub=self.ack_pub, n_ticks=self.n_ticks,
-                            wait_timeout=self.wait_timeout, done=lambda: self.published or self.crashed)
+        self.end = EndOfRun(self.seat, wd, self.grant_sub, self.grant_key, result_pub=self.result_pub,
+                            ack_pub=self.ack_pub, done=lambda: self.published or self.crashed)
         if self.by_neighbours:
             self.end.watch_stop(clock)      # an abort heard mid-wait (``stop_watch``)
         self.tokens = [control.token(keys.alive_control(i)), clock.token(keys.alive_agent(i))]
 
     def _await_listeners(self) -> None:
         """Block until the ``alive`` token of every listener is seen (bounded), then ready."""
-        self.roster.await_listeners(listeners_of(self.scenario, self.i), self.startup_timeout)
+        self.roster.await_listeners(listeners(self.scenario.adjacency, self.i), self.startup_timeout)
         self.ready = self.bus.clock.token(self.keys.ready_agent(self.i))
         self._hello()
 
@@ -167,7 +147,7 @@ class AgentNode:
         grant's broadcasts are drained, or at a scheduled crash (``crashed``)."""
         perf = time.perf_counter
         if self.pace is not None and self.k + 1 < self.n_ticks:      # paced: not before its start
-            self.c["pace_wait_s"] += pacing.wait_until(self.pace.start(self.k + 1))
+            self.c.pace_wait_s += pacing.wait_until(self.pace.start(self.k + 1))
         t0 = perf()
         owed = self._neighbour_round() if self.by_neighbours and self.k >= 0 else self._await_grant()
         if owed is None:
@@ -179,7 +159,7 @@ class AgentNode:
         self.inbound.drain(self.k)
         t1 = perf()
         c, k = self.c, self.k
-        c["wait_s"] += t1 - t0
+        c.wait_s += t1 - t0
         if k >= self.n_ticks:
             return False
         if self.rec is not None:
@@ -189,8 +169,8 @@ class AgentNode:
         self._send(k, triggered)
         if self.late is not None:
             self.late.note(k, time.monotonic_ns(), self.i)
-        c["compute_s"] += t2 - t1
-        c["send_s"] += perf() - t2
+        c.compute_s += t2 - t1
+        c.send_s += perf() - t2
         return True
 
     def _await_grant(self):
@@ -215,11 +195,12 @@ class AgentNode:
         if self.k < 0:
             self.roster.trust_coordinator()
         self.k = k = msg.tick
-        self.c["grants_received"] += 1
+        self.c.grants_received += 1
         if msg.pace is not None and self.by_neighbours and self.pace is None:
             self._take_pace(msg.pace)
         if self.crash_at is not None and k >= self.crash_at:
-            return self._crash_out(k)
+            self._crash_out(k)
+            return None
         self.deadline = time.monotonic() + self.wait_timeout
         return msg.broadcasters
 
@@ -227,7 +208,7 @@ class AgentNode:
         """Grant(0)'s pace (t0, period, tolerance; ``pacing``): wait for tick 0's start."""
         self.pace = pacing.Pace(*pace).local()
         self.late = pacing.LateTicks(self.pace)
-        self.c["pace_wait_s"] += pacing.wait_until(self.pace.start(0))
+        self.c.pace_wait_s += pacing.wait_until(self.pace.start(0))
 
     def _neighbour_round(self) -> list[int] | None:
         """Neighbour sync: tick k starts once every neighbour's message of tick k-1 (its
@@ -235,7 +216,8 @@ class AgentNode:
         crash, the record published)."""
         self.k = k = self.k + 1
         if self.crash_at is not None and k >= self.crash_at:
-            return self._crash_out(k)
+            self._crash_out(k)
+            return None
         # (not in the last round: the Grant(n_ticks) releasing the Result may wait there already)
         if k < self.n_ticks and protocol.every(k, protocol.STOP_POLL_EVERY) and \
                 (stop := find_stop(self.grant_sub, self.cod)):
@@ -254,7 +236,6 @@ class AgentNode:
         if self.by_neighbours:
             self.ack_pub.put(self.cod.encode(codec.Ack(self.run_id, self.i, k, False, self.seq)))
         self.crash_counters = record.counters
-        return None
 
     def _send(self, k: int, triggered: bool) -> None:
         """The State (if triggered, control plane), then the Ack (clock plane): to the
@@ -270,30 +251,29 @@ class AgentNode:
             payload = self.cod.encode(codec.state_from_vector(self.run_id, self.i, k, self.seq,
                                                               self.agent.broadcast()))
             self.state_pub.put(payload)
-            c["state_sent"] += 1
-            c["state_bytes"] += len(payload)
+            c.state_sent += 1
+            c.state_bytes += len(payload)
         if not self.by_neighbours:
-            ack_to = (self.ack_pub,)
+            ack_to: tuple[Publisher, ...] = (self.ack_pub,)
         else:
-            ack_to = () if triggered else (self.note_pub,)
+            ack_to = () if triggered or self.note_pub is None else (self.note_pub,)
             if protocol.progress_due(k, self.n_ticks):
                 ack_to += (self.ack_pub,)
             if not ack_to:
                 return
-            c["note_sent"] += not triggered
+            c.note_sent += not triggered
         payload = self.cod.encode(codec.Ack(self.run_id, self.i, k, triggered, self.seq))
         for pub in ack_to:
             pub.put(payload)
-        c["ack_sent"] += len(ack_to)
-        c["ack_bytes"] += len(payload) * len(ack_to)
+        c.ack_sent += len(ack_to)
+        c.ack_bytes += len(payload) * len(ack_to)
 
     # --- the end ----------------------------------------------------------------------------
 
     def _record(self, crashed_at: int | None = None) -> codec.Result:
-        """Its ``Result`` so far (``node_finish.result_of``)."""
-        return result_of(self.run_id, self.i, self.agent, self.triggers, self.c, k=self.k,
-                         cpu_start=self.cpu_start, inbox=self.inbox, late=self.late,
-                         rejected=self.cod.counts(), crashed_at=crashed_at)
+        """Its ``Result`` so far (``finish.final_counts``, ``finish.result_of``)."""
+        final_counts(self.c, cpu_start=self.cpu_start, inbox=self.inbox, late=self.late, crashed_at=crashed_at)
+        return result_of(self.seat, self.agent, self.triggers, self.c, self.k)
 
     def _publish_result(self) -> dict:
         """After the last tick (under neighbour sync once ``Grant(n_ticks)`` came): the Result."""

@@ -77,3 +77,17 @@ class CoordinatorHooks:
     after_ticks: Callable[[], None] | None = None
     before_stop: Callable[[], dict | None] | None = None
     on_crash: Callable[[int, int], dict | None] | None = None
+
+
+@dataclass(frozen=True)
+class NodeOptions:
+    """How one agent node runs: the run's ``sync`` and ``timeouts`` (as in ``ClockOptions``;
+    a paced run's pace comes in ``Grant(0)``) and ``client``: whether the node reaches the
+    coordinator through a router (then a lost coordinator may be an unreachable router)."""
+
+    sync: str = protocol.COORDINATOR
+    timeouts: Timeouts = field(default_factory=Timeouts)
+    client: bool = True
+
+    def __post_init__(self) -> None:
+        protocol.check_sync(None, self.sync)

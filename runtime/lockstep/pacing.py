@@ -1,17 +1,11 @@
 """Real-time pacing (``--pace R``): each tick's wall-clock deadline, the wait, the late ticks.
 
-Simulated time advances at R times wall-clock time: tick k (of length ``tick`` s) may start
-no earlier than ``t0 + k * tick / R`` and should end by its deadline ``t0 + (k+1) * tick / R``;
-one that ends later than the deadline plus ``tolerance`` is *late*: counted, by how much,
-and which agent finished it last (the critical agent). Pacing only ever waits: it never
-changes what an agent computes, so a paced run equals the unpaced one bit for bit.
-
-``t0`` is a wall-clock instant (ns since the epoch) the coordinator fixes ``LEAD_S`` ahead
-of its own clock when it starts the run, so its first message reaches every agent before
-tick 0 is due. Each process turns it into its own monotonic clock once, on receipt
-(``Pace.local``), so a clock step during the run does not move the deadlines; across hosts
-the wall clocks are assumed synchronised (NTP, chrony, PTP): an offset e shifts that host's
-deadlines by e (docs/pacing.md).
+Tick k may start no earlier than ``t0 + k * tick / R`` and should end by
+``t0 + (k + 1) * tick / R``. A tick that ends later than that plus the tolerance is late.
+``LateTicks`` counts the late ticks, how late each was and which agent finished it last.
+Pacing only ever waits, so a paced run equals the unpaced one bit for bit. ``t0`` is a
+wall-clock instant, and each process turns it into its own monotonic clock once
+(``Pace.local``). docs/pacing.md.
 """
 
 from __future__ import annotations
@@ -19,6 +13,8 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+
+from zenform.runtime.results.show import describe_pacing
 
 #: a tick that ends within this of its deadline is on time: the sleep's and the scheduler's
 #: wake-up jitter on a shared machine (Linux wakes a sleeper some 0.05-1 ms late under load)
@@ -74,13 +70,19 @@ class Pace:
         mono = time.monotonic_ns() if mono_ns is None else mono_ns
         return Pace(self.t0_ns, self.period_ns, self.tolerance_ns, mono + (self.t0_ns - wall))
 
+    def _origin(self) -> int:
+        """``origin_ns`` (ValueError before ``local``: no origin yet)."""
+        if self.origin_ns is None:
+            raise ValueError("a Pace has no origin on this process's clock before local()")
+        return self.origin_ns
+
     def start(self, k: int) -> int:
         """Tick k's earliest start, monotonic ns."""
-        return self.origin_ns + k * self.period_ns
+        return self._origin() + k * self.period_ns
 
     def deadline(self, k: int) -> int:
         """Tick k's deadline (the start of tick k+1), monotonic ns."""
-        return self.origin_ns + (k + 1) * self.period_ns
+        return self._origin() + (k + 1) * self.period_ns
 
     def lateness(self, k: int, end_ns: int) -> int:
         """How far past its deadline tick k ended (ns; <= 0: on time, tolerance aside)."""
@@ -90,8 +92,10 @@ class Pace:
 def new_pace(tick_s: float, rate: float, tolerance: float | None = None, *,
              lead_s: float = LEAD_S) -> Pace:
     """The coordinator's pace for a run starting now (t0 = wall clock now + ``lead_s``)."""
-    tol = check_tolerance(tolerance)
-    p = Pace(time.time_ns() + round(lead_s * 1e9), period_ns(tick_s, check_rate(rate)), round(tol * 1e9))
+    tol, r = check_tolerance(tolerance), check_rate(rate)
+    if r is None:
+        raise PaceError("a pace needs a rate")
+    p = Pace(time.time_ns() + round(lead_s * 1e9), period_ns(tick_s, r), round(tol * 1e9))
     return p.local()
 
 
@@ -153,7 +157,7 @@ def summarise(pace_info: dict, reports: list[dict], n_ticks: int) -> dict:
             if k not in worst or late > worst[k][0]:
                 worst[k] = (late, who)
     last_by: dict[int, int] = {}
-    for late, who in worst.values():
+    for _late, who in worst.values():
         last_by[who] = last_by.get(who, 0) + 1
     max_ns = max((r["max_ns"] for r in reports), default=0)
     lates = [late for late, _ in worst.values()]
@@ -167,7 +171,7 @@ def summarise(pace_info: dict, reports: list[dict], n_ticks: int) -> dict:
         "max_late_s": max_ns / 1e9,
         "mean_late_s": (sum(lates) / len(lates) / 1e9) if lates else 0.0,
         "worst_tick": wk,
-        "critical_agent": worst[wk][1] if worst else None,
+        "critical_agent": worst[wk][1] if wk is not None else None,
         "last_by_agent": {str(a): last_by[a] for a in sorted(last_by)},
         "worst": [[k, worst[k][0] / 1e9, worst[k][1]] for k in ranked[:WORST_LISTED]],
         "truncated": truncated,
@@ -175,11 +179,5 @@ def summarise(pace_info: dict, reports: list[dict], n_ticks: int) -> dict:
 
 
 def describe(p: dict) -> str:
-    """One line for the CLI summary and ``zenform show``."""
-    head = f"pace {p['rate']:g}x ({p['period_s'] * 1e3:.3g} ms a tick, tolerance {p['tolerance_s'] * 1e3:.3g} ms)"
-    if not p["late_ticks"]:
-        return f"{head}: no late tick of {p['ticks']}"
-    more = "+" if p.get("truncated") else ""
-    return (f"{head}: {p['late_ticks']}{more} of {p['ticks']} ticks late, largest "
-            f"{p['max_late_s'] * 1e3:.3g} ms, mean {p['mean_late_s'] * 1e3:.3g} ms, "
-            f"critical agent {p['critical_agent']} (last in tick {p['worst_tick']})")
+    """One line for the CLI summary and ``zenform show`` (``results.show.describe_pacing``)."""
+    return describe_pacing(p)

@@ -1,18 +1,10 @@
-"""Who one agent node sees: the coordinator's and the agents' liveliness tokens.
+"""Who one agent node sees: the coordinator's and the agents' liveliness tokens (``Roster``).
 
-The node watches three presence channels (``bus.Presence``, on its ``bus.Watchdog``'s
-thread): the coordinator's ``alive`` token (clock plane), every agent's ``alive/control``
-token (control plane) and, under neighbour sync, every agent's ``alive/agent`` token on the
-clock plane (its tick-note subscribers are up). At start-up the node waits until it has
-seen both tokens of every listener (bounded by the start-up wait), so no State or tick note
-it sends can go unheard.
-
-Tokens are hints: anyone may declare one. The coordinator's loss counts only once its first
-valid ``Grant`` was read (``Roster.trust_coordinator``); a neighbour's loss mid-run fails the
-node's wait at once (``NeighbourLost``), unless the fault schedule crashes that neighbour,
-so that the node hands its record over within the coordinator's partial-record window
-instead of waiting ``wait_timeout``. A token that goes before the first tick is forgotten
-(a forged token gone before the start counts as not seen).
+At start-up the node waits until it has seen the tokens of every listener, so nothing it
+sends goes unheard. Tokens are only hints. The coordinator's loss counts only after its
+first valid ``Grant``, and a token that goes before the first tick is forgotten. A
+neighbour's loss mid-run fails the node's wait at once (``NeighbourLost``), unless a crash
+fault is scheduled for that neighbour. docs/wire-format.md, "Reliability and security".
 """
 
 from __future__ import annotations
@@ -20,9 +12,9 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable
 
-from zenform.runtime.wire import protocol
-from zenform.runtime.transport.bus import Planes, Watchdog
 from zenform.runtime.errors import CoordinatorLost, LockstepTimeout, NeighbourLost
+from zenform.runtime.transport.bus import Planes, Presence, Watchdog
+from zenform.runtime.wire import protocol
 from zenform.runtime.wire.keys import Keys
 
 
@@ -45,19 +37,21 @@ class Roster:
         self.coordinator_present = False     # its token, as the presence events last said
         self.seen: set[int] = set()          # agents whose alive token was seen (control plane)
         self.seen_clock: set[int] = set()    # ... and on the clock plane
-        self.live = self.nbr_live = self.clock_live = None
+        self.live: Presence | None = None
+        self.nbr_live: Presence | None = None
+        self.clock_live: Presence | None = None
 
     def watch(self, planes: Planes, wd: Watchdog) -> None:
         """Declare the presence channels on ``planes`` and have ``wd`` watch them."""
         keys = self.keys
         self.bus, self.wd = planes, wd
-        self.live = planes.clock.presence(keys.alive_coordinator)
-        wd.watch(self.live, self.on_coordinator)
-        self.nbr_live = planes.control.presence(keys.all_alive_control)
-        wd.watch(self.nbr_live, self.on_agent)
+        self.live = live = planes.clock.presence(keys.alive_coordinator)
+        wd.watch(live, self.on_coordinator)
+        self.nbr_live = nbr_live = planes.control.presence(keys.all_alive_control)
+        wd.watch(nbr_live, self.on_agent)
         if self.clock:              # the listeners' tick-note subscribers, on the clock plane
-            self.clock_live = planes.clock.presence(keys.all_alive_agents)
-            wd.watch(self.clock_live, self.on_agent_clock)
+            self.clock_live = clock_live = planes.clock.presence(keys.all_alive_agents)
+            wd.watch(clock_live, self.on_agent_clock)
 
     def channels(self) -> tuple:
         """The declared presence channels (None where not declared), to undeclare."""

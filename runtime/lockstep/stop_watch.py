@@ -1,18 +1,11 @@
 """An agent's watch for the coordinator's ``Stop`` while its main thread waits elsewhere.
 
-Under neighbour sync an agent reads the grant key only at the start, every
-``protocol.STOP_POLL_EVERY`` ticks and at the end; in between it may block on a neighbour's
-tick note for a whole ``wait_timeout``. When the run is aborted (``Stop(ok=False)``) such an
-agent would learn of it only once the coordinator's liveliness token goes, which is after the
-coordinator's wait for the survivors' records (``protocol.PARTIAL_WAIT``): its record would
-miss the partial record. ``StopWatch`` is a second subscriber on the grant key that the
-node's ``bus.Watchdog`` polls like a presence channel (``Watchdog.watch``): a sealed ``Stop``
-becomes an event, and the node's handler fails its wait at once.
-
-Bounded: at most ``STOP_BATCH`` payloads are read per poll (a flood on the grant key cannot
-hold the watchdog thread); foreign payloads are skipped without being counted (the main
-grant subscriber, which gets the same payloads, counts them), so rejection counts do not
-change.
+Under neighbour sync a node reads the grant key only now and then, and it may block on a
+neighbour's tick note for a whole wait timeout. ``StopWatch`` is a second subscriber on the
+grant key, polled by the node's ``bus.Watchdog``. A sealed ``Stop`` fails the node's wait
+at once, so its record still reaches the partial record. Each poll reads at most
+``STOP_BATCH`` payloads and skips foreign ones without counting them (the main subscriber
+counts them).
 """
 
 from __future__ import annotations

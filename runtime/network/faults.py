@@ -1,40 +1,16 @@
-"""Fault injection: the ``[faults]`` schedule and its seeded per-link decisions.
+"""Fault injection: the ``[faults]`` schedule and its seeded per-link decisions, for every engine.
 
-One place for both engines. Faults act in simulated time at the receiving end of each
-directed link ``j -> i``: the receiver is offered every broadcast of j in send order (the
-in-process engine hands it over; the distributed runtime receives every ``State`` on the
-wire, so the lock-step protocol stays exact) and its ``Inbox`` decides, per message:
-
-1. **outage**: the broadcast instant ``t_s = (k_s + 1) h`` lies in an outage (or partition)
-   window of the link: dropped;
-2. **loss**: Bernoulli with probability ``loss``, or Gilbert-Elliott: a good/bad Markov
-   chain stepped once per message (``p_good_bad``, ``p_bad_good``), then a drop with
-   ``loss_good`` or ``loss_bad``;
-3. **delay**: ``d = delay_ticks + ceil(U tau_max / h)``, ``U`` uniform on [0, 1): the
-   message, normally held from tick ``k_s + 1``, is held from tick ``k_s + 1 + d`` (the tick
-   in which it falls due). Messages may overtake each other; the receiver holds the newest
-   by ``seq`` and discards an older one that falls due later (``superseded``).
-
-The random draws come from ``SeedSequence([seed, FAULT_TAG]).spawn(N * N)[j * N + i]``,
-three uniforms per message whatever the options (so a link's decisions depend only on the
-seed, the link and the message's seq), so both engines decide identically.
-
-A crash ``{agent, time}`` stops follower ``agent`` before tick ``k_c = ceil(time / h)``:
-it computes ticks ``0 .. k_c - 1``; its record ends at sample ``k_c`` (NaN after); its
-neighbours keep holding its last delivered broadcast (``zenform run`` SIGKILLs its process).
-
-Every injected fault is an event ``(kind, sender, receiver, seq, sent_tick, tick)`` with
-``tick`` the tick it takes effect (arrival tick of a dropped message, due tick of a delayed
-one, crash tick); the run directory gets them as ``faults.npz`` and ``traffic.json`` the
-totals ``state_messages_dropped`` and ``state_messages_delayed``.
+Faults act at the receiving end of each directed link j -> i, in simulated time. The
+receiver is offered every broadcast of j in send order, and the fault buffer decides for
+each one: drop it (outage or loss), hold it back (delay), or hold it (with the predictor).
+Each link draws from its own seeded stream, so both engines decide alike. Every decision
+and every crash is an event (``EVENT_FIELDS``). The rules: docs/scenarios.md, "Faults".
 """
 
 from __future__ import annotations
 
 import heapq
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -123,34 +99,33 @@ class LinkChannel:
         return 0, d
 
 
-class Inbox:
-    """What follower ``i`` holds of its neighbours, under the fault schedule and the predictor.
+class DelayLine:
+    """What follower ``i`` holds of its neighbours, under the fault schedule and the predictor:
+    each message dropped, held back until it falls due, or held.
 
+    ``held``: the (K, B) broadcasts held at t = 0, in neighbour order (copied).
     ``offer(j, seq, sent_tick, vec)`` hands over j's broadcast of tick ``sent_tick`` (in
     the tick after it was sent, in seq order); ``held(k)`` returns the (K, B) rows the agent
-    integrates tick k with, in neighbour order. The predictor (``x_hat``, ``x'^c``) applies
-    to the paper's law only (B = 6 and a ``[controller]``); any other law holds the raw
-    broadcasts.
+    integrates tick k with, in neighbour order. ``predictor``: the law supports the
+    predictor (``LawInfo.supports_predictor``, the paper's law): the rows are then
+    ``x_hat, x'^c`` under ``scenario.predictor``; otherwise the raw broadcasts.
     """
 
-    def __init__(self, scenario, i: int, neighbours, initial: dict[int, np.ndarray]):
+    def __init__(self, scenario, i: int, neighbours, held: np.ndarray, *, predictor: bool = False):
         self.i = int(i)
         self.nbrs = tuple(int(j) for j in neighbours)
         self.row = {j: r for r, j in enumerate(self.nbrs)}
         k = len(self.nbrs)
-        b = len(next(iter(initial.values()))) if initial else 6
-        self.raw = np.zeros((k, b))
-        for j, r in self.row.items():
-            self.raw[r] = initial[j]
+        self.raw = np.array(held, dtype=np.float64)
+        b = self.raw.shape[1]
         self.seq = np.zeros(k, dtype=np.int64)
         self.sent = np.full(k, INITIAL_SENT_TICK, dtype=np.int64)   # t = 0 state: held from tick 0
         self.delivered = np.zeros(k, dtype=np.int64)    # tick it became held
         self.channels = {j: LinkChannel(scenario, j, self.i) for j in self.nbrs}
         self.pending: list[tuple[int, int, int, int, np.ndarray]] = []  # (due, row, seq, sent, vec)
         self.tick = float(scenario.time.tick)
-        paper = b == 6 and getattr(scenario, "controller", None) is not None
-        self.mode = getattr(scenario, "predictor", "off") if paper else "off"
-        self.horizon = float(getattr(scenario, "predictor_horizon", 0.0))
+        self.mode = scenario.predictor if predictor else "off"
+        self.horizon = float(scenario.predictor_horizon)
         self.events: list[tuple[int, int, int, int, int, int]] = []
         self.dropped = 0
         self.delayed = 0
@@ -221,15 +196,13 @@ def event_array(events) -> np.ndarray:
 
 
 def replay(scenario, trigger_ticks) -> np.ndarray:
-    """The fault events of a run from its trigger ticks alone (the same Inbox decisions the
-    engines made live): for the in-process engine's record and as a cross-check."""
+    """The fault events of a run from its trigger ticks alone (the same DelayLine decisions
+    the engines made live): for the reference engine's record and as a cross-check."""
     n, n_ticks = int(scenario.n_followers), int(scenario.n_ticks)
     crash = crash_ticks(scenario)
-    zero = np.zeros(1)                    # the decisions do not depend on the vector
-    inboxes = [Inbox(scenario, i, scenario.neighbours(i), {j: zero for j in scenario.neighbours(i)})
+    zero = np.zeros(1)                    # the decisions depend neither on the vector nor the predictor
+    inboxes = [DelayLine(scenario, i, scenario.neighbours(i), np.zeros((len(scenario.neighbours(i)), 1)))
                for i in range(n)]
-    for box in inboxes:
-        box.mode = "off"                  # no predictor needed to replay decisions
     listeners = [[i for i in range(n) if j in inboxes[i].row] for j in range(n)]
     by_tick: dict[int, list[int]] = {}
     for j, ticks in enumerate(trigger_ticks):
@@ -251,8 +224,9 @@ def replay(scenario, trigger_ticks) -> np.ndarray:
     return event_array(events)
 
 
-def summary(events: np.ndarray, scenario) -> dict:
-    """Totals for ``traffic.json``."""
+def summary(events, scenario) -> dict:
+    """The fault totals for ``traffic.json`` of a run's events (``event_array`` order)."""
+    events = event_array(events)
     kinds = events[:, 0] if len(events) else np.zeros(0, dtype=np.int64)
     per_link: dict[str, dict] = {}
     for kind, j, i, *_ in events.tolist():
@@ -274,40 +248,17 @@ def summary(events: np.ndarray, scenario) -> dict:
     }
 
 
-def write_record(path: str | Path, scenario, events: np.ndarray | None = None, *,
-                 trigger_ticks=None, extra: dict | None = None) -> dict:
-    """Write ``faults.npz`` into the run directory and merge the totals into ``traffic.json``.
-
-    ``events``: the engine's live log; without it the events are replayed from
-    ``trigger_ticks`` (or from the directory's ``timeseries.npz``). Returns the totals.
-    """
-    from zenform.runtime.results.rundir import atomic_write_bytes, atomic_write_json
-
-    path = Path(path)
-    if events is None:
-        if trigger_ticks is None:
-            with np.load(path / "timeseries.npz") as data:
-                agents, ticks = data["trigger_agent"], data["trigger_tick"]
-            trigger_ticks = [ticks[agents == i] for i in range(scenario.n_followers)]
-        events = replay(scenario, trigger_ticks)
+def record_arrays(events) -> dict[str, np.ndarray]:
+    """What ``faults.npz`` holds: one int64 column per ``EVENT_FIELDS`` name (rows in
+    ``event_array`` order) and the kind codes with their names."""
     events = event_array(events)
-    import io
-
-    bio = io.BytesIO()
-    np.savez_compressed(bio, **{name: events[:, c] for c, name in enumerate(EVENT_FIELDS)},
-                        kind_names=np.array([KINDS[k] for k in sorted(KINDS)]),
-                        kind_codes=np.array(sorted(KINDS), dtype=np.int64))
-    atomic_write_bytes(path / "faults.npz", bio.getvalue())
-    totals = summary(events, scenario) | dict(extra or {})
-    tpath = path / "traffic.json"
-    traffic = json.loads(tpath.read_text()) if tpath.exists() else {}
-    traffic.update(totals)
-    atomic_write_json(tpath, traffic)
-    return totals
+    return {**{name: events[:, c] for c, name in enumerate(EVENT_FIELDS)},
+            "kind_names": np.array([KINDS[k] for k in sorted(KINDS)]),
+            "kind_codes": np.array(sorted(KINDS), dtype=np.int64)}
 
 
-def load_record(path: str | Path) -> np.ndarray:
-    """``faults.npz`` back as the (M, 6) event array."""
-    with np.load(Path(path) / "faults.npz") as data:
-        return np.stack([data[name] for name in EVENT_FIELDS], axis=1) if len(data["kind"]) else \
-            np.zeros((0, 6), dtype=np.int64)
+def events_of(arrays) -> np.ndarray:
+    """``record_arrays`` (as read back from ``faults.npz``) as the (M, 6) event array."""
+    if not len(arrays["kind"]):
+        return np.zeros((0, 6), dtype=np.int64)
+    return np.stack([arrays[name] for name in EVENT_FIELDS], axis=1)

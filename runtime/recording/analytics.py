@@ -1,10 +1,9 @@
 """Rerun's usage analytics, turned off before rerun is imported (``analytics_off``).
 
-rerun's viewer and SDK send usage analytics unless their config file says no (what
-``rerun analytics disable`` writes). ``runtime/recording/stream.py``, the one module that
-imports rerun first (every other ``rerun_*`` module imports it before rerun), calls
-``analytics_off`` before ``import rerun``: every process of ours that records, and every
-viewer it spawns, stays off the network. No rerun import here.
+rerun's viewer and SDK send usage analytics unless their config file says no, which is what
+``rerun analytics disable`` writes. ``stream``, the module of this room that imports rerun
+first, calls ``analytics_off`` before ``import rerun``. So every process of ours that
+records, and every viewer it spawns, stays off the network. This module never imports rerun.
 """
 
 from __future__ import annotations

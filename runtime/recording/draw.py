@@ -1,13 +1,10 @@
 """What a recording draws, decided from the run's history, and the array shapes rerun takes.
 
-A law's history is a dict of per-follower records ``(K, ...)`` (``Agent.history()``) or,
-stacked, ``(K, N, ...)`` (``SimResult.series``). What is drawn of it:
-
-- positions: an ``"x"`` entry of width 1, 2 or 3, padded to 3-D with zeros (a 1-D state
-  becomes points on a line); without one, nothing 3-D but the broadcast log;
-- plots: the paper's law shows ``error`` and ``u``; any other law every series, each a
-  per-follower scalar series of its components (``x`` too when it is 1-D);
-- the leader and the formation only when the scenario has them.
+A history is a dict of per-follower records ``(K, ...)``, or stacked ``(K, N, ...)``. An
+``"x"`` entry of width 1 to 3 gives the 3-D points, padded with zeros. The paper's law plots
+``error`` and ``u``, and any other law plots every series, one line per follower and
+component. The leader and the formation are drawn only when the scenario has them.
+docs/runtime.md, "What a recording holds".
 """
 
 from __future__ import annotations
@@ -17,9 +14,11 @@ import re
 
 import numpy as np
 
+from zenform.agents.contract import names_paper_law as paper_law  # without importing a law: replays anywhere
+from zenform.agents.graphs import listeners
 from zenform.runtime.recording.stream import PAPER_SWARM_VIEWS, PAPER_VIEWS, TIMELINE, swarm_mode
-from zenform.runtime.results.traffic_model import listeners
 
+# isort: split
 import rerun as rr  # noqa: E402  (after rerun_stream: analytics are off)
 
 #: the paper's plotted series (3 components each)
@@ -31,18 +30,9 @@ AXES = "xyz"
 
 # ----------------------------------------------------------------------------- what to draw
 
-def paper_law(scenario) -> bool:
-    """True when the scenario runs the paper's law; decided without importing any law, so a
-    run directory replays where the plug-in is not installed."""
-    from zenform.agents.contract import DEFAULT_AGENT
-
-    agent = getattr(scenario, "agent", None)
-    return agent is None or agent.cls == DEFAULT_AGENT
-
-
 def has_formation(scenario) -> bool:
     """The scenario has a leader and a formation: desired points and the polygon are drawn."""
-    return getattr(scenario, "leader", None) is not None and getattr(scenario, "formation", None) is not None
+    return scenario.leader is not None and scenario.formation is not None
 
 
 def positions_of(x) -> np.ndarray | None:
@@ -178,7 +168,7 @@ def _arrow_rows(send_ticks: np.ndarray, senders: np.ndarray, scenario,
     listener, and an empty row at the next sample when nothing is sent then, so an arrow
     shows at the tick it was sent only. Returns (row samples, row lengths, origins,
     vectors, sender of each arrow)."""
-    fan = [np.asarray(listeners(scenario, j), dtype=np.int64) for j in range(scenario.n_followers)]
+    fan = [np.asarray(listeners(scenario.adjacency, j), dtype=np.int64) for j in range(scenario.n_followers)]
     n_arrows = np.array([len(fan[j]) for j in senders], dtype=np.int64)
     src = np.repeat(senders, n_arrows)
     at = np.repeat(send_ticks, n_arrows)

@@ -1,13 +1,11 @@
 """Live recording of a distributed run: each follower's process logs its own part
-(``AgentRecorder``), the launcher the parts no agent owns (``log_shared``); all into one
-recording (same application and recording ids), merged with ``rerun_stream.merge_rrd``.
+(``AgentRecorder``), and the launcher logs the parts no agent owns (``log_shared``).
 
-The same entities as ``rerun_replay.log_run``, drawn from what the law's history has
-(``rerun_draw``). The paper's law: the receiver draws each delivery's arrow from the
-sender's broadcast position (the first three values of the State message), grey where the
-fault inbox dropped it. A plug-in law's broadcast need not start with a position, so its
-arrows are drawn by the launcher from the result, after the run, as replay draws them.
-Non-strict throughout: a failure warns once and logging stops; the run goes on unchanged.
+All parts go into one recording (the same application and recording ids), merged with
+``stream.merge_rrd``, with the entities of ``replay.log_run``. For the paper's law a receiver
+draws each delivery as an arrow from the sender's broadcast position, grey where faults
+dropped it. A plug-in law's arrows are drawn by the launcher after the run. A failure warns
+once and stops the logging; the run goes on unchanged.
 """
 
 from __future__ import annotations
@@ -15,15 +13,36 @@ from __future__ import annotations
 import numpy as np
 
 from zenform.agents.formation import formation_trajectory
+from zenform.agents.graphs import listeners
 from zenform.agents.leader import leader_trajectory
-from zenform.runtime.recording.draw import (_fade, _geometry_samples, _palette, _rgba, _time, _trails, columns_of,
-                                        component_colors, component_names, has_formation, paper_law, plot_views,
-                                        plotted, positions_of, series_path)
+from zenform.runtime.recording.draw import (
+    _fade,
+    _geometry_samples,
+    _palette,
+    _rgba,
+    _time,
+    _trails,
+    columns_of,
+    component_colors,
+    component_names,
+    has_formation,
+    paper_law,
+    plot_views,
+    plotted,
+    positions_of,
+    series_path,
+)
 from zenform.runtime.recording.replay import _Log, formation_strips, log_arrows, per_follower, sorted_broadcasts
-from zenform.runtime.recording.stream import (DEFAULT_STRIDE, DEFAULT_TRAIL, TRAIL_SEGMENTS, default_blueprint,
-                                          swarm_mode, warn_once)
-from zenform.runtime.results.traffic_model import listeners
+from zenform.runtime.recording.stream import (
+    DEFAULT_STRIDE,
+    DEFAULT_TRAIL,
+    TRAIL_SEGMENTS,
+    default_blueprint,
+    swarm_mode,
+    warn_once,
+)
 
+# isort: split
 import rerun as rr  # noqa: E402  (after rerun_stream: analytics are off)
 
 DROPPED_RGBA = [150, 150, 150, 200]
@@ -55,7 +74,7 @@ class AgentRecorder:
         self.window = max(TRAIL_SEGMENTS, int(round(trail / (self.tick * self.stride))))
         self.flush_ticks = max(1, int(flush_ticks))
         self.color = _palette(self.n)[self.i]
-        self.fan = sorted(listeners(scenario, self.i))
+        self.fan = sorted(listeners(scenario.adjacency, self.i))
         self.paper = paper_law(scenario)
         self.formation = has_formation(scenario)
         self.plots: dict[str, int] | None = {"error": 3, "u": 3} if self.paper else None   # a law's: first flush
@@ -115,6 +134,7 @@ class AgentRecorder:
         if points and self.formation:
             s.log(f"world/desired/{i}", rr.Points3D.from_fields(colors=[_rgba(c, 0.5)], radii=[self.radius * 0.6]),
                   static=True)
+        assert self.plots is not None, "set before the statics: the paper's at the start, a law's at its first flush"
         for name, width in self.plots.items():
             s.log(f"{series_path(name, False, width)}/{i}",
                   rr.SeriesLines(names=component_names(i, width), colors=component_colors(c, width), widths=[1.0]),
@@ -149,6 +169,7 @@ class AgentRecorder:
             rec = agent.history()
             x, series, desired = (self._paper_batch if self.paper else self._law_batch)(rec, a, b)
             ks = np.arange(a, b)
+            assert self.plots is not None, "the batch above set a law's plots"
             for name, y in series.items():
                 y = y.reshape(len(ks), -1)
                 self.stream.send_columns(f"{series_path(name, False, self.plots[name])}/{self.i}",

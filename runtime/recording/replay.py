@@ -1,9 +1,9 @@
 """A finished run replayed into a rerun recording in bulk: one ``send_columns`` per entity.
 
-``log_run`` draws what the run's history has (``runtime/recording/draw.py``): 3-D points and
-trails from an ``"x"`` series, the leader and the formation when the scenario has them, every
-broadcast as arrows and an event row, the plotted series per follower. Entity paths are in
-``runtime/recording/__init__.py``'s docstring.
+``log_run`` draws what the run's history has (``draw``): 3-D points and trails from an
+``"x"`` series, the leader and the formation when the scenario has them, every broadcast as
+arrows and an event row, and the plotted series per follower. The entities:
+docs/runtime.md, "What a recording holds".
 """
 
 from __future__ import annotations
@@ -15,14 +15,37 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from zenform.agents.formation import formation_trajectory, polygon_order
+from zenform.agents.graphs import listeners
 from zenform.agents.leader import leader_trajectory
-from zenform.runtime.recording.draw import (_arrow_rows, _fade, _geometry_samples, _palette, _rgba, _time, _trails,
-                                        columns_of, component_colors, component_names, plot_views, plotted,
-                                        positions_of, series_path)
-from zenform.runtime.recording.stream import (DEFAULT_STRIDE, DEFAULT_TRAIL, TRAIL_SEGMENTS, default_blueprint,
-                                          open_stream, recording_id_for, swarm_mode)
-from zenform.runtime.results.traffic_model import listeners
+from zenform.agents.scenario import scenario_from_dict
+from zenform.runtime.recording.draw import (
+    _arrow_rows,
+    _fade,
+    _geometry_samples,
+    _palette,
+    _rgba,
+    _time,
+    _trails,
+    columns_of,
+    component_colors,
+    component_names,
+    plot_views,
+    plotted,
+    positions_of,
+    series_path,
+)
+from zenform.runtime.recording.stream import (
+    DEFAULT_STRIDE,
+    DEFAULT_TRAIL,
+    TRAIL_SEGMENTS,
+    default_blueprint,
+    open_stream,
+    recording_id_for,
+    swarm_mode,
+)
+from zenform.runtime.results.rundir import load_manifest_and_result
 
+# isort: split
 import rerun as rr  # noqa: E402  (after rerun_stream: analytics are off)
 
 if TYPE_CHECKING:
@@ -34,7 +57,8 @@ class _Log:
     """A stream that remembers the entity paths it was given (``log_run``'s ``entities``)."""
 
     def __init__(self, stream: rr.RecordingStream):
-        self.stream, self.entities = stream, []
+        self.stream = stream
+        self.entities: list[str] = []
 
     def _seen(self, path: str) -> None:
         if path not in self.entities:
@@ -85,8 +109,8 @@ def geometry_of(scenario: Scenario, result: SimResult, stride: int, trail: float
 
 # ----------------------------------------------------------------------------- statics and geometry
 
-def _log_leader(log: _Log, g: Geometry) -> None:
-    x0 = g.leader.astype(np.float32)
+def _log_leader(log: _Log, g: Geometry, leader: np.ndarray) -> None:
+    x0 = leader.astype(np.float32)
     log.static("world/leader", rr.Points3D.from_fields(colors=[[20, 20, 20]], radii=[g.radius * 1.3],
                                                        labels=["leader"]))
     log.send("world/leader", [g.time], rr.Points3D.columns(positions=x0))
@@ -142,21 +166,21 @@ def formation_strips(scenario: Scenario, x: np.ndarray, desired: np.ndarray) -> 
     return poly.reshape(-1, len(closed), 3)
 
 
-def _log_formation(log: _Log, scenario: Scenario, g: Geometry) -> None:
+def _log_formation(log: _Log, scenario: Scenario, g: Geometry, desired: np.ndarray) -> None:
     log.static("world/formation", rr.LineStrips3D.from_fields(colors=[[200, 30, 30], [120, 120, 120, 110]],
                                                               labels=["formation", "desired formation"],
                                                               show_labels=False))
-    log.send("world/formation", [g.time], rr.LineStrips3D.columns(strips=formation_strips(scenario, g.x, g.desired))
+    log.send("world/formation", [g.time], rr.LineStrips3D.columns(strips=formation_strips(scenario, g.x, desired))
              .partition(np.full(len(g.idx), 2)))
 
 
 def _log_geometry(log: _Log, scenario: Scenario, g: Geometry, colors: np.ndarray, swarm: bool) -> None:
     log.static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
     if g.leader is not None:
-        _log_leader(log, g)
+        _log_leader(log, g, g.leader)
     (_log_swarm if swarm else _log_followers)(log, g, colors)
     if g.desired is not None:
-        _log_formation(log, scenario, g)
+        _log_formation(log, scenario, g, g.desired)
 
 
 # ----------------------------------------------------------------------------- broadcasts
@@ -176,7 +200,7 @@ def log_arrows(log: _Log, scenario: Scenario, x_all: np.ndarray, agents: np.ndar
     the sender to each listener at the sample it was sent (k + 1), with the state it carried."""
     n = x_all.shape[1]
     groups = [("world/broadcasts", np.ones(len(agents), bool))] if swarm else \
-        [(f"world/broadcasts/{j}", agents == j) for j in range(n) if listeners(scenario, j)]
+        [(f"world/broadcasts/{j}", agents == j) for j in range(n) if listeners(scenario.adjacency, j)]
     for path, mask in groups:
         if not mask.any():
             continue
@@ -196,7 +220,7 @@ def _log_broadcasts(log: _Log, scenario: Scenario, result: SimResult, g: Geometr
     if g is not None:
         log_arrows(log, scenario, g.x_all, agents, sent_at, colors, swarm)
     if len(ticks):
-        fan = {j: listeners(scenario, j) for j in range(result.n_followers)}
+        fan = {j: list(listeners(scenario.adjacency, j)) for j in range(result.n_followers)}
         text = [f"follower {j} broadcast to {fan[j]}" for j in agents.tolist()]
         log.send("events/triggers", [_time(sent_at, scenario.time.tick)],
                  rr.TextLog.columns(text=text, color=colors[agents]))
@@ -289,10 +313,7 @@ def replay_run(run_dir: str | Path, *, rrd: str | Path | None = None, spawn: boo
     """Turn a finished run directory (either engine, any law) into a recording: to the file
     ``rrd``, a spawned viewer or a viewer at ``connect``. Returns ``log_run``'s counts plus
     ``rrd`` and ``recording_id``."""
-    from zenform.agents.scenario import scenario_from_dict
-    from zenform.runtime.results.rundir import load_run
-
-    manifest, result = load_run(run_dir)
+    manifest, result = load_manifest_and_result(run_dir)
     scenario = scenario_from_dict(manifest["scenario"], source=str(Path(run_dir) / "manifest.json"))
     recording_id = recording_id_for(manifest)
     stream = open_stream(recording_id, rrd=rrd, spawn=spawn, connect=connect)

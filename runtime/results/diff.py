@@ -13,10 +13,11 @@ from __future__ import annotations
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeGuard
 
 import numpy as np
 
-from zenform.runtime.results.rundir import RunDirError, load_run
+from zenform.runtime.results.rundir import RunDirError, load_manifest_and_result
 from zenform.runtime.results.show import read_json, read_manifest
 
 TRIGGER_ARRAYS = ("trigger_agent", "trigger_tick")
@@ -136,9 +137,9 @@ def compare_triggers(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[ArrayDif
     """Per-follower trigger lists; the summary row counts the (follower, tick) events in one run only."""
     n = max(len(a), len(b))
     empty = np.zeros(0, dtype=np.int64)
-    per = [first_trigger_difference(i, a[i] if i < len(a) else empty, b[i] if i < len(b) else empty)
-           for i in range(n)]
-    per = tuple(d for d in per if d is not None)
+    found = [first_trigger_difference(i, a[i] if i < len(a) else empty, b[i] if i < len(b) else empty)
+             for i in range(n)]
+    per = tuple(d for d in found if d is not None)
     events = lambda lists: {(i, int(k)) for i, ks in enumerate(lists) for k in ks}   # noqa: E731
     only = events(a) ^ events(b)
     count = lambda lists: (sum(len(k) for k in lists),)                               # noqa: E731
@@ -158,7 +159,7 @@ def _metric_equal(a, b, tol: float) -> bool:
     return a == b
 
 
-def _number(v) -> bool:
+def _number(v) -> TypeGuard[int | float]:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
@@ -181,7 +182,7 @@ def _load(run_dir: Path):
         state = "the run is incomplete" if not manifest.get("complete") else "the directory has none"
         raise RunDirError(f"{run_dir}: no timeseries.npz ({state})")
     try:
-        _, result = load_run(run_dir)
+        _, result = load_manifest_and_result(run_dir)
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise RunDirError(f"{run_dir}: unreadable timeseries.npz ({type(exc).__name__}: {exc})") from None
     metrics = read_json(run_dir / "metrics.json")

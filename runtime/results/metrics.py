@@ -87,9 +87,11 @@ def compute_metrics(result: SimResult, tick: float, tol: float = DEFAULT_TOL) ->
     else:
         out["broadcasts_per_tick_post"] = None
     final = None if error is None else error[-1]
-    out["final_max_abs_error"] = float(np.nanmax(np.abs(final))) if final is not None and not np.all(np.isnan(final)) else None
+    out["final_max_abs_error"] = (float(np.nanmax(np.abs(final)))
+                                  if final is not None and not np.all(np.isnan(final)) else None)
     i0, window = late_window(result.t)
     out["late_window"] = window
     late_err = None if error is None else np.abs(error[i0:])
-    out["mean_abs_error_late"] = float(np.nanmean(late_err)) if late_err is not None and np.isfinite(late_err).any() else None
+    out["mean_abs_error_late"] = (float(np.nanmean(late_err))
+                                  if late_err is not None and np.isfinite(late_err).any() else None)
     return out

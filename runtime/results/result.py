@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from zenform.agents.contract import is_default_agent
+from zenform.agents.formation import formation_error_series
 from zenform.agents.scenario import Scenario
 
 #: the paper law's series, in the order ``timeseries.npz`` has always stored them
@@ -27,13 +29,17 @@ class SimResult:
     """``t`` (K,) and ``series[name]`` (K, N, ...) sampled at t = k*tick, k = 0..n_ticks.
 
     ``trigger_ticks[i]`` holds the ticks k at whose end follower i broadcast (its trigger
-    instants are ``(k + 1) * tick``); t = 0 is not a trigger.
+    instants are ``(k + 1) * tick``); t = 0 is not a trigger. A faulted in-process run also
+    sets ``fault_events`` (M, 6) and ``held_at_end`` (per follower, the (K, B) broadcasts it
+    held last); they are None otherwise.
     """
 
     t: np.ndarray
     series: dict[str, np.ndarray]
     trigger_ticks: list[np.ndarray]
     info: dict = field(default_factory=dict)
+    fault_events: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+    held_at_end: list[np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
 
     def __getattr__(self, name: str) -> np.ndarray:
         # only reached when normal lookup fails: a series by name (x, v, error, ...)
@@ -44,14 +50,13 @@ class SimResult:
 
     @classmethod
     def from_histories(cls, scenario: Scenario, histories: list[dict], trigger_ticks: list,
-                       info: dict | None = None) -> "SimResult":
+                       info: dict | None = None) -> SimResult:
         """Assemble per-agent histories (``Agent.history()``) into one result."""
         t = np.arange(scenario.n_ticks + 1) * scenario.time.tick
         names = list(histories[0]) if histories else []
         stack = {name: np.stack([np.asarray(h[name]) for h in histories], axis=1) for name in names}
         if "error" not in stack and "x" in stack and _paper_law(scenario):
-            from zenform.agents.agent import formation_error_series
-            stack["error"] = formation_error_series(scenario, t, stack["x"])
+            stack["error"] = formation_error_series(scenario.leader, scenario.formation, t, stack["x"])
         return cls(t=t, series=_ordered(stack),
                    trigger_ticks=[np.asarray(k, dtype=np.int64) for k in trigger_ticks],
                    info=dict(info or {}))
@@ -74,7 +79,7 @@ class SimResult:
         return out
 
     @classmethod
-    def from_arrays(cls, arrays, info: dict | None = None) -> "SimResult":
+    def from_arrays(cls, arrays, info: dict | None = None) -> SimResult:
         """The inverse of ``arrays()``, for any law's ``timeseries.npz``."""
         series = {name: arrays[name] for name in arrays if name not in RESERVED}
         agents, ticks = arrays["trigger_agent"], arrays["trigger_tick"]
@@ -95,7 +100,4 @@ def _ordered(stack: dict) -> dict:
 
 def _paper_law(scenario) -> bool:
     """True when the scenario runs the paper's law (no ``[agent]`` table, or naming it)."""
-    if getattr(scenario, "agent", None) is None:
-        return True
-    from zenform.agents.contract import is_default_agent
-    return is_default_agent(scenario)
+    return scenario.agent is None or is_default_agent(scenario)

@@ -1,30 +1,28 @@
 """The run directory, one layout for every engine.
 
-```
-manifest.json     resolved scenario, versions, seed, engine, wall time, complete or not
-metrics.json      the metrics (runtime/results/metrics.py)
-timeseries.npz    t (K,), x v u error w_hat w (K, N, 3), trigger_agent/trigger_tick (M,)
-traffic.json      message accounting (distributed runtime; periodic baseline for sim)
-figures/*.png     Figures 2-7 of the paper, redrawn
-```
-Every file is written to a temporary name and renamed into place, and the manifest says
-``complete: false`` until the last file is in, so a run cut short never passes as done.
+``RunDir`` writes ``manifest.json``, ``metrics.json``, ``timeseries.npz``, ``traffic.json``
+and ``figures/``. Each file goes to a temporary name and is renamed into place. The manifest
+says ``complete: false`` until the last file is in, so a run cut short never passes as done.
+Reading a run directory back is here too. The layout: docs/scenarios.md, "The run directory".
 """
 
 from __future__ import annotations
 
+import importlib.metadata as md
+import io
 import json
 import os
 import platform
 import sys
 import tempfile
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
 from zenform.agents.scenario import Scenario
+from zenform.runtime.network import faults
 from zenform.runtime.results.metrics import DEFAULT_TOL, compute_metrics
 from zenform.runtime.results.result import SimResult
 
@@ -34,9 +32,7 @@ class RunDirError(OSError):
 
 
 def versions() -> dict:
-    import importlib.metadata as md
-
-    out = {"python": platform.python_version()}
+    out: dict[str, str | None] = {"python": platform.python_version()}
     for dist in ("zenform", "numpy", "numba", "eclipse-zenoh", "msgpack", "matplotlib"):
         try:
             out[dist] = md.version(dist)
@@ -114,7 +110,7 @@ class RunDir:
             "engine": engine,
             "name": scenario.name,
             "seed": scenario.seed,
-            "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "started": datetime.now(UTC).isoformat(timespec="seconds"),
             "command": sys.argv,
             "versions": versions(),
             "scenario": scenario.resolved,
@@ -131,48 +127,52 @@ class RunDir:
         self.write_manifest(complete=False, error=f"{type(error).__name__}: {error}",
                             wall_time=time.perf_counter() - self._t0)
 
-    def start_figures(self, result: SimResult, *, tol: float = DEFAULT_TOL):
-        """Hand the figures to the figure workers (if any) and return their PendingFigures."""
-        from zenform.runtime.figures.draw import start_figures
+    @property
+    def figures_dir(self) -> Path:
+        """Where the figures go (``figures.draw.start_figures`` draws them there)."""
+        return self.path / "figures"
 
-        return start_figures(self.path / "figures", self.scenario, result, tol=tol)
-
-    def finish(self, result: SimResult, *, traffic: dict | None = None, tol: float = DEFAULT_TOL,
-               figures=True, info: dict | None = None) -> dict:
-        """Write the arrays, metrics, traffic and figures, then mark the run complete.
-        ``figures``: draw them (True), not (False), or those ``start_figures`` started."""
-        pending = None
-        if figures is True:         # drawn by the figure workers (if any) while the files are written
-            pending = self.start_figures(result, tol=tol)
-        elif figures:
-            pending = figures
+    def finish(self, result: SimResult, *, traffic: dict | None = None, fault_events=None,
+               tol: float = DEFAULT_TOL, drawing=None, info: dict | None = None) -> dict:
+        """Write the arrays, the metrics, ``traffic.json`` (``traffic``; this is its one
+        writer) and, for a faulted run, ``faults.npz`` (``fault_events``, (M, 6)); wait for
+        ``drawing`` (figures being drawn into ``figures_dir`` by their owner, anything with a
+        ``wait()``: ``figures.draw.start_figures``), then mark the run complete."""
         metrics = compute_metrics(result, self.scenario.time.tick, tol)
         atomic_write_bytes(self.path / "timeseries.npz", _npz_bytes(result.arrays()))
         atomic_write_json(self.path / "metrics.json", metrics)
         if traffic is not None:
             atomic_write_json(self.path / "traffic.json", traffic)
-        if pending is not None:
-            pending.wait()
+        if fault_events is not None:
+            record = faults.record_arrays(fault_events)
+            atomic_write_bytes(self.path / "faults.npz", _npz_bytes(record, compressed=True))
+        if drawing is not None:
+            drawing.wait()
         self.write_manifest(complete=True, wall_time=time.perf_counter() - self._t0,
-                            finished=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                            finished=datetime.now(UTC).isoformat(timespec="seconds"),
                             **({"info": info} if info else {}))
         return metrics
 
 
-def _npz_bytes(arrays: dict) -> bytes:
-    """An uncompressed npz: float series barely compress (16.0 vs 18.4 MB for the 30 s paper
-    run) and zlib took 0.94 s of it; ``np.load`` reads both forms."""
-    import io
-
+def _npz_bytes(arrays: dict, *, compressed: bool = False) -> bytes:
+    """An npz, uncompressed unless asked: float series barely compress, and zlib costs more
+    time than the space saves (docs/performance.md, "Writing the run directory"); ``np.load``
+    reads both forms."""
     bio = io.BytesIO()
-    np.savez(bio, **arrays)
+    (np.savez_compressed if compressed else np.savez)(bio, **arrays)
     return bio.getvalue()
 
 
-def load_run(path: str | Path) -> tuple[dict, SimResult]:
+def load_manifest_and_result(path: str | Path) -> tuple[dict, SimResult]:
     """Read a run directory back: its manifest and its result."""
     path = Path(path)
     manifest = json.loads((path / "manifest.json").read_text())
     with np.load(path / "timeseries.npz") as data:
         result = SimResult.from_arrays({k: data[k] for k in data.files})
     return manifest, result
+
+
+def load_fault_events(path: str | Path) -> np.ndarray:
+    """A run directory's ``faults.npz`` as the (M, 6) event array (``faults.EVENT_FIELDS``)."""
+    with np.load(Path(path) / "faults.npz") as data:
+        return faults.events_of(data)

@@ -11,10 +11,11 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from zenform.runtime.results.rundir import RunDirError
 
-# The keys ``faults.write_record`` merges into traffic.json (runtime/network/faults.py: summary); with a
+# The fault totals in traffic.json (runtime/network/faults.py: summary); with a
 # fault record present they are shown apart from the message accounting.
 FAULT_KEYS = ("state_messages_dropped", "state_messages_lost", "state_messages_outage",
               "state_messages_delayed", "state_messages_superseded", "state_messages_undelivered",
@@ -177,6 +178,7 @@ def _row_label(key: str) -> str:
 
 def _nested_table(title: str, value) -> Table | None:
     """A dict of dicts (rows by key) or a list of dicts as a table; None if it has no cells."""
+    items: list[tuple[str | None, Any]]
     if isinstance(value, dict):
         items = [(str(k), v) for k, v in value.items()]
         label = _row_label(title)
@@ -242,6 +244,18 @@ def fault_tables(traffic: dict) -> list[Table]:
     return _tables({k: traffic[k] for k in FAULT_KEYS if k in traffic}, "totals")
 
 
+def describe_pacing(p: dict) -> str:
+    """The ``pacing`` block of traffic.json (``lockstep.pacing.summarise``) in one line, for
+    the CLI summary and ``zenform show``."""
+    head = f"pace {p['rate']:g}x ({p['period_s'] * 1e3:.3g} ms a tick, tolerance {p['tolerance_s'] * 1e3:.3g} ms)"
+    if not p["late_ticks"]:
+        return f"{head}: no late tick of {p['ticks']}"
+    more = "+" if p.get("truncated") else ""
+    return (f"{head}: {p['late_ticks']}{more} of {p['ticks']} ticks late, largest "
+            f"{p['max_late_s'] * 1e3:.3g} ms, mean {p['mean_late_s'] * 1e3:.3g} ms, "
+            f"critical agent {p['critical_agent']} (last in tick {p['worst_tick']})")
+
+
 # ----------------------------------------------------------------------------- the whole directory
 
 def overview(run_dir: str | Path) -> Overview:
@@ -258,8 +272,7 @@ def overview(run_dir: str | Path) -> Overview:
         notes.append("no traffic.json")
         traffic = {}
     if isinstance(traffic.get("pacing"), dict):         # --pace: the late ticks, never hidden
-        from zenform.runtime.lockstep.pacing import describe
-        notes.append(describe(traffic["pacing"]))
+        notes.append(describe_pacing(traffic["pacing"]))
     return Overview(path=run_dir, complete=complete, error=manifest.get("error"),
                     summary=summary_table(manifest, run_dir),
                     metrics=metrics_table(metrics) if isinstance(metrics, dict) else None,

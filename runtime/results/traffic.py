@@ -1,48 +1,16 @@
 """Traffic accounting of a distributed run: the dict that becomes ``traffic.json``.
 
-Application counts come from the processes themselves: each agent counts the states it
-published and, per sender, the states it received and held; the coordinator counts grants
-and acknowledgements. Payload bytes are msgpack payload lengths (Zenoh and TCP framing not
-included). ``kernel_bytes`` is what the kernel really moved on the hosted TCP ports: the
-sum over the listening side's sockets of ``bytes_acked + bytes_received`` from ``ss -tin``,
-sampled right after the last tick's acknowledgements (before the histories travel back);
-``kernel.total_with_results`` is sampled again after the results arrived, before any
-process closed its session. Both include Zenoh framing, session set-up and liveliness, and
-any other run sharing the router; ``null`` when the router is not hosted by the launcher.
-
-Planes (``TRAFFIC_VERSION`` 2; ``bus.Planes``): ``planes.control`` is what a deployed swarm
-would send, the States; ``planes.clock`` is what only the lock-step simulation needs: grants,
-acknowledgements, tick notes and progress acknowledgements (``messages``), with the end of
-the run counted apart under ``admin``: one Result per agent, one Stop, and under neighbour
-sync the ``Grant(n_ticks)`` that releases the Results (``collects``; the coordinator's clock
-counts its own last grant among the ``grants``). Each plane travels
-on its own Zenoh sessions and routers (or mesh ports), so its ``kernel_bytes`` is measured
-on its own sockets, not apportioned. ``control.messages + clock.messages`` equals
-``state_messages_sent + sync_messages``, and likewise for payload bytes.
-
-Receivers (fault injection, ``runtime/network/faults.py``): ``state_messages_offered`` counts the
-States taken off the wire and handed to a receiver (one per listening neighbour);
-``state_messages_accepted`` those its ``Inbox`` then kept (offered minus
-``state_messages_dropped``; ``state_messages_delayed`` of them held back). The version-1 key
-``state_messages_delivered`` stays, with the meaning of ``state_messages_offered``.
-Version 2 also drops ``ratio_to_periodic``, a copy of ``event_to_periodic_ratio``.
-
-Rejections (``runtime/wire/codec.py``): every receiver counts, by kind, what arrived on its keys
-and was not a valid message of this run (bad tag, garbage, replays, ...): ``rejected``
-(totals by kind), ``rejected_by_receiver`` (``coordinator`` and ``agent <i>``) and
-``per_agent[i].rejected``. A clean run has ``rejected == {}``. The count is of what a
-receiver read off its subscriber channels before its counters were taken (an agent's at
-its Result, the coordinator's at the Stop), so it is a lower bound on the foreign traffic:
-it leaves out what Zenoh dropped before delivery (a flooder's puts use Zenoh's default
-``CongestionControl.DROP``) and what still waited, unread, in a channel when the counters
-were taken (at most ``transport.CHANNEL_CAPACITY`` = 65,536 per subscriber channel, and
-``bus.INBOX_CAPACITY`` per agent inbox; docs/wire-format.md, "Floods").
-
-The periodic baseline (computed, not run): every agent broadcasts at the end of every tick,
-``N * n_ticks`` state messages, each delivered to every listener: ``n_links * n_ticks``.
+``build_traffic`` combines the processes' own counts (each agent's States sent and received,
+the coordinator's grants and acknowledgements), the kernel's TCP byte counts on the hosted
+sockets, the rejections by kind and the periodic baseline. It splits the counts by plane
+(``TRAFFIC_VERSION`` 2). Every key and what it counts: docs/wire-format.md, "Traffic
+accounting".
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 
 from zenform.agents.graphs import links
 from zenform.runtime.wire import codec
@@ -51,40 +19,151 @@ from zenform.runtime.wire import codec
 TRAFFIC_VERSION = 2
 
 
-def _agent_entry(ac: dict) -> dict:
+def _present(counters) -> dict:
+    """The fields of a counters dataclass in field order, those still None left out."""
+    return {f.name: v for f in fields(counters) if (v := getattr(counters, f.name)) is not None}
+
+
+def _known(cls, d: Mapping) -> dict:
+    """The entries of ``d`` that are fields of ``cls`` (other keys are not counts)."""
+    names = {f.name for f in fields(cls)}
+    return {k: v for k, v in d.items() if k in names}
+
+
+@dataclass
+class AgentCounters:
+    """What one agent node counts; ``as_dict()`` is its ``Result.counters`` on the wire.
+
+    Payload bytes are msgpack lengths. ``delivered_from[j]``, ``delivered_bytes_from[j]``:
+    neighbour j's States taken off the wire and handed to the receiver (str keys on the
+    wire). The fields after ``host`` are taken at the end (``finish.final_counts``) and left
+    out of ``as_dict()`` while None: the CPU split (Linux), the fault schedule's drops,
+    delays and events, a crash tick, the late ticks of a paced run, the codec's rejections
+    and the last tick.
+    """
+
+    state_sent: int = 0
+    state_bytes: int = 0
+    ack_sent: int = 0
+    ack_bytes: int = 0
+    note_sent: int = 0
+    grants_received: int = 0
+    delivered_from: dict[int, int] = field(default_factory=dict)
+    delivered_bytes_from: dict[int, int] = field(default_factory=dict)
+    wait_s: float = 0.0
+    compute_s: float = 0.0
+    send_s: float = 0.0
+    pace_wait_s: float = 0.0
+    pid: int = 0
+    host: str = ""
+    cpu_main_s: float | None = None
+    cpu_other_s: float | None = None
+    state_dropped: int | None = None
+    state_delayed: int | None = None
+    fault_events: list[int] | None = None
+    crashed_at_tick: int | None = None
+    pace_late: dict | None = None
+    rejected: dict[str, int] | None = None
+    last_tick: int | None = None
+
+    @classmethod
+    def for_neighbours(cls, nbrs, *, pid: int, host: str) -> AgentCounters:
+        """Zero counts for a node hearing ``nbrs``, in process ``pid`` on ``host``."""
+        return cls(delivered_from={j: 0 for j in nbrs}, delivered_bytes_from={j: 0 for j in nbrs},
+                   pid=pid, host=host)
+
+    def delivered(self, j: int, nbytes: int) -> None:
+        """One State of neighbour j (``nbytes`` of payload) handed to the receiver."""
+        self.delivered_from[j] += 1
+        self.delivered_bytes_from[j] += nbytes
+
+    def as_dict(self) -> dict:
+        """The wire form: the fields in order, those still None left out, str neighbour keys."""
+        d = _present(self)
+        d["delivered_from"] = {str(j): v for j, v in self.delivered_from.items()}
+        d["delivered_bytes_from"] = {str(j): v for j, v in self.delivered_bytes_from.items()}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> AgentCounters:
+        """The counters of a decoded ``Result`` (keys that are not counts ignored)."""
+        c = cls(**_known(cls, d))
+        c.delivered_from = {int(j): v for j, v in c.delivered_from.items()}
+        c.delivered_bytes_from = {int(j): v for j, v in c.delivered_bytes_from.items()}
+        return c
+
+
+@dataclass
+class CoordinatorCounters:
+    """What the coordinator counts of the clock plane (and the States the acks account
+    for); ``as_dict()`` is ``CoordinatorReport.counters``. ``sync``: the clock it kept. The
+    fields after ``ticks_s`` are left out of ``as_dict()`` while None: the pace and its late
+    ticks (a paced run), the CPU split (Linux), the Grant(n_ticks) that releases the Results
+    under neighbour sync (``collects_sent``), the crashes and the codec's rejections."""
+
+    grants_sent: int = 0
+    grant_bytes: int = 0
+    grant_deliveries: int = 0
+    acks_received: int = 0
+    ack_bytes: int = 0
+    state_messages: int = 0
+    state_bytes: int = 0
+    stops_sent: int = 0
+    sync: str | None = None
+    wait_s: float = 0.0
+    startup_s: float = 0.0
+    ticks_s: float = 0.0
+    pace: dict | None = None
+    pace_late: dict | None = None
+    cpu_main_s: float | None = None
+    cpu_other_s: float | None = None
+    collects_sent: int | None = None
+    crashed: list[dict] | None = None
+    rejected: dict[str, int] | None = None
+
+    def as_dict(self) -> dict:
+        """The fields in order, those still None left out."""
+        return _present(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> CoordinatorCounters:
+        return cls(**_known(cls, d))
+
+
+def _agent_entry(ac: AgentCounters) -> dict:
     """One agent's own counters, as ``per_agent[i]``."""
-    offered = sum(ac["delivered_from"].values())
-    dropped = int(ac.get("state_dropped", 0))
+    offered = sum(ac.delivered_from.values())
+    dropped = int(ac.state_dropped or 0)
     return {
-        "state_messages_sent": ac["state_sent"], "state_payload_bytes_sent": ac["state_bytes"],
+        "state_messages_sent": ac.state_sent, "state_payload_bytes_sent": ac.state_bytes,
         "state_messages_offered": offered, "state_messages_accepted": offered - dropped,
         "state_messages_delivered": offered,
-        "state_payload_bytes_delivered": sum(ac["delivered_bytes_from"].values()),
-        "acks_sent": ac["ack_sent"], "ack_payload_bytes": ac["ack_bytes"],
-        "tick_notes_sent": int(ac.get("note_sent", 0)),
-        "grants_received": ac["grants_received"],
+        "state_payload_bytes_delivered": sum(ac.delivered_bytes_from.values()),
+        "acks_sent": ac.ack_sent, "ack_payload_bytes": ac.ack_bytes,
+        "tick_notes_sent": int(ac.note_sent),
+        "grants_received": ac.grants_received,
         "state_messages_dropped": dropped,
-        "state_messages_delayed": int(ac.get("state_delayed", 0)),
-        "rejected": dict(ac.get("rejected", {})),
-        **({"crashed_at_tick": ac["crashed_at_tick"]} if "crashed_at_tick" in ac else {}),
+        "state_messages_delayed": int(ac.state_delayed or 0),
+        "rejected": dict(ac.rejected or {}),
+        **({"crashed_at_tick": ac.crashed_at_tick} if ac.crashed_at_tick is not None else {}),
     }
 
 
-def _per_link(link_list, agent_counters: dict[int, dict]) -> dict:
+def _per_link(link_list, agent_counters: dict[int, AgentCounters]) -> dict:
     out = {}
     for j, i in link_list:
         ac = agent_counters[i]
         out[f"{j}->{i}"] = {
             "sender": j, "receiver": i,
-            "sent": int(agent_counters[j]["state_sent"]),
-            "delivered": int(ac["delivered_from"].get(str(j), 0)),
-            "payload_bytes": int(ac["delivered_bytes_from"].get(str(j), 0)),
+            "sent": int(agent_counters[j].state_sent),
+            "delivered": int(ac.delivered_from.get(j, 0)),
+            "payload_bytes": int(ac.delivered_bytes_from.get(j, 0)),
         }
     return out
 
 
-def _rejections(per_agent: dict, coordinator: dict) -> dict:
-    by_receiver = {"coordinator": dict(coordinator.get("rejected", {}))}
+def _rejections(per_agent: dict, coordinator: CoordinatorCounters) -> dict:
+    by_receiver = {"coordinator": dict(coordinator.rejected or {})}
     by_receiver.update({f"agent {i}": a["rejected"] for i, a in per_agent.items()})
     rejected: dict[str, int] = {}
     for counts in by_receiver.values():
@@ -102,7 +181,7 @@ def _kernel_of(kernel: dict | None, plane: str) -> tuple[int | None, int | None]
     return part["total"], part.get("total_with_results")
 
 
-def _planes(totals: dict, coordinator: dict, n_results: int, kernel: dict | None) -> dict:
+def _planes(totals: dict, coordinator: CoordinatorCounters, n_results: int, kernel: dict | None) -> dict:
     """``planes``: what each plane carried (its own kernel bytes when measured)."""
     ck, ck_end = _kernel_of(kernel, "control")
     kk, kk_end = _kernel_of(kernel, "clock")
@@ -111,18 +190,18 @@ def _planes(totals: dict, coordinator: dict, n_results: int, kernel: dict | None
         "control": {"messages": totals["sent"], "payload_bytes": totals["state_bytes"],
                     "deliveries": totals["offered"], "delivered_payload_bytes": totals["offered_bytes"],
                     "of_periodic": totals["ratio"], "kernel_bytes": ck, "kernel_bytes_with_results": ck_end},
-        "clock": {"sync": coordinator.get("sync"), "messages": totals["grants"] + totals["acks"],
+        "clock": {"sync": coordinator.sync, "messages": totals["grants"] + totals["acks"],
                   "payload_bytes": totals["grant_bytes"] + totals["ack_bytes"],
                   "grants": totals["grants"], "acks": totals["acks"] - notes, "tick_notes": notes,
                   "of_periodic": ((totals["grants"] + totals["acks"]) / totals["baseline"]
                                   if totals["baseline"] else None),
                   "kernel_bytes": kk, "kernel_bytes_with_results": kk_end,
-                  "admin": {"results": n_results, "stops": int(coordinator.get("stops_sent", 1)),
-                            "collects": int(coordinator.get("collects_sent", 0))}},
+                  "admin": {"results": n_results, "stops": int(coordinator.stops_sent),
+                            "collects": int(coordinator.collects_sent or 0)}},
     }
 
 
-def _totals(per_agent: dict, coordinator: dict, baseline: int) -> dict:
+def _totals(per_agent: dict, coordinator: CoordinatorCounters, baseline: int) -> dict:
     def total(key):
         return sum(a[key] for a in per_agent.values())
     sent = total("state_messages_sent")
@@ -133,21 +212,24 @@ def _totals(per_agent: dict, coordinator: dict, baseline: int) -> dict:
             "acks": total("acks_sent"), "ack_bytes": total("ack_payload_bytes"),
             "tick_notes": total("tick_notes_sent"),
             "dropped": total("state_messages_dropped"), "delayed": total("state_messages_delayed"),
-            "grants": int(coordinator["grants_sent"]), "grant_bytes": int(coordinator["grant_bytes"]),
+            "grants": int(coordinator.grants_sent), "grant_bytes": int(coordinator.grant_bytes),
             "baseline": baseline, "ratio": sent / baseline if baseline else None}
 
 
-def build_traffic(scenario, run_id: str, agent_counters: dict[int, dict], coordinator: dict,
+def build_traffic(scenario, run_id: str, agent_counters: Mapping[int, Mapping], coordinator: Mapping,
                   kernel: dict | None) -> dict:
-    """``traffic.json`` from every agent's counters, the coordinator's and the kernel's."""
+    """``traffic.json`` from every agent's counters (``Result.counters``), the coordinator's
+    (``CoordinatorReport.counters``) and the kernel's."""
+    agents = {i: AgentCounters.from_dict(c) for i, c in agent_counters.items()}
+    coord = CoordinatorCounters.from_dict(coordinator)
     n, n_ticks = int(scenario.n_followers), int(scenario.n_ticks)
     sim_s = n_ticks * float(scenario.time.tick)
     link_list = links(scenario.adjacency)
-    per_agent = {str(i): _agent_entry(agent_counters[i]) for i in range(n)}
+    per_agent = {str(i): _agent_entry(agents[i]) for i in range(n)}
     baseline, baseline_delivered = n * n_ticks, len(link_list) * n_ticks
-    t = _totals(per_agent, coordinator, baseline)
+    t = _totals(per_agent, coord, baseline)
     sync_messages, sync_bytes = t["grants"] + t["acks"], t["grant_bytes"] + t["ack_bytes"]
-    planes = _planes(t, coordinator, len(agent_counters), kernel)
+    planes = _planes(t, coord, len(agents), kernel)
     typical = codec.state_size(run_id, n - 1, max(n_ticks - 1, 0), n_ticks)
     rate = (lambda v: v / sim_s) if sim_s > 0 else (lambda v: 0.0)
     return {
@@ -180,7 +262,7 @@ def build_traffic(scenario, run_id: str, agent_counters: dict[int, dict], coordi
             "periodic_baseline_messages": rate(baseline),
             "kernel_bytes": None if kernel is None else rate(kernel["total"]),
         },
-        **_rejections(per_agent, coordinator),
+        **_rejections(per_agent, coord),
         "per_agent": per_agent,
-        "per_link": _per_link(link_list, agent_counters),
+        "per_link": _per_link(link_list, agents),
     }

@@ -1,39 +1,25 @@
 """Message counts implied by a run's trigger instants and its graph (no transport needed).
 
-A broadcast of follower j reaches every follower i with ``a_ij > 0``. The periodic
-baseline broadcasts every tick; the event-triggered saving is their ratio.
-
-``planes`` (as in a distributed run's ``traffic.json``, ``runtime/results/traffic.py``): the control
-plane's messages are the broadcasts; the clock plane's are what the lock-step clock of
-``sync`` would send for these trigger instants (kernel bytes: ``None``, nothing ran):
-
-- ``coordinator``: ``Grant(k, B)`` for k = 0 .. n_ticks (n_ticks + 1), one ``Ack`` per agent
-  per tick it computes;
-- ``neighbours``: one ``Grant(0)``, one quiet note per agent per tick it computes without
-  broadcasting (a broadcast stands for its tick's note), and a progress acknowledgement at
-  every ``protocol.progress_due`` tick.
-
-A follower scheduled to crash before tick ``k_c`` computes ticks ``0 .. k_c - 1``.
+``periodic_baseline`` gives the broadcasts and deliveries of the event-triggered run beside
+those of broadcasting every tick, and the two planes. ``clock_plane`` counts the messages
+that the lock-step clock of ``sync`` would send for these trigger instants. So ``zenform
+sim`` writes the same counts as a distributed run, with no kernel bytes, since nothing ran.
+docs/wire-format.md, "Traffic accounting".
 """
 
 from __future__ import annotations
 
 from zenform.agents import graphs
 from zenform.agents.scenario import Scenario
+from zenform.runtime.network.faults import crash_ticks
 from zenform.runtime.wire import protocol
-
-
-def listeners(scenario: Scenario, j: int) -> list[int]:
-    """Followers that hear follower j."""
-    return list(graphs.listeners(scenario.adjacency, j))
 
 
 def computed_ticks(scenario: Scenario) -> list[int]:
     """How many ticks each follower computes (all of them, or up to its scheduled crash)."""
     n_ticks, n = int(scenario.n_ticks), int(scenario.n_followers)
     crash = {}
-    if not getattr(scenario, "plain", True):
-        from zenform.runtime.network.faults import crash_ticks
+    if not scenario.plain:
         crash = crash_ticks(scenario)
     return [min(n_ticks, int(crash.get(i, n_ticks))) for i in range(n)]
 
@@ -44,7 +30,7 @@ def _deliveries(scenario: Scenario, trigger_ticks) -> int:
     n_ticks, ticks = int(scenario.n_ticks), computed_ticks(scenario)
     total = 0
     for j, ks in enumerate(trigger_ticks):
-        for i in listeners(scenario, j):
+        for i in graphs.listeners(scenario.adjacency, j):
             last = ticks[i] if ticks[i] == n_ticks else ticks[i] - 1    # the last tick i takes states at
             total += sum(1 for k in ks if k + 1 <= last)
     return total
@@ -79,7 +65,7 @@ def periodic_baseline(scenario: Scenario, trigger_ticks, sync: str | None = None
     n_ticks = scenario.n_ticks
     duration = getattr(scenario.time, "duration", n_ticks * float(scenario.time.tick))
     sent = [int(len(k)) for k in trigger_ticks]
-    fan = [len(listeners(scenario, j)) for j in range(scenario.n_followers)]
+    fan = [len(graphs.listeners(scenario.adjacency, j)) for j in range(scenario.n_followers)]
     delivered = _deliveries(scenario, trigger_ticks)
     periodic = n_ticks * scenario.n_followers
     periodic_delivered = n_ticks * sum(fan)

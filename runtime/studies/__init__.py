@@ -1,1 +1,70 @@
-"""The studies room (face to be written)."""
+"""The studies room: the work behind ``zenform sim``, ``sweep``, ``compare`` and ``report``.
+
+``jobs`` (a reference run into a run directory), ``sweep`` (grids of runs in parallel
+processes), ``report`` (the self-contained HTML page) and ``paper_table`` (the paper's
+Table 4). The top room: it may import every other room. docs/studies.md.
+"""
+
+# The face: written by .ci/faces.py (python .ci/faces.py --write).
+# Lazy (PEP 562): a name's module is imported on first use, so importing one module of
+# the room never imports another's heavy packages.
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .jobs import simulate_in_memory as simulate_in_memory
+    from .jobs import simulate_to_dir as simulate_to_dir
+    from .paper_table import PAPER_TABLE4 as PAPER_TABLE4
+    from .paper_table import ROW_NAMES as ROW_NAMES
+    from .report import write_report as write_report
+    from .sweep import FAILED as FAILED
+    from .sweep import NOT_CONVERGED as NOT_CONVERGED
+    from .sweep import RUNS as RUNS
+    from .sweep import Grid as Grid
+    from .sweep import late_error as late_error
+    from .sweep import parse_vary as parse_vary
+    from .sweep import plot_sweep as plot_sweep
+    from .sweep import point_dir_name as point_dir_name
+    from .sweep import prepare_folder as prepare_folder
+    from .sweep import run_point as run_point
+    from .sweep import run_sweep as run_sweep
+    from .sweep import summarise as summarise
+    from .sweep import write_table as write_table
+
+_MODULE_OF = {
+    "FAILED": "sweep",
+    "Grid": "sweep",
+    "NOT_CONVERGED": "sweep",
+    "PAPER_TABLE4": "paper_table",
+    "ROW_NAMES": "paper_table",
+    "RUNS": "sweep",
+    "late_error": "sweep",
+    "parse_vary": "sweep",
+    "plot_sweep": "sweep",
+    "point_dir_name": "sweep",
+    "prepare_folder": "sweep",
+    "run_point": "sweep",
+    "run_sweep": "sweep",
+    "simulate_in_memory": "jobs",
+    "simulate_to_dir": "jobs",
+    "summarise": "sweep",
+    "write_report": "report",
+    "write_table": "sweep",
+}
+__all__ = [
+    "FAILED", "NOT_CONVERGED", "PAPER_TABLE4", "ROW_NAMES", "RUNS", "Grid", "late_error", "parse_vary", "plot_sweep",
+    "point_dir_name", "prepare_folder", "run_point", "run_sweep", "simulate_in_memory", "simulate_to_dir", "summarise",
+    "write_report", "write_table",
+]
+
+
+def __getattr__(name: str) -> object:
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

@@ -8,37 +8,38 @@ from pathlib import Path
 from zenform.agents.contract import checked_agent_class
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import Scenario
-from zenform.runtime.results.metrics import DEFAULT_TOL, compute_metrics
 from zenform.runtime.engine.reference import run_reference
+from zenform.runtime.figures.draw import prewarm, start_figures
+from zenform.runtime.network import faults
+from zenform.runtime.results.metrics import DEFAULT_TOL, compute_metrics
 from zenform.runtime.results.rundir import RunDir, default_run_dir
 from zenform.runtime.results.traffic_model import periodic_baseline
 
 
-def simulate(*, scenario: Scenario, out: str | Path | None = None, tol: float = DEFAULT_TOL,
-             figures: bool = True, overwrite: bool = False,
-             progress: Callable[[int, int, int], None] | None = None,
-             status: Callable[[str], None] | None = None) -> tuple[Path, dict]:
-    """Run the in-process reference engine into a run directory; return (path, metrics).
-    A faulted run also gets ``faults.npz`` and the fault totals in ``traffic.json``.
-    ``status`` gets the engine's start-up line ("compiling the kernel (once)")."""
+def simulate_to_dir(*, scenario: Scenario, out: str | Path | None = None, tol: float = DEFAULT_TOL,
+                    figures: bool = True, overwrite: bool = False,
+                    progress: Callable[[int, int, int], None] | None = None,
+                    status: Callable[[str], None] | None = None) -> tuple[Path, dict]:
+    """Run the in-process reference engine into the run directory ``out`` (None:
+    ``runs/<name>-sim-<time>``); return (path, metrics). A faulted run also gets
+    ``faults.npz`` and the fault totals in ``traffic.json``. ``status`` gets the engine's
+    start-up line ("compiling the kernel (once)")."""
     checked_agent_class(scenario)         # a bad law (AgentContractError) writes no directory
     path = Path(out) if out is not None else default_run_dir(scenario, "sim")
     run = RunDir(path, scenario, "sim", overwrite=overwrite)
     if figures:                       # figure workers import matplotlib while the engine runs
-        from zenform.runtime.figures.draw import prewarm
         prewarm(scenario.n_ticks + 1, scenario=scenario, tol=tol)
     try:
         result = run_reference(scenario, progress=progress, status=status)
     except (DivergenceError, KeyboardInterrupt) as exc:
         run.fail(exc)
         raise
-    pending = run.start_figures(result, tol=tol) if figures else None    # drawn while the rest is written
+    drawing = start_figures(run.figures_dir, scenario, result, tol=tol) if figures else None  # while the rest is saved
     traffic = periodic_baseline(scenario, result.trigger_ticks)
-    metrics = run.finish(result, traffic=traffic, tol=tol, figures=pending or figures, info=result.info)
     events = getattr(result, "fault_events", None)
     if events is not None:               # faults.npz and the fault totals in traffic.json
-        from zenform.runtime.network.faults import write_record
-        write_record(path, scenario, events)
+        traffic |= faults.summary(events, scenario)
+    metrics = run.finish(result, traffic=traffic, fault_events=events, tol=tol, drawing=drawing, info=result.info)
     return path, metrics
 
 

@@ -1,20 +1,11 @@
 """A run report: one self-contained HTML page for a run directory, a compare or a sweep folder.
 
-The page holds everything it shows: figures are embedded as base64 PNG ``data:`` URIs, the
-style sheet is inline, and there is no script, web font, link or remote image of any kind,
-so it opens the same offline, from a mail attachment or an archive. Standard library only
-(``html.escape``); no template engine.
-
-What it shows, where the folder has it:
-
-- a run directory (``manifest.json``): what a reader came for first (the run in brief, the
-  metrics, beside the paper's Table 4 only for a scenario that compares with the paper, the
-  traffic and faults as tables, ``figures/*.png``, redrawn with ``write_figures`` when the
-  folder has none), then the resolved scenario's tables and the run's provenance;
-- a compare folder (``zenform compare``: ``table4.md``, ``fig7_comparison.png`` and one run
-  directory per law): the table, Figure 7 and both runs;
-- a sweep folder (``zenform sweep``: ``sweep.md``, ``sweep.csv``, ``sweep.png``): the summary
-  table, the plot and every row.
+The page holds everything it shows: figures as base64 PNG ``data:`` URIs and an inline style
+sheet, with no script, web font, link or remote image. So it opens the same offline.
+``build_report`` renders a run directory (the run in brief, the metrics, Table 4 where the
+scenario compares with the paper, the traffic and faults, the figures, the resolved
+scenario), a ``zenform compare`` folder or a ``zenform sweep`` folder. docs/runtime.md,
+"Watching and reading runs".
 """
 
 from __future__ import annotations
@@ -22,14 +13,25 @@ from __future__ import annotations
 import base64
 import csv
 import os
-from datetime import datetime, timezone
+import tempfile
+from collections.abc import Collection
+from datetime import UTC, datetime
 from html import escape
 from pathlib import Path
 
+from zenform.agents.scenario import scenario_from_dict
+from zenform.runtime.figures.draw import write_figures
+from zenform.runtime.results.rundir import RunDirError, atomic_write_bytes, load_manifest_and_result
+from zenform.runtime.results.show import (
+    Table,
+    fault_tables,
+    fmt_value,
+    oriented,
+    read_json,
+    summary_table,
+    traffic_tables,
+)
 from zenform.runtime.studies.paper_table import LAW_LABELS, ROW_NAMES, compares_with_paper, paper_column, table4_rows
-from zenform.runtime.results.rundir import RunDirError, atomic_write_bytes
-from zenform.runtime.results.show import (Table, fault_tables, fmt_value, oriented, read_json, summary_table,
-                                  traffic_tables)
 
 FIGURE_CAPTIONS = {
     "fig2_trajectories.png": "Figure 2: paths of the leader and the followers, the formation at three instants",
@@ -70,7 +72,7 @@ def _cell(v) -> str:
     return f'<td class="num">{escape(fmt_value(v))}</td>' if num else f"<td>{escape(fmt_value(v))}</td>"
 
 
-def _table(header: list[str] | None, rows: list[list], highlight: set[int] = frozenset()) -> str:
+def _table(header: list[str] | None, rows: list[list], highlight: Collection[int] = frozenset()) -> str:
     head = "".join(f"<th>{escape(str(h))}</th>" for h in header or ())
     body = "".join(f'<tr{" class=hl" if r in highlight else ""}>' + "".join(_cell(v) for v in row) + "</tr>"
                    for r, row in enumerate(rows))
@@ -161,17 +163,11 @@ def _figures(run_dir: Path, manifest: dict) -> tuple[list[Path], str]:
         return pngs, ""
     if not (run_dir / "timeseries.npz").exists():
         return [], "no figures and no timeseries.npz to draw them from"
-    from zenform.agents.scenario import scenario_from_dict
-    from zenform.runtime.figures.draw import write_figures
-    from zenform.runtime.results.rundir import load_run
-
-    _, result = load_run(run_dir)
+    _, result = load_manifest_and_result(run_dir)
     scenario = scenario_from_dict(manifest["scenario"], source=str(run_dir / "manifest.json"))
     try:
         return write_figures(folder, scenario, result), "figures redrawn for this report"
     except OSError:
-        import tempfile
-
         return write_figures(Path(tempfile.mkdtemp(prefix="zenform-figures-")), scenario, result), \
             "figures redrawn for this report (run directory not writable)"
 
@@ -311,7 +307,7 @@ def build_report(folder: str | Path) -> str:
             toc += t[:1]
     kind = "run" if is_run else "comparison" if is_compare else "sweep" if is_sweep else "runs"
     title = f"zenform {kind} report: {folder.name}"
-    stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    stamp = datetime.now(UTC).isoformat(timespec="seconds")
     nav = "<nav><ul>" + "".join(f'<li><a href="#{a}">{escape(text)}</a></li>' for a, text in toc) + "</ul></nav>"
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"

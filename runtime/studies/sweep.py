@@ -1,19 +1,10 @@
 """Parameter sweeps: a grid of ``--set`` overrides times seeds, run in parallel processes.
 
-Each point runs the reference engine in memory (or, with ``distributed=True``, the real
-runtime: router, coordinator and one process per follower, one point at a time by default);
-a diverging point is a row with its error, never a crash of the sweep. Output:
-``sweep.csv``, ``sweep.md``, ``sweep.json`` and ``sweep.png`` (convergence time, late
-formation error and broadcasts per second against the first varied key, one line per
-combination of the others, mean and spread over seeds); with ``keep_runs`` also one run
-directory per point under ``runs/`` (``zenform replay`` and ``zenform report`` read them).
-
-``mean_abs_error_late`` is the mean |error| over the late window ``late_window`` (the last
-half of the run, as ``metrics.json`` defines it; every follower still running, axes,
-samples): unlike the post-convergence error it exists when a faulted run never settles
-within the tolerance. Fault totals come from the engines (``state_messages_dropped``,
-``state_messages_delayed``). Each row's ``status``: ``converged``, ``did not converge``
-(the run ended above the tolerance) or ``failed`` (it raised: diverged, a transport error).
+Each point runs the reference engine in memory, or with ``distributed=True`` the real
+runtime. A diverging point becomes a row with its error, never a crash of the sweep. The
+sweep writes ``sweep.csv``, ``sweep.md``, ``sweep.json`` and ``sweep.png``, and with
+``keep_runs`` one run directory per point under ``runs/``. Each row's ``status`` is
+``converged``, ``did not converge`` or ``failed``. docs/studies.md, "What a sweep writes".
 """
 
 from __future__ import annotations
@@ -28,13 +19,24 @@ import shutil
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from zenform.agents.errors import DivergenceError, Problem, ScenarioError
 from zenform.agents.scenario import load_scenario, parse_override
-from zenform.runtime.results.rundir import RunDirError
+from zenform.runtime.engine.reference import run_reference
+from zenform.runtime.errors import TransportError
+from zenform.runtime.launch.launcher import LOCAL_CLOCK, run_distributed
+from zenform.runtime.launch.options import Output
+from zenform.runtime.lockstep.options import ClockOptions
+from zenform.runtime.network import faults
+from zenform.runtime.results.metrics import compute_metrics
+from zenform.runtime.results.rundir import RunDir, RunDirError
+from zenform.runtime.results.traffic_model import clock_plane, default_sync, periodic_baseline
+from zenform.runtime.studies import jobs
+from zenform.runtime.wire.protocol import DEFAULT_SYNC
 
 METRIC_COLUMNS = ("convergence_time", "mean_abs_error_post", "max_abs_error_post",
                   "control_variance_post", "mean_trigger_interval", "min_trigger_interval",
@@ -81,7 +83,7 @@ def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
     return out
 
 
-def grid(vary: list[tuple[str, list[str]]], seeds: int, base_seed: int) -> list[dict]:
+def grid_points(vary: list[tuple[str, list[str]]], seeds: int, base_seed: int) -> list[dict]:
     keys = [k for k, _ in vary]
     points = []
     for combo in itertools.product(*[v for _, v in vary]):
@@ -126,33 +128,25 @@ def _reference_point(scenario, tol: float, run_dir: Path | None):
     """(result, metrics) of the reference engine; with ``run_dir`` also a run directory
     (manifest, timeseries, metrics, traffic, faults.npz for a faulted scenario; no figures,
     which would cost a sweep more than its runs: ``zenform sim`` of the point draws them)."""
-    from zenform.runtime.studies.jobs import simulate_in_memory
-
     if run_dir is None:
-        return simulate_in_memory(scenario, tol)
-    from zenform.runtime.engine.reference import run_reference
-    from zenform.runtime.results.rundir import RunDir
-    from zenform.runtime.results.traffic_model import periodic_baseline
-
+        return jobs.simulate_in_memory(scenario, tol)
     rundir = RunDir(run_dir, scenario, "sim")
     try:
         result = run_reference(scenario)
     except DivergenceError as exc:
         rundir.fail(exc)
         raise
-    metrics = rundir.finish(result, traffic=periodic_baseline(scenario, result.trigger_ticks), tol=tol,
-                            figures=False, info=result.info)
-    if not scenario.plain:
-        from zenform.runtime.network.faults import write_record
-        write_record(run_dir, scenario)
+    traffic = periodic_baseline(scenario, result.trigger_ticks)
+    events = None if scenario.plain else result.fault_events
+    if events is not None:               # faults.npz and the fault totals in traffic.json
+        traffic |= faults.summary(events, scenario)
+    metrics = rundir.finish(result, traffic=traffic, fault_events=events, tol=tol, info=result.info)
     return result, metrics
 
 
 def _clock_rate(scenario, traffic: dict | None, trigger_ticks=None) -> float:
     """The clock plane's messages per simulated second: measured (a distributed point) or
     what the default clock would send (``traffic_model.clock_plane``, a sim point)."""
-    from zenform.runtime.results.traffic_model import clock_plane, default_sync
-
     if traffic is not None and isinstance(traffic.get("planes"), dict):
         messages = traffic["planes"]["clock"]["messages"]
     else:
@@ -171,20 +165,17 @@ def status(row: dict) -> str:
 def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
               distributed: bool = False, run_dir: str | None = None) -> dict:
     """One sweep point, in a worker process (``run_dir``: keep its run directory there)."""
-    from zenform.runtime.errors import TransportError
-    from zenform.runtime.results.metrics import compute_metrics
-
     sets = list(overrides) + [f"{k}={v}" for k, v in point["values"].items()] + [f"seed={point['seed']}"]
     row = {**point["values"], "seed": point["seed"]}
     t0 = time.perf_counter()
     try:
         scenario = load_scenario(scenario_path, sets)
-        if distributed:
-            from zenform.runtime.launch.launcher import run_distributed
-            from zenform.runtime.wire.protocol import DEFAULT_SYNC   # the clock `zenform run` uses
-            run = run_distributed(scenario, figures=False, out_dir=run_dir, tol=tol, sync=DEFAULT_SYNC)
+        if distributed:                 # under the clock `zenform run` uses
+            run = run_distributed(scenario, clock=ClockOptions(DEFAULT_SYNC, LOCAL_CLOCK.timeouts),
+                                  output=Output(None if run_dir is None else Path(run_dir), figures=False, tol=tol))
             result = run.sim_result(scenario)
-            metrics = run.metrics if run_dir else compute_metrics(result, scenario.time.tick, tol)
+            metrics = run.metrics if run_dir and run.metrics is not None else compute_metrics(
+                result, scenario.time.tick, tol)
             fault_totals = run.traffic
         else:
             result, metrics = _reference_point(scenario, tol, None if run_dir is None else Path(run_dir))
@@ -209,19 +200,30 @@ def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
     return row
 
 
-def run_sweep(*, scenario_path: str, overrides: list[str], vary: list[str], seeds: int = 1,
-              out: str | Path, tol: float = 0.01, workers: int | None = None,
+@dataclass(frozen=True)
+class Grid:
+    """What a sweep runs: the scenario file ``scenario_path`` with ``overrides`` (``--set``),
+    at every combination of ``vary`` (``KEY=V1,V2,...``), ``seeds`` seeds each."""
+
+    scenario_path: str
+    overrides: tuple[str, ...] = ()
+    vary: tuple[str, ...] = ()
+    seeds: int = 1
+
+
+def run_sweep(grid: Grid, *, out: str | Path, tol: float = 0.01, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None,
               distributed: bool = False, keep_runs: bool = False, overwrite: bool = False) -> list[dict]:
     """Run the grid, write the table and the plot, return the rows. ``keep_runs``: every
     point's run directory under ``OUT/runs/``; ``overwrite``: replace an earlier sweep in
     ``out`` (else RunDirError)."""
+    scenario_path, overrides, vary, seeds = grid.scenario_path, list(grid.overrides), list(grid.vary), grid.seeds
     base = load_scenario(scenario_path, overrides)       # fail early, before any worker
     spec = parse_vary(vary)
     for key, values in spec:                              # every value must validate too
         for v in values:
             load_scenario(scenario_path, list(overrides) + [f"{key}={v}"])
-    points = grid(spec, seeds, base.seed)
+    points = grid_points(spec, seeds, base.seed)
     out = Path(out)
     prepare_folder(out, overwrite=overwrite)
     run_dirs: list[str | None] = [None] * len(points)

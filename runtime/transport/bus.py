@@ -1,13 +1,10 @@
-"""The seam between the runtime and the network: what a node and the coordinator use.
+"""The seam between the runtime and the network: the ``Transport`` protocol and its helpers.
 
-``Transport`` is one participant's session: publishers and FIFO subscribers on key
-expressions (``runtime/wire/keys.py``; ``*`` matches one chunk), feeds (a key's payloads handed to
-a function on the receiving thread, ``feed``), liveliness tokens and their presence events,
-and a process-local wake-up. Two implementations: ``transport.ZenohTransport`` (the only
-module that imports ``zenoh``) and ``inproc.InProcTransport`` (threads and queues, for
-tests). ``Inbox`` is one queue fed by several keys on any planes (so one wait covers a
-State on the control session and a tick note on the clock session). ``Watchdog`` gives a
-subscriber's blocking ``recv``, and an ``Inbox`` wait, a deadline on either.
+``Transport`` is one participant's session: publishers, FIFO subscribers and feeds on key
+expressions, liveliness tokens and presence events, and a process-local wake-up.
+``Planes`` holds a participant's two sessions, control and clock. ``Inbox`` is one queue
+fed by keys on either plane, and ``Watchdog`` puts a deadline on a blocking receive or an
+``Inbox`` wait. The implementations are ``zenoh_transport`` and ``memory``.
 """
 
 from __future__ import annotations
@@ -17,10 +14,10 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Protocol
 
-from zenform.runtime.wire import codec
 from zenform.runtime.errors import TransportError
+from zenform.runtime.wire import codec
 
 
 class Subscriber(Protocol):
@@ -47,6 +44,19 @@ class Presence(Protocol):
 
 class Token(Protocol):
     def undeclare(self) -> None: ...
+
+
+class Watched(Protocol):
+    """What a ``Watchdog`` polls: ``try_recv()`` gives ``(key, event)`` or None (a
+    ``Presence``'s event: whether the token is alive)."""
+
+    def try_recv(self) -> tuple[str, Any] | None: ...
+
+
+class Waker(Protocol):
+    """Whoever can wake a wait on a key: a ``Transport`` or ``Planes``."""
+
+    def wake(self, key: str, payload: bytes) -> None: ...
 
 
 class Transport(Protocol):
@@ -179,16 +189,16 @@ class Watchdog:
     ``fail``. The thread wakes a blocked ``recv`` with a process-local ``Wake`` on its key.
     """
 
-    def __init__(self, bus: Transport, codec_: codec.Codec, *, poll: float = 0.02):
+    def __init__(self, bus: Waker, codec_: codec.Codec, *, poll: float = 0.02):
         self._bus = bus
         self.codec = codec_
         self._wake = codec_.encode(codec.WAKE)
         self._poll = poll
-        self._wait: tuple[int, str, float] | None = None
+        self._wait: tuple[int, str | Inbox, float] | None = None
         self._n = 0
         self._poked = -1
         self.failures: list[BaseException] = []
-        self._watches: list[tuple[Presence, Callable]] = []
+        self._watches: list[tuple[Watched, Callable]] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="zenform-watchdog", daemon=True)
@@ -201,7 +211,7 @@ class Watchdog:
         self._stop.set()
         self._thread.join(timeout=2.0)
 
-    def watch(self, presence: Presence, handler: Callable[[str, bool], None]) -> None:
+    def watch(self, presence: Watched, handler: Callable[[str, Any], None]) -> None:
         with self._lock:
             self._watches.append((presence, handler))
 
@@ -297,7 +307,7 @@ def read_batch(sub, cod: codec.Codec, batch: int, limit: int = codec.MAX_CONTROL
     """The valid messages among at most ``batch`` payloads waiting in ``sub`` (foreign ones
     counted by kind and skipped), and how many payloads were read: unlike ``drain``,
     bounded however many are rejected."""
-    out = []
+    out: list = []
     for n in range(batch):
         if (payload := sub.try_recv()) is None:
             return out, n

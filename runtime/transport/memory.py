@@ -1,16 +1,10 @@
 """An in-process ``bus.Transport``: threads and queues, no network, for tests.
 
-One ``Hub`` per run; every participant (the coordinator, each agent) opens its own
-``InProcTransport`` on it (``hub.transport()``). Key expressions match chunk by chunk, ``*``
-standing for one chunk, as in Zenoh; each subscriber is a FIFO queue, so the messages of
-one publisher arrive in the order they were put. Liveliness tokens are announced to presence
-subscribers (present tokens first, as Zenoh's ``history=True``) and withdrawn when undeclared
-or when their participant closes.
-
-Planes: ``run_in_process`` uses one ``Hub`` per traffic plane (``bus.Planes``), as a
-distributed run uses one Zenoh session per plane; each hub counts what is put on it
-(``sent``: messages and payload bytes, process-local wake-ups excluded) and, with
-``tap=True``, keeps every ``(key, payload)`` for a test to read.
+There is one ``Hub`` per traffic plane, and every participant opens its own
+``MemoryTransport`` on it (``hub.transport()``). Keys match chunk by chunk, as in Zenoh
+(``*`` matches one chunk). Each subscriber is a FIFO queue, and presence subscribers get
+the tokens already declared first, as with Zenoh's ``history=True``. A hub counts what is
+put on it (``sent``). With ``tap=True`` it also keeps every ``(key, payload)`` for a test.
 """
 
 from __future__ import annotations
@@ -28,7 +22,7 @@ def matches(pattern: str, key: str) -> bool:
 class _Queue:
     """A subscriber or a presence channel: a FIFO queue on one key expression."""
 
-    def __init__(self, hub: Hub, owner: InProcTransport, pattern: str, kind: str):
+    def __init__(self, hub: Hub, owner: MemoryTransport, pattern: str, kind: str):
         self.hub, self.owner, self.pattern, self.kind = hub, owner, pattern, kind
         self.q: queue.SimpleQueue = queue.SimpleQueue()
 
@@ -48,9 +42,9 @@ class _Queue:
 class _Feed(_Queue):
     """A feed (``bus.Transport.feed``): each message handed to ``put`` as a sample."""
 
-    def __init__(self, hub: Hub, owner: InProcTransport, pattern: str, put):
+    def __init__(self, hub: Hub, owner: MemoryTransport, pattern: str, put):
         super().__init__(hub, owner, pattern, "data")
-        self.q = _Call(put, pattern)
+        self.q = _Call(put, pattern)  # type: ignore[assignment]  # the hub only calls q.put on a feed
 
 
 class _Call:
@@ -85,7 +79,7 @@ class _Publisher:
 
 
 class _Token:
-    def __init__(self, hub: Hub, owner: InProcTransport, key: str):
+    def __init__(self, hub: Hub, owner: MemoryTransport, key: str):
         self.hub, self.owner, self.key, self.live = hub, owner, key, True
 
     def undeclare(self) -> None:
@@ -102,8 +96,8 @@ class Hub:
         self.sent = {"messages": 0, "payload_bytes": 0}
         self.tapped: list[tuple[str, bytes]] | None = [] if tap else None
 
-    def transport(self) -> InProcTransport:
-        return InProcTransport(self)
+    def transport(self) -> MemoryTransport:
+        return MemoryTransport(self)
 
     def add(self, q: _Queue) -> _Queue:
         with self._lock:
@@ -119,7 +113,7 @@ class Hub:
             if q in self._queues:
                 self._queues.remove(q)
 
-    def put(self, key: str, payload: bytes, only: InProcTransport | None = None) -> None:
+    def put(self, key: str, payload: bytes, only: MemoryTransport | None = None) -> None:
         with self._lock:
             if only is None:
                 self.sent["messages"] += 1
@@ -148,20 +142,20 @@ class Hub:
             if q.kind == "presence" and matches(q.pattern, key):
                 q.q.put((key, alive))
 
-    def close(self, owner: InProcTransport) -> None:
+    def close(self, owner: MemoryTransport) -> None:
         for t in [t for t in self._tokens if t.owner is owner]:
             self.withdraw(t)
         with self._lock:
             self._queues = [q for q in self._queues if q.owner is not owner]
 
 
-class InProcTransport:
+class MemoryTransport:
     """One participant on a ``Hub`` (``bus.Transport``)."""
 
     def __init__(self, hub: Hub):
         self.hub = hub
 
-    def __enter__(self) -> InProcTransport:
+    def __enter__(self) -> MemoryTransport:
         return self
 
     def __exit__(self, *exc) -> None:

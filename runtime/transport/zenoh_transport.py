@@ -1,46 +1,34 @@
-"""The Zenoh transport (the only module that imports ``zenoh``): configurations, the
-router, ``ZenohTransport`` (``bus.Transport`` on a session) and TCP byte counters.
+"""The Zenoh transport, the only module that imports ``zenoh``: sessions, routers, byte counts.
 
-Every participant of a run opens two Zenoh sessions, one per traffic plane
-(``bus.Planes``: ``control`` for the States, ``clock`` for everything else; ``open_planes``),
-each in a ``with`` block; the launcher hosts one router per plane (client mode) or every
-process listens on one endpoint per plane (peer mode), so the kernel's TCP byte count
-(``tcp_bytes_by_plane``) is taken per plane. Two topologies: a star (``client`` mode: a
-router listening on a TCP endpoint, every other process a client connected to it) and a
-peer mesh (``peer`` mode: every process listens on
-its own endpoint and connects to the processes it exchanges messages with, so a state
-message takes one hop instead of two). Multicast scouting is off, so a run only ever talks
-to the endpoints it is given; so is Zenoh's shared-memory transport (nothing in /dev/shm).
-
-Receiving: subscribers use FIFO channels read from the main loop. A channel's ``recv()`` has
-no timeout, so ``bus.Watchdog`` gives it one: a background Python thread that, when a wait
-passes its deadline or a membership event arrives (a liveliness token went), publishes a
-process-local ``Wake`` on the key being waited on (``ZenohTransport.wake``:
-``allowed_destination=SESSION_LOCAL``; it never leaves the process). A FIFO channel belongs
-to one subscriber of one session, so a wait for "a State on the control session or a tick
-note on the clock session" cannot block on one; those keys are ``feed``s instead: a direct
-callback (``zenoh.handlers.Callback(indirect=False)``, run on Zenoh's receive thread, no
-extra thread hop) that is the node's ``bus.Inbox``'s own ``put`` (``queue.SimpleQueue``, C:
-no Python frame per sample; measured as cheap in CPU as a FIFO channel's ``recv``, where a
-Python function as the callback cost about 25 us more per message here).
+``ZenohTransport`` is ``bus.Transport`` on one session, and ``open_planes`` opens a
+participant's two sessions, as a router's clients or as peers on their own endpoints.
+Multicast scouting and shared memory are off. Subscribers are FIFO channels, and
+``bus.Watchdog`` bounds their waits with a process-local ``Wake``. A ``feed`` is a direct
+callback into a ``bus.Inbox``. ``tcp_bytes_by_plane`` counts each plane's TCP bytes.
+docs/runtime.md, "Sessions, waits and wake-ups".
 """
 
 from __future__ import annotations
 
 import json
+import os
+import random
 import re
 import socket
 import subprocess
 from collections.abc import Sequence
+from pathlib import Path
 
 import zenoh
 
+from zenform.runtime.errors import TransportError
 from zenform.runtime.transport import zenoh_config
+from zenform.runtime.transport.bus import CLOCK, CONTROL, Planes
 
 CHANNEL_CAPACITY = 1 << 16
 
-#: Zenoh's runtime threads, unless the user set ``ZENOH_RUNTIME``: one receive worker (its
-#: default is two; one measured 4-10% faster here, the messages being small and few)
+#: Zenoh's runtime threads, unless the user set ``ZENOH_RUNTIME``: one receive worker instead
+#: of Zenoh's two, for small and few messages (docs/performance.md, "Transport")
 ZENOH_RUNTIME = "(rx: (worker_threads: 1))"
 
 
@@ -48,7 +36,6 @@ def configure_runtime() -> None:
     """Set ``ZENOH_RUNTIME`` (read once, when a process opens its first session) to
     ``ZENOH_RUNTIME`` unless it is set already; spawned processes inherit it. An empty
     value would make Zenoh panic at open, so it counts as unset."""
-    import os
     if not os.environ.get("ZENOH_RUNTIME"):
         os.environ["ZENOH_RUNTIME"] = ZENOH_RUNTIME
 
@@ -71,8 +58,6 @@ def free_port(host: str = "127.0.0.1") -> int:
     here: "Address already in use" at a peer's start-up). Ports below the range are never
     taken that way; one is picked at random and checked by binding it.
     """
-    import random
-
     lo, hi = _ephemeral_range()
     span = (10000, lo - 1) if lo > 12000 else (hi + 1, 65535)
     for _ in range(64):
@@ -126,6 +111,32 @@ def make_config(mode: str, *, listen: str | Sequence[str] | None = None,
     return conf
 
 
+def check_config(data: dict, path: str | Path = "zenoh config") -> None:
+    """Have Zenoh parse ``data`` merged under zenform's settings once (a client's, a router's);
+    ``zenoh_config.ZenohConfigError`` with one line if it refuses."""
+    previous = os.environ.get(zenoh_config.ENV)
+    os.environ[zenoh_config.ENV] = json.dumps(data)
+    try:
+        for mode in ("client", "router"):
+            make_config(mode)
+    except Exception as exc:  # zenoh.ZError: an unknown key, a bad value
+        raise zenoh_config.ZenohConfigError(f"{path}: Zenoh refuses it: {zenoh_config.one_line(exc)}") from None
+    finally:
+        if previous is None:
+            os.environ.pop(zenoh_config.ENV, None)
+        else:
+            os.environ[zenoh_config.ENV] = previous
+
+
+def use_config(path: str | Path) -> dict:
+    """Load and check the ``--zenoh-config`` file ``path`` and make it the base of every Zenoh
+    session this process and the processes it starts open; returns the configuration."""
+    data = zenoh_config.load(path)
+    check_config(data, path)
+    os.environ[zenoh_config.ENV] = json.dumps(data)
+    return data
+
+
 def open_router(listen: str | Sequence[str]) -> zenoh.Session:
     """Open a router session listening on ``listen``; use it in a ``with`` block."""
     configure_runtime()
@@ -157,8 +168,6 @@ def open_planes(mode: str, *, listen=None, connect=None):
     the launcher gives), or endpoints both planes share: in client mode two sessions to the
     same router(s); in peer mode (one endpoint cannot be listened on twice) one session
     carries both planes."""
-    from zenform.runtime.transport.bus import CLOCK, CONTROL, Planes
-
     per_plane = isinstance(listen, dict) or isinstance(connect, dict)
     if not per_plane and mode == "peer" and listen:
         one = ZenohTransport.open(mode, listen=listen, connect=connect)
@@ -289,11 +298,12 @@ def tcp_bytes_by_plane(ports: dict) -> dict | None:
     """``tcp_bytes_on_ports`` for each plane's ports (``{plane: [port, ...]}``) and their sum
     (the combined counts, as one dict, plus ``planes``); None if any count is unavailable."""
     planes = {name: tcp_bytes_on_ports(p) for name, p in ports.items()}
-    if not planes or any(v is None for v in planes.values()):
+    counts = [v for v in planes.values() if v is not None]
+    if not planes or len(counts) < len(planes):
         return None
-    out = {"ports": [p for v in planes.values() for p in v["ports"]]}
+    out: dict = {"ports": [p for v in counts for p in v["ports"]]}
     for k in ("sockets", "listener_sent", "listener_received", "total"):
-        out[k] = sum(v[k] for v in planes.values())
+        out[k] = sum(v[k] for v in counts)
     out["planes"] = planes
     return out
 
@@ -302,11 +312,12 @@ def tcp_bytes_on_ports(ports) -> dict | None:
     """``tcp_bytes_on_port`` summed over several listening ports (a peer mesh: every TCP
     connection is counted once, on the side that accepted it)."""
     parts = [tcp_bytes_on_port(p) for p in ports]
-    if not parts or any(p is None for p in parts):
+    counts = [p for p in parts if p is not None]
+    if not parts or len(counts) < len(parts):
         return None
-    out = {"ports": [p["port"] for p in parts]}
+    out: dict = {"ports": [p["port"] for p in counts]}
     for k in ("sockets", "router_sent", "router_received", "total"):
-        out[k] = sum(p[k] for p in parts)
+        out[k] = sum(p[k] for p in counts)
     out["listener_sent"], out["listener_received"] = out.pop("router_sent"), out.pop("router_received")
     return out
 
@@ -341,8 +352,6 @@ def router_connected(session: zenoh.Session) -> bool:
 def open_listening(mode: str, attempts: int = 5):
     """A session of ``mode`` listening on a free loopback port: ``(session, endpoint)``. The
     free port can be taken between choosing and binding it, so a few are tried."""
-    from zenform.runtime.errors import TransportError
-
     last = None
     for _ in range(attempts):
         endpoint = loopback_endpoint()

@@ -1,44 +1,10 @@
-"""The wire format: every message of a distributed run, as msgpack, in a versioned envelope,
-sealed with a message authentication code (MAC) keyed by the run's secret.
+"""Every message of a distributed run as bytes: a versioned msgpack body sealed with a tag.
 
-A payload is ``body || tag``: ``body`` is one msgpack array (packed with
-``use_bin_type=True``) whose first two items are the schema version (currently ``2``) and the
-message type, floats as msgpack float64; ``tag`` is 16 raw bytes, keyed BLAKE2b-128
-(``hashlib.blake2b(body, key=secret, digest_size=16)``) over ``body``. A third-party reader
-with the secret strips the last 16 bytes and unpacks the rest with any msgpack library.
-
-===========  ====  ==========================================================================
-message      type  msgpack array (the body)
-===========  ====  ==========================================================================
-``State``     1    ``[2, 1, run_id, sender, tick, seq, v_1, ..., v_B]``: agent
-                   ``sender`` broadcast the float64 vector ``v`` (its law's length B >= 1;
-                   the paper's law: ``x, y, z, vx, vy, vz``, B = 6) at the end of tick
-                   ``tick``; ``seq`` counts its broadcasts from 1. 100 bytes with the tag
-                   and a 19-character run id at B = 6 (<= 105 with the longest run id).
-``Grant``     2    ``[2, 2, run_id, tick, [j, ...]]``: compute tick ``tick``; the list is the
-                   agents that broadcast at the end of tick ``tick - 1`` (empty for tick 0)
-``Ack``       3    ``[2, 3, run_id, sender, tick, broadcast, seq]``: ``sender`` finished tick
-                   ``tick``; ``broadcast`` (bool) says whether it sent a ``State``
-                   (with sequence number ``seq``; its last seq otherwise). Under neighbour
-                   sync also the tick note, every tick, on the sender's ``tick`` key
-``Stop``      4    ``[2, 4, run_id, ok, tick, reason]``: the run is over (``ok``) or aborted
-``Fault``     5    ``[2, 5, run_id, sender, tick, reason]``: agent ``sender`` failed
-``Result``    6    ``[2, 6, run_id, sender, {name: [dtype, [shape...], bytes]},
-                   [trigger ticks...], {counter: value}]``
-``Wake``      7    ``[2, 7]``: a process-local wake-up of a blocked receive; never on the wire
-``Hello``     8    ``[2, 8, run_id, sender]``: agent ``sender`` is ready (its subscribers and
-                   tokens declared, its listeners seen); the coordinator admits it on this,
-                   never on a liveliness token alone
-===========  ====  ==========================================================================
-
-``Codec(run_id, secret).decode`` checks, in this order, and raises ``Rejected`` (a
-``CodecError``) whose ``kind`` names the first check that failed: ``oversized`` (longer than
-the receiver's limit), ``truncated`` (too short, or msgpack ran out of input), ``garbage``
-(not msgpack), ``version`` (another schema), ``mac`` (the tag does not verify: not sealed
-with this run's secret, or altered), ``malformed`` (wrong layout or types), ``nonfinite``
-(a NaN or infinite State value), ``run_id`` (a sealed message of another run). Receivers add
-``sender``, ``tick``, ``replay`` and ``unexpected`` (``REJECT_KINDS``) from their own
-protocol state, and count every rejection by kind (``Codec.rejected``).
+A payload is ``body || tag``: the body is a msgpack array ``[version, type, ...]`` and the
+tag is keyed BLAKE2b-128 over it, keyed with the run's secret. ``Codec(run_id, secret)``
+encodes each message type. Its ``decode`` runs every check and raises ``Rejected`` (a
+``CodecError``) whose ``kind`` names the first check that failed (``REJECT_KINDS``). The
+layouts, sizes and checks: docs/wire-format.md.
 """
 
 from __future__ import annotations
@@ -53,8 +19,15 @@ import msgpack
 import numpy as np
 
 from zenform.runtime.errors import CodecError
-from zenform.runtime.wire.secret import (SECRET_ENV, SECRET_SIZE, insecure_secret, new_secret,  # noqa: F401
-                                    read_secret_file, secret_from_env, write_secret_file)  # codec.* callers
+from zenform.runtime.wire.secret import (  # noqa: F401  # re-exported: callers read them as codec.*
+    SECRET_ENV,
+    SECRET_SIZE,
+    insecure_secret,
+    new_secret,
+    read_secret_file,
+    secret_from_env,
+    write_secret_file,
+)
 
 SCHEMA_VERSION = 2
 MAC_SIZE = 16
@@ -272,7 +245,8 @@ def decode_body(m):
         if len(m) == 6:
             if type(m[5]) is not list or len(m[5]) != 3:
                 raise CodecError("a Grant's pace is [t0_ns, period_ns, tolerance_ns]")
-            pace = tuple(_int(v, "pace") for v in m[5])
+            t0, period, tolerance = (_int(v, "pace") for v in m[5])
+            pace = (t0, period, tolerance)
         return Grant(_str(m[2], "run_id"), _int(m[3], "tick"),
                      tuple(_int(j, "broadcaster") for j in m[4]), pace)
     if t == T_STOP and type(t) is int:

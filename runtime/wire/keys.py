@@ -1,56 +1,9 @@
 """Every Zenoh key expression of a distributed run, built here and nowhere else.
 
-All keys of one run live under one prefix, ``zenform/<run_id>``, so several runs can share a
-router without seeing each other's traffic (a subscriber of one run never matches a key of
-another). ``<i>`` is a follower index written in decimal (``0``, ``1``, ... ``N-1``).
-
-=====================================  =========================  ===========================
-key expression                         publisher -> subscribers    payload (``runtime/wire/codec.py``)
-=====================================  =========================  ===========================
-``zenform/<run_id>/agent/<i>/state``   agent i -> agents that      ``State``: sent only at agent
-                                       listen to i (a_ji > 0)      i's event-trigger instants
-``zenform/<run_id>/agent/<i>/ack``     agent i -> coordinator      ``Ack`` once per tick (did i
-                                                                   broadcast, with which seq);
-                                                                   ``Fault`` if agent i fails
-``zenform/<run_id>/agent/<i>/tick``    agent i -> agents that      neighbour sync: ``Ack`` (the
-                                       listen to i                 quiet note) every tick i did
-                                                                   not broadcast, with its seq
-``zenform/<run_id>/agent/<i>/result``  agent i -> coordinator      ``Result``: history, trigger
-                                                                   ticks and traffic counters,
-                                                                   once, after the last tick
-``zenform/<run_id>/agent/<i>/hello``   agent i -> coordinator      ``Hello``: agent i is ready;
-                                                                   repeated until the first
-                                                                   ``Grant`` (admission)
-``zenform/<run_id>/clock/grant``       coordinator -> all agents   ``Grant`` (one per tick, to
-                                                                   everyone at once) and
-                                                                   ``Stop`` (end or abort)
-``zenform/<run_id>/alive/coordinator`` liveliness token            -
-``zenform/<run_id>/alive/control/<i>`` liveliness token            - (control plane: after agent
-                                                                   i's state subscribers)
-``zenform/<run_id>/alive/agent/<i>``   liveliness token            - (declared after all of
-                                                                   agent i's subscribers)
-``zenform/<run_id>/ready/agent/<i>``   liveliness token            - (declared once agent i has
-                                                                   seen the ``alive`` token of
-                                                                   every agent listening to it)
-=====================================  =========================  ===========================
-
-Planes (``bus.Planes``): ``agent/<i>/state`` and the token ``alive/control/<i>`` (declared
-after agent i's control-plane subscribers) are the control plane's keys; every other key and
-token is on the clock plane (``alive/agent/<i>`` is declared last, after both).
-
-Subscriptions: agent i subscribes ``clock/grant`` and ``agent/<j>/state`` for each j it listens
-to; it watches ``alive/coordinator``. The coordinator subscribes ``agent/*/ack``,
-``agent/*/result`` and (until tick 0) ``agent/*/hello``, and watches ``alive/agent/*``. A process's token is declared only after all
-its subscribers, so "token present" means "ready to receive". Because a token and the
-subscribers declared before it travel the same link in order, an agent that holds the
-``alive`` tokens of all its listeners knows their subscribers; it then declares its ``ready``
-token and starts sending its ``Hello``, and the coordinator grants tick 0 only when every
-agent's valid ``Hello`` is in (this matters in peer mode, where the agents' links to each
-other come up in any order; tokens alone are hints: ``protocol`` "Membership").
-
-A third-party tool can follow a live run by subscribing ``zenform/<run_id>/agent/*/state``
-(or ``zenform/**`` for all runs). The only other puts are process-local wake-ups
-(``Wake``, sent with ``allowed_destination=SESSION_LOCAL``), which never leave a process.
+All keys of a run live under ``zenform/<run_id>``, so runs that share a router never see
+each other's traffic. ``Keys(run_id)`` builds each key: States, acks, tick notes, results,
+hellos, the grant key and the liveliness tokens. ``check_run_id`` says which run ids are
+valid. Who publishes and who subscribes on each key: docs/wire-format.md, "Keys".
 """
 
 from __future__ import annotations
@@ -62,7 +15,8 @@ _RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,23}$")
 
 
 def check_run_id(run_id: str) -> str:
-    """A run id is one key chunk: letters, digits, ``_.-``, at most 24 characters (keeps a state message under 100 bytes)."""
+    """A run id is one key chunk: letters, digits, ``_.-``, at most 24 characters (keeps a state
+    message under 100 bytes)."""
     if not isinstance(run_id, str) or not _RUN_ID.match(run_id):
         raise ValueError(
             f"run id {run_id!r} must be 1-24 characters of letters, digits, '_', '.', '-' "

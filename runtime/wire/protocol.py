@@ -1,42 +1,10 @@
 """The lock-step protocol's rules: clock modes, admission of messages, named timeouts.
 
-Pure functions and constants only (no transport, no I/O), shared by the agent node
-(``runtime/lockstep/node.py``) and the coordinator (``runtime/lockstep/coordinator.py``, ``runtime/lockstep/clocks.py``).
-
-Clock modes (``check_sync``): under ``COORDINATOR`` every tick k starts on the coordinator's
-``Grant(k, B)``; under ``NEIGHBOURS`` only tick 0 does, and from then on tick k starts once
-every neighbour's message of tick k-1 is in: one message per agent per tick, its ``State``
-of tick k-1 (control plane) if it broadcast, else its quiet note (``admit_quiet``: an ``Ack``
-of tick k-1 with ``broadcast`` false, on its ``tick`` key, clock plane). The receiver reads
-both planes into one queue (``bus.Inbox``) and assumes no order across them: j's messages
-of later ticks are kept (``admit_state``: several of j's States may wait, in seq order);
-acknowledgements go to the coordinator only for progress (``progress_due``). Both run
-every scenario, faults and the Section 6 extensions included: drops and delays are decided at the receiving end
-(``faults.Inbox``), after the message came off the wire, so the clock never sees them.
-
-Crashes under ``NEIGHBOURS`` (the schedule is part of the scenario, so every process knows
-it): a follower j scheduled to crash before tick ``k_c`` computes and sends its messages of
-ticks ``0 .. k_c - 1``, then publishes its record and a crash notice (an ``Ack`` of tick
-``k_c``, which it never computes, with its last seq) to the coordinator. A receiver waits for
-j's message of tick k-1 only while j computes tick k-1 (``waits_for``: ``k - 1 < k_c``). The
-coordinator counts j done at its notice and has it killed (``on_crash(j, k_c)``) once every
-agent that outlives ``k_c`` has acknowledged a tick >= ``k_c`` (so every listener has taken
-j's last message off the wire): the record, the crash entry and the fault events are those
-of the grant clock.
-
-Membership (``admit_hello``): liveliness tokens carry no tag, so anyone on the router can
-declare or drop one. A token is therefore only a hint: the coordinator admits agent i on
-its first valid ``Hello`` (sealed with the run's secret, sent on ``agent/<i>/hello`` once i
-is ready and repeated every ``HELLO_EVERY`` until the first ``Grant``), grants tick 0 only
-when all N are admitted (else ``StartupTimeout`` at the start-up timeout, forged tokens or
-not), and treats an ``alive`` token's loss as a lost agent only for an admitted agent. An
-agent likewise trusts the coordinator's token only after the first valid ``Grant``. Zenoh
-keeps a key's token while any session declares it, so a forged twin going changes nothing;
-a forged twin staying can hide a real loss, which then ends the run at the bounded
-wait (``WAIT_TIMEOUT``) instead of at once.
-
-Admission: each ``admit_*`` function returns None for a message the receiver takes, or the
-rejection kind (``codec.REJECT_KINDS``) it is counted under; the receiver changes nothing else.
+Pure functions and constants (no transport, no I/O), shared by the agent node and the
+coordinator (``runtime/lockstep/``): ``check_sync`` checks the clock mode, ``waits_for`` is
+the crash rule and ``progress_due`` the progress ticks. Each ``admit_*`` function returns
+None for a message the receiver takes, or the rejection kind the message is counted under.
+The rules in prose: docs/runtime.md and docs/wire-format.md, "Reliability and security".
 """
 
 from __future__ import annotations

@@ -1,10 +1,9 @@
-"""Graph generators and adjacency helpers (agents/graphs.py), and runtime/network/graphs.py on top."""
+"""Graph generators and adjacency helpers (agents/graphs.py), and the leader links of a swarm built in code."""
 
 import numpy as np
 import pytest
 
 from zenform.agents import graphs
-from zenform.runtime.network import graphs as runtime_graphs
 
 
 def _well_formed(adj: np.ndarray, n: int) -> None:
@@ -107,13 +106,14 @@ def test_neighbours_listeners_links_agree():
     assert graphs.neighbours(loop, 0) == graphs.listeners(loop, 0) == graphs.linked(loop, 0) == ()
 
 
-@pytest.mark.parametrize("name, call", [("ring", lambda: runtime_graphs.ring(20, 2, leader_every=8)),
-                                        ("k_nearest", lambda: runtime_graphs.k_nearest(30, 2, 1)),
-                                        ("random_geometric", lambda: runtime_graphs.random_geometric(40, 0.15, 3))])
+@pytest.mark.parametrize("name, call", [("ring", lambda: graphs.with_leader(graphs.ring(20, 2), leader_every=8)),
+                                        ("k_nearest", lambda: graphs.with_leader(graphs.k_nearest(30, 2, 1))),
+                                        ("random_geometric",
+                                         lambda: graphs.with_leader(graphs.random_geometric(40, 0.15, 3)))])
 def test_runtime_wrappers_add_leader_links_to_the_same_graphs(name, call):
     adj, b = call()
     expect = {"ring": lambda: graphs.ring(20, 2), "k_nearest": lambda: graphs.k_nearest(30, 2, 1),
               "random_geometric": lambda: graphs.random_geometric(40, 0.15, 3)}[name]()
     assert np.array_equal(adj, expect)
     assert graphs.reached_from(adj, np.flatnonzero(b > 0)).all()      # pinned: the leader reaches all
-    assert sorted(runtime_graphs.GRAPHS) == ["k_nearest", "random_geometric", "ring"]
+    assert sorted(graphs.SWARM_GRAPHS) == ["k_nearest", "random_geometric", "ring"]

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import PAPER, ROOT
 from zenform.agents import lanes, params
 from zenform.agents.agent import agent_params
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import load_scenario
 from zenform.runtime.engine.reference import run_reference
-from tests.conftest import PAPER, ROOT
 
 RING8 = ROOT / "scenarios" / "ring8.toml"
 

@@ -13,8 +13,8 @@ import pytest
 from zenform.agents.contract import check_agent, load_agent_class
 from zenform.agents.laws.double_integrator import EventDoubleIntegrator
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.results.metrics import compute_metrics
 from zenform.runtime.engine.reference import run_reference
+from zenform.runtime.results.metrics import compute_metrics
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "double_integrator.toml"
 FAULTS = ["faults.loss=0.3", "faults.tau_max=0.03"]
@@ -75,10 +75,11 @@ def test_under_loss_and_delay_the_group_still_agrees():
 def test_run_equals_sim_bit_for_bit(sets, tmp_path):
     from tests.conftest import assert_same_run
     from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.launch.options import Output
 
     sc = load_scenario(SCENARIO, ["time.duration=1.0", *sets])
     ref = run_reference(sc)
-    run = run_distributed(sc, out_dir=tmp_path / "run", figures=False)
+    run = run_distributed(sc, output=Output(tmp_path / "run", figures=False))
     dist = run.sim_result(sc)
     assert_same_run(dist, ref, ["x", "v", "u", "error"])
     assert sum(len(k) for k in ref.trigger_ticks) > 20

@@ -1,6 +1,7 @@
 """The ``[agent]`` table: a plug-in law named by class, with a free ``[agent.params]`` table."""
 
 import json
+
 import numpy as np
 import pytest
 

@@ -5,9 +5,9 @@ import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tests.conftest import PAPER
 from zenform.agents.errors import ScenarioError
 from zenform.agents.scenario import SCHEMA, load_scenario, scenario_from_dict
-from tests.conftest import PAPER
 
 BASE = tomllib.loads(PAPER.read_text())
 # the paper on a generated graph and layout, and a plug-in law's minimal scenario

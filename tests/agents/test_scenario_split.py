@@ -1,4 +1,4 @@
-"""agents/scenario.py is a façade over its parts: every name imported from it anywhere in the
+"""agents/scenario/ is a façade over its parts: every name imported from it anywhere in the
 repository still resolves, to the very object its part defines; the parts stay small."""
 
 import ast
@@ -10,7 +10,7 @@ import pytest
 import zenform.agents.scenario as facade
 
 ROOT = Path(__file__).resolve().parents[2]
-PARTS = ("scenario_spec", "scenario_load", "scenario_reader", "scenario_graph", "scenario_faults")
+PARTS = ("spec", "load", "reader", "graph", "faults", "deploy")
 SKIP = {".venv", ".git", "node_modules"}
 
 
@@ -39,20 +39,20 @@ def test_every_imported_name_resolves():
 
 @pytest.mark.parametrize("name", sorted(facade.__all__))
 def test_reexports_are_the_parts_objects(name):
-    homes = [getattr(importlib.import_module(f"zenform.agents.{p}"), name) for p in PARTS
-             if hasattr(importlib.import_module(f"zenform.agents.{p}"), name)]
+    homes = [getattr(importlib.import_module(f"zenform.agents.scenario.{p}"), name) for p in PARTS
+             if hasattr(importlib.import_module(f"zenform.agents.scenario.{p}"), name)]
     assert all(obj is getattr(facade, name) for obj in homes)
 
 
 def test_fault_schema_lives_with_the_faults():
-    from zenform.agents import scenario_faults
-    assert facade.SCHEMA["faults"] is scenario_faults.FAULT_KEYS
-    assert facade.FaultsSpec.__module__ == "zenform.agents.scenario_faults"
-    assert facade.Scenario.__module__ == "zenform.agents.scenario_spec"
-    assert facade.load_scenario.__module__ == "zenform.agents.scenario_load"
+    from zenform.agents.scenario import faults
+    assert facade.SCHEMA["faults"] is faults.FAULT_KEYS
+    assert facade.FaultsSpec.__module__ == "zenform.agents.scenario.faults"
+    assert facade.Scenario.__module__ == "zenform.agents.scenario.spec"
+    assert facade.load_scenario.__module__ == "zenform.agents.scenario.load"
 
 
-@pytest.mark.parametrize("part", ("scenario",) + PARTS + ("graphs", "layouts"))
+@pytest.mark.parametrize("part", ("scenario/__init__",) + tuple(f"scenario/{p}" for p in PARTS) + ("graphs", "layouts"))
 def test_parts_stay_small(part):
     # the style's bounds: a module under ~400 lines, no function over ~80
     path = ROOT / "agents" / f"{part}.py"

@@ -248,7 +248,7 @@ substeps = 1
 [graph]
 adjacency = [[0, 1], [1, 0]]
 [agent]
-class = "test_triggers:LinearLaw"
+class = "tests.agents.test_triggers:LinearLaw"
 [controller]
 predictor_horizon = 100.0
 [trigger]
@@ -258,9 +258,9 @@ rule = "{rule}"
 
 @pytest.mark.parametrize("rule, sends", [("model", False), ("static", True)])
 def test_perfect_prediction_through_both_engines(tmp_path, rule, sends):
+    from zenform.runtime.engine.reference import run_reference
     from zenform.runtime.launch.in_process import run_in_process
     from zenform.runtime.launch.outcome import assemble_run
-    from zenform.runtime.engine.reference import run_reference
 
     path = tmp_path / "linear.toml"
     path.write_text(PLUGIN.format(rule=rule))

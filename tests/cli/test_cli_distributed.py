@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from zenform.cli.main import app
-from zenform.runtime.results.rundir import load_run
+from zenform.runtime.results.rundir import load_manifest_and_result
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = str(ROOT / "scenarios" / "paper.toml")
@@ -26,8 +26,8 @@ def test_run_equals_sim_on_the_paper_scenario(tmp_path):
     run = runner.invoke(app, ["run", PAPER, *sets, "--out", str(tmp_path / "run"), "--no-figures"])
     assert run.exit_code == 0, run.output
     assert "state messages" in run.output and "ticks/s" in run.output
-    m_sim, r_sim = load_run(tmp_path / "sim")
-    m_run, r_run = load_run(tmp_path / "run")
+    m_sim, r_sim = load_manifest_and_result(tmp_path / "sim")
+    m_run, r_run = load_manifest_and_result(tmp_path / "run")
     assert m_run["complete"] is True and m_run["engine"] == "distributed"
     for series in ("x", "v", "u", "w_hat", "w", "error"):
         # bit-identical is the aim (same agent code, same float64 inputs, same order); 1e-9

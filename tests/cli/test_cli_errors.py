@@ -146,7 +146,7 @@ def test_errors_to_exit_maps_to_one_line(capsys, exc, code, text):
 def test_errors_to_exit_leaves_a_bug_alone():
     with pytest.raises(ZeroDivisionError):
         with errors_to_exit():
-            1 / 0
+            _ = 1 / 0
 
 
 def test_zenoh_message_keeps_the_os_reason():

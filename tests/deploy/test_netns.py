@@ -25,14 +25,14 @@ def test_namespaces_are_torn_down_even_on_failure():
     with pytest.raises(ZeroDivisionError):
         with run_netns.Namespaces(2) as nets:
             assert nets.exists()
-            1 / 0
+            1 / 0  # noqa: B018  # the failure inside the block
     assert not nets.exists()
 
 
 def test_agents_in_namespaces_equal_in_process(tmp_path):
     from zenform.agents.scenario import load_scenario
     from zenform.runtime.engine.reference import run_reference
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
 
     sets = ["time.duration=0.3"]   # 300 ticks of the transient, where agents trigger often
     r = run_netns.run(PAPER, sets, str(tmp_path / "run"), timeout=240)
@@ -41,7 +41,7 @@ def test_agents_in_namespaces_equal_in_process(tmp_path):
     assert all(c == 0 for c, _, _ in r["agents"]), r["agents"]
     assert all(ip.startswith("10.") for ip in r["agent_ips"]) and r["endpoint"].startswith("tcp/10.")
     ref = run_reference(load_scenario(PAPER, sets))
-    manifest, dist = load_run(tmp_path / "run")
+    manifest, dist = load_manifest_and_result(tmp_path / "run")
     assert manifest["complete"] is True and manifest["router_endpoint"] == r["endpoint"]
     for series in ("x", "v", "u", "w_hat", "w", "error"):
         # bit-identical: the same agent code on the same float64 inputs in the same order

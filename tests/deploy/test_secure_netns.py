@@ -31,9 +31,9 @@ HOSTS = ["h0", "h1"]
 
 @pytest.fixture(scope="module")
 def sim_run(tmp_path_factory):
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
 
-    return load_run(short_sim_run(tmp_path_factory, "secure-sim", RUN_S))[1]
+    return load_manifest_and_result(short_sim_run(tmp_path_factory, "secure-sim", RUN_S))[1]
 
 
 @pytest.fixture
@@ -86,9 +86,9 @@ class Observer:
 
 
 def test_secured_run_in_namespaces_equals_sim_and_refuses_strangers(tmp_path, reaped, nets, sim_run):
-    from zenform.runtime.results.rundir import load_run
-    from zenform.runtime.wire.secret import new_secret, write_secret_file
+    from zenform.runtime.results.rundir import load_manifest_and_result
     from zenform.runtime.transport.zenoh_transport import free_port
+    from zenform.runtime.wire.secret import new_secret, write_secret_file
 
     port = free_port(nets.router_ip)
     endpoint = f"tls/{nets.router_ip}:{port}"
@@ -150,7 +150,7 @@ def test_secured_run_in_namespaces_equals_sim_and_refuses_strangers(tmp_path, re
     assert seen[b"ALLOWED agent-1"] > 0 and seen[b"ALLOWED host-h0"] > 0, seen
     assert seen[b"FORBIDDEN"] == 0, seen
     # the result is the reference's, bit for bit
-    manifest, dist = load_run(tmp_path / "run")
+    manifest, dist = load_manifest_and_result(tmp_path / "run")
     assert manifest["complete"] is True and manifest["placement"] == {"h0": [0, 2], "h1": [1, 3]}
     assert_same_run(dist, sim_run)
     # (c) states sealed with another run's key: rejected by the followers, counted as "mac"; no

@@ -26,6 +26,11 @@ class DummyScenario:
     threshold: float = 0.05
 
     name: str = "dummy"
+    # the rest of what the runtime reads from any scenario (ScenarioLike, agents/scenario/spec.py)
+    plain: bool = True       # no faults, no extension
+    agent: None = None
+    leader: None = None
+    formation: None = None
 
     @property
     def n_followers(self) -> int:

@@ -40,7 +40,8 @@ def shallow_agent(scenario, index):
     """``DummyAgent``, in a process whose receive queues are ``$ZF_PROBE_INBOX`` deep (the
     inbox, ``bus.Inbox``) and ``$ZF_PROBE_CHANNEL`` (FIFO channels), when set: an experiment
     on the depth of the queues a flood fills."""
-    from zenform.runtime.transport import bus, zenoh_transport as transport
+    from zenform.runtime.transport import bus
+    from zenform.runtime.transport import zenoh_transport as transport
     from zenform_dummy_agent import DummyAgent
 
     if os.environ.get("ZF_PROBE_INBOX"):
@@ -90,9 +91,11 @@ def _rogue(endpoint, run_id, stop, sent, mode, pause, nice):
 
 
 def main(argv=None) -> int:
-    from zenform.runtime.transport import zenoh_transport as transport
-    from zenform.runtime.launch.standalone import run_router
     from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.launch.options import Topology
+    from zenform.runtime.launch.standalone import run_router
+    from zenform.runtime.lockstep.options import ClockOptions, Progress, Timeouts
+    from zenform.runtime.transport import zenoh_transport as transport
     from zenform_dummy_agent import ring
 
     ap = argparse.ArgumentParser()
@@ -137,8 +140,10 @@ def main(argv=None) -> int:
            "inbox": os.environ.get("ZF_PROBE_INBOX"), "channel": os.environ.get("ZF_PROBE_CHANNEL"),
            "priority": os.environ.get("ZF_PROBE_PRIORITY"), "router_rx": a.router_rx}
     try:
-        run = run_distributed(ring(4, a.ticks), agent_factory="zenform_flood_probe:shallow_agent", connect=[endpoint],
-                              on_start=on_start, progress=progress, sync=a.sync, wait_timeout=a.wait_timeout)
+        run = run_distributed(ring(4, a.ticks), agent_factory="zenform_flood_probe:shallow_agent",
+                              topology=Topology(connect=[endpoint]),
+                              clock=ClockOptions(a.sync, timeouts=Timeouts(wait=a.wait_timeout)),
+                              progress=Progress(progress), on_start=on_start)
         out.update(outcome="ok", rejected=run.traffic["rejected"], ticks_per_s=run.timing.get("ticks_per_s"))
         from tests.runtime.launch.test_runtime_distributed import check_equal_to_reference
         try:

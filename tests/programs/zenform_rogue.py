@@ -10,8 +10,8 @@ import time
 
 import msgpack
 
-from zenform.runtime.wire import codec
 from zenform.runtime.transport import zenoh_transport as transport
+from zenform.runtime.wire import codec
 from zenform.runtime.wire.keys import Keys
 
 

@@ -6,8 +6,8 @@ import pytest
 from zenform.agents.bounds import theorem1_bound
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.studies.jobs import simulate_in_memory
 from zenform.runtime.engine.reference import run_reference
+from zenform.runtime.studies.jobs import simulate_in_memory
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +32,7 @@ def test_both_laws_converge_fixed_time_faster(paper_runs):
 
 
 def test_error_stays_in_band_after_convergence(paper_runs):
-    for law, (sc, result, metrics) in paper_runs.items():
+    for sc, result, metrics in paper_runs.values():
         assert metrics["max_abs_error_post"] < metrics["tol"]
         # ultimate bound of Theorem 1 on ||e1_i||: n sum_j a_ij eps1 (0.03 to 0.06 here)
         idx = int(round(metrics["convergence_time"] / sc.time.tick))
@@ -40,7 +40,7 @@ def test_error_stays_in_band_after_convergence(paper_runs):
 
 
 def test_no_zeno_and_fewer_messages_than_periodic(paper_runs):
-    for law, (sc, result, metrics) in paper_runs.items():
+    for sc, result, metrics in paper_runs.values():
         assert metrics["min_trigger_interval"] >= sc.time.tick - 1e-12    # at most one per tick
         # event triggering sends fewer messages than broadcasting every tick, clearly so
         # once settled (measured: 0.75 of periodic over these 3 s, 0.45 per tick after

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from zenform.agents.contract import AgentContractError, Agent, check_agent, load_agent_class
+from zenform.agents.contract import Agent, AgentContractError, check_agent, load_agent_class
 from zenform.cli.main import app
 
 MODULE = "zenform_test_badlaws"

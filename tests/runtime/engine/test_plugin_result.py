@@ -40,7 +40,7 @@ def test_series_are_stacked_stored_and_read_back():
         assert np.array_equal(back.series[name], r.series[name])
     assert [k.tolist() for k in back.trigger_ticks] == [[0, 3], [], [9]]
     with pytest.raises(AttributeError, match="x"):
-        r.x                                                    # no such series for this law
+        r.x  # noqa: B018  # the attribute read raises: no such series for this law
 
 
 def test_metrics_from_the_error_series_and_without_one():

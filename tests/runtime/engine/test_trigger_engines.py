@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from zenform.agents.scenario import load_scenario
+from zenform.runtime.engine.reference import run_reference
 from zenform.runtime.launch.in_process import run_in_process
 from zenform.runtime.launch.outcome import assemble_run
-from zenform.runtime.engine.reference import run_reference
 
 PAPER = Path(__file__).resolve().parents[3] / "scenarios" / "paper.toml"
 MODEL = ["controller.predictor=true"]
@@ -68,7 +68,7 @@ def test_family_in_process_equals_the_reference(family, loss):
 def test_the_static_rule_decided_in_python_is_the_kernels_eq_11(monkeypatch):
     """The paper's (11) through agents/triggers.py (the stepwise path) gives the compiled
     kernel's decisions and states on the paper's scenario."""
-    from zenform.agents.scenario_spec import TriggerSpec
+    from zenform.agents.scenario.spec import TriggerSpec
 
     scenario = _scenario([])
     paper = run_reference(scenario)
@@ -83,9 +83,10 @@ def test_the_static_rule_decided_in_python_is_the_kernels_eq_11(monkeypatch):
 @pytest.mark.zenoh
 def test_one_family_over_zenoh_equals_the_reference(tmp_path):
     from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.launch.options import Output, Topology
 
     scenario = _scenario(FAMILIES["dynamic-model-tanh-petc"] + LOSS, duration=0.3)
     ref = run_reference(scenario)
-    run = run_distributed(scenario, out_dir=tmp_path / "run", figures=False, mode="peer")
+    run = run_distributed(scenario, topology=Topology(mode="peer"), output=Output(tmp_path / "run", figures=False))
     _assert_same(run.sim_result(scenario), ref, scenario)
     assert run.traffic["state_messages_sent"] == sum(len(k) for k in ref.trigger_ticks)

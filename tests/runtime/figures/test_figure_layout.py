@@ -3,8 +3,16 @@
 import numpy as np
 import pytest
 
-from zenform.runtime.figures.layout import (RASTER_TICKS, axis_choice, broadcast_rate, envelope, nice_ceil,
-                                           raster_windows, thinned_indices, transient_end)
+from zenform.runtime.figures.layout import (
+    RASTER_TICKS,
+    axis_choice,
+    broadcast_rate,
+    envelope,
+    nice_ceil,
+    raster_windows,
+    thinned_indices,
+    transient_end,
+)
 
 
 @pytest.mark.parametrize("x, expected", [(0.7, 1.0), (1.0, 1.0), (1.2, 2.0), (2.1, 2.5), (3.0, 5.0), (6.0, 10.0),

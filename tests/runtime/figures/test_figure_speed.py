@@ -9,10 +9,12 @@ from pathlib import Path
 import pytest
 
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.figures import frames as figure_frames, pool as figure_pool
+from zenform.runtime.figures import frames as figure_frames
+from zenform.runtime.figures import pool as figure_pool
+from zenform.runtime.figures import warm as figure_warm
+from zenform.runtime.figures.draw import figure_jobs, write_figures
 from zenform.runtime.figures.pool import run_here
 from zenform.runtime.figures.worker import parse_plan
-from zenform.runtime.figures.draw import figure_jobs, write_figures
 
 ROOT = Path(__file__).resolve().parents[3]
 PAPER = ROOT / "scenarios" / "paper.toml"
@@ -39,7 +41,7 @@ def _same_bytes(a: list[Path], b: list[Path]) -> None:
 def test_figures_drawn_on_frames_built_ahead_are_the_same(paper_run, tmp_path):
     scenario, result = paper_run
     fresh = write_figures(tmp_path / "fresh", scenario, result)
-    for step in figure_frames.steps(*_plan(scenario)):
+    for step in figure_warm.frame_steps(*_plan(scenario)):
         step()
     assert sum(figure_frames.held().values()) == 5
     framed = [run_here(job) for job in figure_jobs(tmp_path / "framed", scenario, result)]

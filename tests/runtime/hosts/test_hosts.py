@@ -126,19 +126,19 @@ def run_args(endpoint, out, hosts, duration=RUN_S, secret_file=None):
 
 @pytest.fixture(scope="module")
 def sim_run(tmp_path_factory):
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
 
-    return load_run(short_sim_run(tmp_path_factory, "hosts-sim", RUN_S))[1]
+    return load_manifest_and_result(short_sim_run(tmp_path_factory, "hosts-sim", RUN_S))[1]
 
 
 def test_two_daemons_equal_sim(tmp_path, reaped, router, secret_file, sim_run):
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
 
     hosts = start_hosts(reaped, router, ["a", "b"], secret_file)
     r = subprocess.run(run_args(router, tmp_path / "run", ["a", "b"], secret_file=secret_file),
                        capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr
-    manifest, dist = load_run(tmp_path / "run")
+    manifest, dist = load_manifest_and_result(tmp_path / "run")
     assert manifest["complete"] is True and manifest["hosts"] == ["a", "b"]
     assert manifest["placement"] == {"a": [0, 2], "b": [1, 3]}          # round robin
     agents = [p for p in manifest["processes"] if p["role"] == "agent"]
@@ -157,6 +157,7 @@ def test_daemon_refuses_other_code_and_launcher_refuses_other_daemon(reaped, rou
     from zenform.runtime.hosts.identity import Identity, identity
     from zenform.runtime.hosts.launch import HostPlane, run_hosted
     from zenform.runtime.hosts.plane import Assign, HostRefused, Refused, host_key
+    from zenform.runtime.launch.options import Hosts, Topology
     from zenform.runtime.transport.zenoh_transport import ZenohTransport, open_client
 
     hosts = start_hosts(reaped, router, ["a"])
@@ -164,7 +165,7 @@ def test_daemon_refuses_other_code_and_launcher_refuses_other_daemon(reaped, rou
     other = Identity(identity().version, "0" * 64)
     # the launcher's side: it probes the daemon, sees another agents/ hash and refuses
     with pytest.raises(HostRefused, match=r"host a: the agent code on host a .* is not the one on this machine"):
-        run_hosted(sc, hosts=["a"], connect=router, identity=other, host_timeout=30)
+        run_hosted(sc, topology=Topology(connect=router, hosts=Hosts(["a"], timeout=30)), identity=other)
     # the daemon's side: an Assign from a launcher with other code is refused, and logged
     with open_client(router) as session:
         plane = HostPlane(ZenohTransport(session), ["a"], host_key(None))
@@ -184,11 +185,12 @@ def test_missing_host_is_named_within_the_bounded_wait(router):
     from zenform.agents.scenario import load_scenario
     from zenform.runtime.hosts.launch import run_hosted
     from zenform.runtime.hosts.plane import HostsMissing
+    from zenform.runtime.launch.options import Hosts, Topology
 
     sc = load_scenario(PAPER, [f"time.duration={RUN_S}"])
     t0 = time.monotonic()
     with pytest.raises(HostsMissing, match=r"host\(s\) nowhere not present"):
-        run_hosted(sc, hosts=["nowhere"], connect=router, host_timeout=1.0)
+        run_hosted(sc, topology=Topology(connect=router, hosts=Hosts(["nowhere"], timeout=1.0)))
     assert time.monotonic() - t0 < 10        # 1 s wait, plus opening and closing a session
 
 
@@ -274,13 +276,13 @@ def test_host_messages_are_sealed_and_addressed():
 
 
 def test_scale_mode_on_daemons_equals_sim(tmp_path, reaped, router, sim_run):
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
 
     start_hosts(reaped, router, ["a", "b"])
     r = subprocess.run(run_args(router, tmp_path / "run", ["a", "b"]) + ["--agents-per-process", "2"],
                        capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr
-    manifest, dist = load_run(tmp_path / "run")
+    manifest, dist = load_manifest_and_result(tmp_path / "run")
     groups = sorted((p["host"], p["indices"]) for p in manifest["processes"] if p["role"] == "agents")
     assert groups == [("a", [0, 2]), ("b", [1, 3])]
     assert_same_run(dist, sim_run)
@@ -305,7 +307,7 @@ def test_daemons_in_network_namespaces_equal_sim(tmp_path, reaped, sim_run):
     reason = run_netns.available()
     if reason is not None:
         pytest.skip(f"netns: {reason}")
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
     from zenform.runtime.transport.zenoh_transport import free_port
 
     names = ["h0", "h1", "h2"]
@@ -329,7 +331,7 @@ def test_daemons_in_network_namespaces_equal_sim(tmp_path, reaped, sim_run):
                 assert p.popen.wait(timeout=15) == 0, p.text
             procs[0].popen.send_signal(signal.SIGINT)  # the router: Ctrl-C
     assert not nets.exists()
-    manifest, dist = load_run(tmp_path / "run")
+    manifest, dist = load_manifest_and_result(tmp_path / "run")
     assert manifest["placement"] == {"h0": [0, 3], "h1": [1], "h2": [2]}
     assert_same_run(dist, sim_run)
 
@@ -337,14 +339,14 @@ def test_daemons_in_network_namespaces_equal_sim(tmp_path, reaped, sim_run):
 def test_crash_fault_is_a_sigkill_by_the_daemon_and_equals_sim(tmp_path, reaped, router):
     from zenform.agents.scenario import load_scenario
     from zenform.runtime.engine.reference import run_reference
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
 
     crash = "faults.crash=[{agent=1, time=0.1}]"
     start_hosts(reaped, router, ["a", "b"])
     r = subprocess.run(run_args(router, tmp_path / "run", ["a", "b"]) + ["--set", crash],
                        capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr
-    manifest, dist = load_run(tmp_path / "run")
+    manifest, dist = load_manifest_and_result(tmp_path / "run")
     assert_same_run(dist, run_reference(load_scenario(PAPER, [f"time.duration={RUN_S}", crash])))
     import json
     crashed = json.loads((tmp_path / "run" / "traffic.json").read_text())["crashed"]
@@ -358,8 +360,8 @@ def test_forged_assign_is_ignored(reaped, router, secret_file):
     from zenform.runtime.hosts.identity import identity
     from zenform.runtime.hosts.launch import HostPlane
     from zenform.runtime.hosts.plane import Assign, host_key
-    from zenform.runtime.wire.secret import new_secret
     from zenform.runtime.transport.zenoh_transport import ZenohTransport, open_client
+    from zenform.runtime.wire.secret import new_secret
 
     hosts = start_hosts(reaped, router, ["a"], secret_file)
     me = identity()
@@ -415,7 +417,7 @@ def test_deploy_table_is_checked_with_the_scenario(tmp_path):
 
 
 def test_deploy_table_places_the_followers(tmp_path, reaped, router, sim_run):
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
 
     sc = tmp_path / "deployed.toml"
     sc.write_text(PAPER.read_text() + '\n[deploy]\nhosts = ["a", "b"]\nplace = { a = [3], b = [0, 1, 2] }\n')
@@ -423,7 +425,7 @@ def test_deploy_table_places_the_followers(tmp_path, reaped, router, sim_run):
     r = subprocess.run([*ZF, "run", str(sc), "--set", f"time.duration={RUN_S}", "--connect", router,
                         "--no-figures", "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr
-    manifest, dist = load_run(tmp_path / "run")
+    manifest, dist = load_manifest_and_result(tmp_path / "run")
     assert manifest["placement"] == {"a": [3], "b": [0, 1, 2]}
     assert_same_run(dist, sim_run)
 
@@ -445,7 +447,7 @@ def host_certs(tmp_path_factory):
 def test_secured_run_on_daemons_equals_sim(tmp_path, reaped, host_certs, secret_file, sim_run):
     """zenform's own processes over the deploy/secure router (mTLS + access control): the
     router, the daemons and the launcher each with its --zenoh-config and certificate."""
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
     from zenform.runtime.transport.zenoh_transport import free_port
 
     port = free_port()
@@ -461,7 +463,7 @@ def test_secured_run_on_daemons_equals_sim(tmp_path, reaped, host_certs, secret_
                        + ["--zenoh-config", str(host_certs / "coordinator.json5")],
                        capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr
-    assert_same_run(load_run(tmp_path / "run")[1], sim_run)
+    assert_same_run(load_manifest_and_result(tmp_path / "run")[1], sim_run)
 
 
 def test_host_certificate_may_not_speak_for_another_host_or_the_coordinator(reaped, host_certs):

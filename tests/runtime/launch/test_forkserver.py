@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from zenform.runtime.launch import agent_server
 from tests.runtime.launch.test_runtime_distributed import alive, wait_until
+from zenform.runtime.launch import agent_server
 from zenform_fork_probe import probe
 
 pytestmark = pytest.mark.zenoh

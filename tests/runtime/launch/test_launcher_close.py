@@ -1,11 +1,11 @@
 """Closing the launcher's sessions never replaces a run's outcome (runtime/launch/launcher.py
-``_Topology.__exit__``): behind a flooded router Zenoh's close can time out."""
+``Sessions.__exit__``): behind a flooded router Zenoh's close can time out."""
 
 from __future__ import annotations
 
 import pytest
 
-from zenform.runtime.launch.launcher import _Topology
+from zenform.runtime.launch.launcher import Sessions
 
 
 class _Session:
@@ -18,8 +18,8 @@ class _Session:
             raise RuntimeError("close operation timed out")
 
 
-def _topology(*fails: bool) -> _Topology:
-    top = object.__new__(_Topology)             # no sessions opened: fakes instead
+def _topology(*fails: bool) -> Sessions:
+    top = object.__new__(Sessions)             # no sessions opened: fakes instead
     *extra, main = [_Session(f) for f in fails]
     top.extra, top.session = extra, main
     return top

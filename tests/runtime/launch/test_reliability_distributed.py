@@ -17,14 +17,17 @@ import time
 import numpy as np
 import pytest
 
-from zenform.runtime.wire import codec
-from zenform.runtime.transport import zenoh_transport as transport
-from zenform.runtime.launch.spawn import agent_main
-from zenform.runtime.launch.standalone import run_coordinator, run_router
-from zenform.runtime.errors import AgentLost, TransportError
-from zenform.runtime.wire.keys import Keys
-from zenform.runtime.launch.launcher import run_distributed
 from tests.runtime.launch.test_runtime_distributed import alive, check_equal_to_reference, in_process, wait_until
+from zenform.runtime.errors import AgentLost, TransportError
+from zenform.runtime.launch.agent_process import agent_main
+from zenform.runtime.launch.launcher import run_distributed
+from zenform.runtime.launch.options import Credentials, Output, Topology
+from zenform.runtime.launch.spawn import NodeSpec, ProcessSpec
+from zenform.runtime.launch.standalone import run_coordinator, run_router
+from zenform.runtime.lockstep.options import ClockOptions, Progress, Timeouts
+from zenform.runtime.transport import zenoh_transport as transport
+from zenform.runtime.wire import codec
+from zenform.runtime.wire.keys import Keys
 from zenform_dummy_agent import DummyAgent, ring
 from zenform_rogue import rogue_main
 
@@ -57,8 +60,8 @@ def test_rogue_session_changes_nothing_and_is_counted(tmp_path, sync):
             box[plane].start()
 
     try:
-        run = run_distributed(scenario, agent_factory=DummyAgent, on_start=on_start, secret=secret,
-                              sync=sync)
+        run = run_distributed(scenario, agent_factory=DummyAgent, clock=ClockOptions(sync),
+                              credentials=Credentials(secret=secret), on_start=on_start)
     finally:
         stop.set()
         reap(*box.values())
@@ -91,8 +94,9 @@ def test_killed_agent_keeps_the_partial_record(tmp_path, sync):
             killed.append(d["tick"])
 
     with pytest.raises(AgentLost, match=r"agent 2 lost at tick \d+"):
-        run_distributed(scenario, agent_factory=DummyAgent, on_start=started.update, progress=progress,
-                        progress_interval=0.1, out_dir=tmp_path / "run", figures=False, sync=sync)
+        run_distributed(scenario, agent_factory=DummyAgent, clock=ClockOptions(sync),
+                        progress=Progress(progress, interval=0.1), output=Output(tmp_path / "run", figures=False),
+                        on_start=started.update)
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["complete"] is False and "agent 2" in manifest["error"]
     part = manifest["partial"]
@@ -144,13 +148,14 @@ def test_killed_coordinator_makes_every_agent_exit():
     router, endpoint = _router_process()
     coord, agents = None, []
     try:
-        coord = CTX.Process(target=run_coordinator, args=(scenario,),
-                            kwargs={"run_id": run_id, "connect": [endpoint], "secret": secret}, daemon=True)
+        coord = CTX.Process(target=run_coordinator, args=(scenario,), daemon=True,
+                            kwargs={"credentials": Credentials(run_id, secret),
+                                    "topology": Topology(connect=[endpoint])})
         coord.start()
         for i in range(3):
-            spec = {"scenario": scenario, "index": i, "run_id": run_id, "connect": [endpoint],
-                    "secret": secret, "agent_factory": DummyAgent, "wait_timeout": 60.0,
-                    "startup_timeout": 60.0, "die_with_parent": True}
+            spec = ProcessSpec(scenario, [NodeSpec(i, Credentials(run_id, secret), DummyAgent,
+                                                   ClockOptions(timeouts=Timeouts(startup=60.0, wait=60.0)),
+                                                   connect=[endpoint])], die_with_parent=True)
             agents.append(CTX.Process(target=agent_main, args=(spec,)))
             agents[-1].start()
         _watch_ticks(endpoint, run_id, secret, 100, 60.0)
@@ -176,9 +181,10 @@ def test_killed_router_is_detected_by_all(tmp_path):
 
     try:
         with pytest.raises(TransportError) as info:
-            run_distributed(ring(3, 10**6), agent_factory=DummyAgent, connect=endpoint,
-                            on_start=started.update, progress=progress, progress_interval=0.1,
-                            wait_timeout=30.0, out_dir=tmp_path / "run", figures=False)
+            run_distributed(ring(3, 10**6), agent_factory=DummyAgent, topology=Topology(connect=endpoint),
+                            clock=ClockOptions(timeouts=Timeouts(wait=30.0)),
+                            progress=Progress(progress, interval=0.1), output=Output(tmp_path / "run", figures=False),
+                            on_start=started.update)
         assert time.monotonic() - killed[0] < 5.0      # well inside the 30 s wait timeout
         assert "router" in str(info.value), info.value
     finally:

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.runtime.launch.test_runtime_distributed import alive, wait_until
 from zenform.runtime.transport import zenoh_transport as transport
 from zenform.runtime.wire.keys import Keys
-from tests.runtime.launch.test_runtime_distributed import alive, wait_until
 
 pytestmark = pytest.mark.zenoh
 PAPER = Path(__file__).resolve().parents[3] / "scenarios" / "paper.toml"
@@ -61,7 +61,8 @@ def test_signal_to_zenform_run_leaves_nothing_behind(tmp_path, sig, reaped):
     key, _, value = marker.partition("=")
     out = tmp_path / "run"
     proc = reaped(subprocess.Popen([sys.executable, "-m", "zenform", "run", str(PAPER), "--set", "time.duration=300",
-                                    "--out", str(out), "--no-figures", "--sync", "coordinator"], env={**os.environ, key: value},
+                                    "--out", str(out), "--no-figures", "--sync", "coordinator"],
+                                   env={**os.environ, key: value},
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
 
     def manifest():

@@ -16,14 +16,16 @@ import numpy as np
 import pytest
 import zenoh
 
-from zenform.runtime.wire import codec
-from zenform.runtime.transport import zenoh_transport as transport
-from zenform.runtime.launch.spawn import agent_main
-from zenform.runtime.lockstep.options import ClockOptions, Timeouts
-from zenform.runtime.lockstep.coordinator import Coordinator
 from zenform.runtime.errors import AgentFailed, AgentLost, StartupTimeout
-from zenform.runtime.wire.keys import Keys
+from zenform.runtime.launch.agent_process import agent_main
 from zenform.runtime.launch.launcher import run_distributed
+from zenform.runtime.launch.options import Credentials, Topology
+from zenform.runtime.launch.spawn import NodeSpec, ProcessSpec
+from zenform.runtime.lockstep.coordinator import Coordinator
+from zenform.runtime.lockstep.options import ClockOptions, Progress, Timeouts
+from zenform.runtime.transport import zenoh_transport as transport
+from zenform.runtime.wire import codec
+from zenform.runtime.wire.keys import Keys
 from zenform_dummy_agent import DummyAgent, DummyScenario, ring
 
 pytestmark = pytest.mark.zenoh
@@ -83,7 +85,7 @@ def check_equal_to_reference(scenario, run, sync: str = "coordinator"):
         assert t["per_agent"][str(i)]["state_messages_sent"] == len(a.trigger_ticks)
     for link in t["per_link"].values():
         assert link["delivered"] == link["sent"] == len(agents[link["sender"]].trigger_ticks)
-    assert t["state_messages_delivered"] == sum(l["sent"] for l in t["per_link"].values())
+    assert t["state_messages_delivered"] == sum(link["sent"] for link in t["per_link"].values())
     n, n_ticks = scenario.n_followers, scenario.n_ticks
     assert t["periodic_baseline_messages"] == n * n_ticks
     if sync == "coordinator":
@@ -103,8 +105,9 @@ def check_equal_to_reference(scenario, run, sync: str = "coordinator"):
 @pytest.mark.parametrize("scenario", [ring(4, 300), directed_graph()], ids=["ring4", "directed5"])
 def test_distributed_equals_in_process(scenario, mode):
     seen = []
-    run = run_distributed(scenario, agent_factory=DummyAgent, progress=seen.append,
-                          progress_interval=0.0, wait_timeout=10.0, mode=mode)
+    run = run_distributed(scenario, agent_factory=DummyAgent, topology=Topology(mode=mode),
+                          clock=ClockOptions(timeouts=Timeouts(wait=10.0)),
+                          progress=Progress(seen.append, interval=0.0))
     check_equal_to_reference(scenario, run)
     assert seen and seen[-1]["tick"] == scenario.n_ticks
     assert seen[-1]["state_messages"] == run.traffic["state_messages_sent"]
@@ -130,8 +133,8 @@ def test_killed_agent_ends_the_run_naming_it():
             killed_at.append(time.monotonic())
 
     with pytest.raises(AgentLost, match=r"agent 2 lost at tick \d+") as info:
-        run_distributed(scenario, agent_factory=DummyAgent, on_start=started.update,
-                        progress=progress, progress_interval=0.2, wait_timeout=10.0)
+        run_distributed(scenario, agent_factory=DummyAgent, clock=ClockOptions(timeouts=Timeouts(wait=10.0)),
+                        progress=Progress(progress, interval=0.2), on_start=started.update)
     assert time.monotonic() - killed_at[0] < 5.0   # seconds, not the 10 s wait timeout
     assert info.value.agent == 2 and info.value.tick is not None
     for p in started["processes"]:
@@ -183,9 +186,9 @@ def test_missing_owed_state_is_an_error_naming_sender_receiver_and_tick():
 
 def transport_process(scenario, endpoint, run_id, wait_timeout):
     import multiprocessing as mp
-    spec = {"scenario": scenario, "index": 0, "run_id": run_id, "connect": [endpoint], "secret": SECRET,
-            "agent_factory": DummyAgent, "wait_timeout": wait_timeout, "startup_timeout": 60,
-            "die_with_parent": True}
+    spec = ProcessSpec(scenario, [NodeSpec(0, Credentials(run_id, SECRET), DummyAgent,
+                                           ClockOptions(timeouts=Timeouts(startup=60, wait=wait_timeout)),
+                                           connect=[endpoint])], die_with_parent=True)
     p = mp.get_context("spawn").Process(target=agent_main, args=(spec,))
     p.start()
     return p
@@ -205,8 +208,9 @@ def test_two_runs_on_one_router_do_not_interfere():
     with transport.open_router(endpoint):
         def go(name, scn):
             try:
-                out[name] = run_distributed(scn, agent_factory=DummyAgent, connect=endpoint,
-                                            run_id=f"two-{name}", mode="client")
+                out[name] = run_distributed(scn, agent_factory=DummyAgent,
+                                            topology=Topology(mode="client", connect=endpoint),
+                                            credentials=Credentials(run_id=f"two-{name}"))
             except Exception as exc:  # reported below
                 errors.append(exc)
 
@@ -226,13 +230,14 @@ import json, sys
 sys.path.insert(0, {here!r})
 from zenform_dummy_agent import DummyAgent, ring
 from zenform.runtime.launch.launcher import run_distributed
+from zenform.runtime.lockstep.options import Progress
 if __name__ == "__main__":
     def started(info):
         print(json.dumps(info["processes"]), flush=True)
     def progress(d):
         print("tick", d["tick"], flush=True)
-    run_distributed(ring(4, 10**6), agent_factory=DummyAgent, on_start=started,
-                    progress=progress, progress_interval=0.2)
+    run_distributed(ring(4, 10**6), agent_factory=DummyAgent, progress=Progress(progress, interval=0.2),
+                    on_start=started)
 """
 
 
@@ -266,9 +271,10 @@ def test_agent_exits_by_itself_when_the_coordinator_token_goes():
         try:
             token = router.liveliness().declare_token(keys.alive_coordinator)
             # agent 0's listener (agent 1) as tokens, so that agent 0 gets ready and reads the
-            # grant (only after a valid grant does the coordinator's token count)
-            listener = [router.liveliness().declare_token(k)
-                        for k in (keys.alive_control(1), keys.alive_agent(1))]
+            # grant (only after a valid grant does the coordinator's token count); held, since a
+            # dropped token is undeclared
+            _listener = [router.liveliness().declare_token(k)
+                         for k in (keys.alive_control(1), keys.alive_agent(1))]
             while str(alive_agents.recv().key_expr) != keys.alive_agent(0):
                 pass                     # agent 0 is up and subscribed
             router.put(keys.grant, codec.Codec(keys.run_id, SECRET).encode(codec.Grant(keys.run_id, 0, ())))

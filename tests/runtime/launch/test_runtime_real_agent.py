@@ -13,7 +13,8 @@ reference = pytest.importorskip("zenform.runtime.engine.reference")
 
 from zenform.agents.scenario import load_scenario  # noqa: E402
 from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
-from zenform.runtime.results.rundir import load_run  # noqa: E402
+from zenform.runtime.launch.options import Output, Topology  # noqa: E402
+from zenform.runtime.results.rundir import load_manifest_and_result  # noqa: E402
 
 pytestmark = pytest.mark.zenoh
 SCENARIOS_DIR = Path(__file__).resolve().parents[3] / "scenarios"
@@ -37,7 +38,7 @@ def test_distributed_equals_reference(name, tmp_path):
     path, sets, mode = SCENARIOS[name]
     scenario = load_scenario(path, sets)
     ref = reference.run_reference(scenario)
-    run = run_distributed(scenario, out_dir=tmp_path / "run", figures=False, mode=mode)
+    run = run_distributed(scenario, topology=Topology(mode=mode), output=Output(tmp_path / "run", figures=False))
     dist = run.sim_result(scenario)
     for series in ("x", "v", "u", "w_hat", "w", "error"):
         # bit-identical: the same agent code on the same float64 inputs in the same order
@@ -49,7 +50,7 @@ def test_distributed_equals_reference(name, tmp_path):
     fan = scenario.adjacency > 0
     assert run.traffic["state_messages_delivered"] == sum(
         len(ref.trigger_ticks[j]) * int(fan[:, j].sum()) for j in range(scenario.n_followers))
-    manifest, loaded = load_run(tmp_path / "run")
+    manifest, loaded = load_manifest_and_result(tmp_path / "run")
     assert manifest["complete"] is True and manifest["engine"] == "distributed"
     assert manifest["transport_mode"] == mode
     assert manifest["key_prefix"] == f"zenform/{run.run_id}"

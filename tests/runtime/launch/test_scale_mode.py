@@ -12,9 +12,10 @@ import pytest
 pytest.importorskip("zenform.agents.agent")
 reference = pytest.importorskip("zenform.runtime.engine.reference")
 
+from zenform.agents import graphs  # noqa: E402
 from zenform.agents.scenario import load_scenario  # noqa: E402
-from zenform.runtime.network import graphs  # noqa: E402
 from zenform.runtime.launch.launcher import check_agents_per_process, run_distributed  # noqa: E402
+from zenform.runtime.launch.options import Output, Topology  # noqa: E402
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[3] / "scenarios"
 RING6 = SCENARIOS_DIR / "ring6.toml"
@@ -33,13 +34,13 @@ def _same(a, b) -> None:
 def test_scale_mode_equals_process_per_agent_and_reference(tmp_path):
     scenario = load_scenario(RING6, ["time.duration=0.2"])
     ref = reference.run_reference(scenario)
-    base = run_distributed(scenario, figures=False)
+    base = run_distributed(scenario, output=Output(figures=False))
     base_res = base.sim_result(scenario)
     _same(base_res, ref)
     keys = ("state_messages_sent", "state_messages_delivered", "sync_messages")
     for k, mode in ((2, "client"), (3, "peer")):
-        run = run_distributed(scenario, agents_per_process=k, mode=mode, figures=False,
-                              out_dir=tmp_path / f"k{k}")
+        run = run_distributed(scenario, topology=Topology(mode=mode, agents_per_process=k),
+                              output=Output(tmp_path / f"k{k}", figures=False))
         res = run.sim_result(scenario)
         _same(res, ref)
         _same(res, base_res)
@@ -71,8 +72,9 @@ def test_cli_refuses_crash_with_scale_mode():
     assert "crash" in r.stderr
 
 
-@pytest.mark.parametrize("make", [lambda: graphs.ring(20, 2), lambda: graphs.random_geometric(40, 0.15, 3),
-                                  lambda: graphs.k_nearest(30, 3, 1)])
+@pytest.mark.parametrize("make", [lambda: graphs.with_leader(graphs.ring(20, 2)),
+                                  lambda: graphs.with_leader(graphs.random_geometric(40, 0.15, 3)),
+                                  lambda: graphs.with_leader(graphs.k_nearest(30, 3, 1))])
 def test_graphs_are_valid_scenarios(make):
     import tomllib
 
@@ -88,10 +90,10 @@ def test_graphs_are_valid_scenarios(make):
 
 
 def test_graph_shapes():
-    adj, _ = graphs.ring(8, 1)
+    adj, _ = graphs.with_leader(graphs.ring(8, 1))
     assert (adj.sum(axis=1) == 2).all() and np.array_equal(adj, adj.T)
-    adj, _ = graphs.k_nearest(10, 4, 0)
+    adj, _ = graphs.with_leader(graphs.k_nearest(10, 4, 0))
     assert (adj.sum(axis=1) == 4).all()
-    a1, b1 = graphs.random_geometric(25, 0.3, 7)
-    a2, b2 = graphs.random_geometric(25, 0.3, 7)
+    a1, b1 = graphs.with_leader(graphs.random_geometric(25, 0.3, 7))
+    a2, b2 = graphs.with_leader(graphs.random_geometric(25, 0.3, 7))
     assert np.array_equal(a1, a2) and np.array_equal(b1, b2) and np.array_equal(a1, a1.T)

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from tests.conftest import PAPER
 from zenform.agents import jit, kernel
 from zenform.agents.scenario import load_scenario
 from zenform.runtime.engine.factory import warm_kernel_cache
-from tests.conftest import PAPER
 
 
 def test_warm_up_runs_once_and_leaves_a_marker(tmp_path, monkeypatch):
@@ -28,11 +28,10 @@ def test_the_marker_changes_with_the_kernel_file_stamp(tmp_path, monkeypatch):
 
     copy = tmp_path / "kernel.py"
     shutil.copy(kernel.__file__, copy)
-    monkeypatch.setattr(kernel, "__file__", str(copy))
     os.utime(copy, ns=(1_000_000_000, 1_000_000_000))
-    first = jit.warm_marker().name
+    first = jit.warm_marker("agent_step", str(copy)).name
     os.utime(copy, ns=(2_000_000_000, 2_000_000_000))
-    assert jit.warm_marker().name != first
+    assert jit.warm_marker("agent_step", str(copy)).name != first
     assert "numba" in first and "-py3" in first
 
 

@@ -1,4 +1,4 @@
-"""The multi-host coordinator (``launcher.coordinate``: ``zenform coordinator``) keeps the
+"""The multi-host coordinator (``standalone.coordinate``: ``zenform coordinator``) keeps the
 surviving agents' records when a run is aborted, as ``zenform run`` does
 (``outcome.write_partial``): a router, a coordinator and four agents each a process of its
 own, agent 2 SIGKILLed mid-run, under either clock. (``zenform run --connect`` without ``--hosts`` is
@@ -14,13 +14,15 @@ import signal
 import numpy as np
 import pytest
 
-from zenform.runtime.wire import codec
-from zenform.runtime.transport import zenoh_transport as transport
-from zenform.runtime.launch.standalone import run_router
-from zenform.runtime.errors import AgentLost
-from zenform.runtime.launch.launcher import coordinate
-from zenform.runtime.launch.spawn import agent_main
 from tests.runtime.launch.test_runtime_distributed import in_process
+from zenform.runtime.errors import AgentLost
+from zenform.runtime.launch.agent_process import agent_main
+from zenform.runtime.launch.options import Credentials, Output, Topology
+from zenform.runtime.launch.spawn import NodeSpec, ProcessSpec
+from zenform.runtime.launch.standalone import coordinate, run_router
+from zenform.runtime.lockstep.options import ClockOptions, Progress, Timeouts
+from zenform.runtime.transport import zenoh_transport as transport
+from zenform.runtime.wire import codec
 from zenform_dummy_agent import DummyAgent, ring
 
 pytestmark = pytest.mark.zenoh
@@ -38,9 +40,8 @@ def test_multihost_coordinator_writes_the_partial_record(tmp_path, sync):
     killed = []
     try:
         for i in range(4):
-            spec = {"scenario": scenario, "index": i, "run_id": "mh-partial", "connect": [endpoint],
-                    "secret": secret, "agent_factory": DummyAgent, "sync": sync,
-                    "die_with_parent": True}
+            spec = ProcessSpec(scenario, [NodeSpec(i, Credentials("mh-partial", secret), DummyAgent, ClockOptions(sync),
+                                                   connect=[endpoint])], die_with_parent=True)
             p = CTX.Process(target=agent_main, args=(spec,))
             p.start()
             agents.append(p)
@@ -51,9 +52,9 @@ def test_multihost_coordinator_writes_the_partial_record(tmp_path, sync):
                 killed.append(d["tick"])
 
         with pytest.raises(AgentLost, match=r"agent 2 lost at tick \d+"):
-            coordinate(scenario, run_id="mh-partial", connect=[endpoint], out_dir=tmp_path / "run",
-                       progress=progress, secret=secret, sync=sync, figures=False,
-                       startup_timeout=120, wait_timeout=10, agent_factory=DummyAgent)
+            coordinate(scenario, credentials=Credentials("mh-partial", secret), topology=Topology(connect=[endpoint]),
+                       clock=ClockOptions(sync, Timeouts(startup=120, wait=10)), progress=Progress(progress),
+                       output=Output(tmp_path / "run", figures=False), agent_factory=DummyAgent)
     finally:
         for p in (*agents, router):
             p.join(timeout=10)

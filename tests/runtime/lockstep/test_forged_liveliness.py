@@ -10,15 +10,16 @@ import time
 
 import pytest
 
-from zenform.runtime.wire import codec
-from zenform.runtime.transport import zenoh_transport as transport
-from zenform.runtime.lockstep.options import ClockOptions, Timeouts
-from zenform.runtime.lockstep.coordinator import Coordinator
-from zenform.runtime.launch.standalone import run_router
-from zenform.runtime.errors import StartupTimeout
-from zenform.runtime.launch.launcher import run_distributed
 from tests.runtime.launch.test_reliability_distributed import reap
 from tests.runtime.launch.test_runtime_distributed import check_equal_to_reference
+from zenform.runtime.errors import StartupTimeout
+from zenform.runtime.launch.launcher import run_distributed
+from zenform.runtime.launch.options import Credentials, Topology
+from zenform.runtime.launch.standalone import run_router
+from zenform.runtime.lockstep.coordinator import Coordinator
+from zenform.runtime.lockstep.options import ClockOptions, Timeouts
+from zenform.runtime.transport import zenoh_transport as transport
+from zenform.runtime.wire import codec
 from zenform_dummy_agent import DummyAgent, ring
 from zenform_forger import forger_main
 
@@ -52,8 +53,9 @@ def test_forged_tokens_before_and_during_a_run_change_nothing(sync):
     try:
         forger, stop, cycles = _forger(endpoint, "forged1", 4)
         t0 = time.monotonic()
-        run = run_distributed(scenario, agent_factory=DummyAgent, connect=[endpoint], run_id="forged1",
-                              sync=sync, wait_timeout=5.0, startup_timeout=60.0)
+        run = run_distributed(scenario, agent_factory=DummyAgent, topology=Topology(connect=[endpoint]),
+                              clock=ClockOptions(sync, timeouts=Timeouts(startup=60.0, wait=5.0)),
+                              credentials=Credentials(run_id="forged1"))
         took = time.monotonic() - t0
         flickered = cycles.value
         assert forger.is_alive()       # the forgeries lived through the whole run
@@ -91,7 +93,7 @@ def test_forged_tokens_without_agents_time_out_at_start_up():
     assert "agent 0, agent 1, agent 2 not present after 2 s" in msg
     assert "a token alone does not admit an agent" in msg
     assert info.value.hinted == ["agent 0", "agent 1", "agent 2"]
-    assert coord.tick is None and coord.c["grants_sent"] == 0   # tick 0 was never granted
+    assert coord.tick is None and coord.counters.grants_sent == 0   # tick 0 was never granted
 
 
 # Hellos sealed with another key, flooded with no pause: counted as ``mac``, admit nobody, and
@@ -130,8 +132,8 @@ def test_run_on_a_shared_router_survives_a_flood(mode, pause):
         box["p"].start()
 
     try:
-        run = run_distributed(scenario, agent_factory=DummyAgent, connect=[endpoint],
-                              on_start=on_start, sync="neighbours", wait_timeout=10.0)
+        run = run_distributed(scenario, agent_factory=DummyAgent, topology=Topology(connect=[endpoint]),
+                              clock=ClockOptions("neighbours", timeouts=Timeouts(wait=10.0)), on_start=on_start)
         flooding = box["p"].is_alive()
     finally:
         stop.set()

@@ -14,18 +14,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zenform.agents.scenario import load_scenario
-from zenform.runtime.wire import codec, protocol
-from zenform.runtime.transport.bus import CLOCK, CONTROL, Inbox, InboxOverflow, Planes, Watchdog
-from zenform.runtime.errors import LockstepTimeout
-from zenform.runtime.lockstep.inbound import Inbound
-from zenform.runtime.transport.memory import Hub
-from zenform.runtime.launch.in_process import run_in_process
-from zenform.runtime.wire.keys import Keys
-from zenform.runtime.launch.outcome import assemble_run
-from zenform.runtime.engine.reference import run_reference
-
 from tests.conftest import assert_same_run
+from zenform.agents.scenario import load_scenario
+from zenform.runtime.engine.reference import run_reference
+from zenform.runtime.errors import LockstepTimeout
+from zenform.runtime.launch.in_process import run_in_process
+from zenform.runtime.launch.outcome import assemble_run
+from zenform.runtime.lockstep.inbound import Inbound
+from zenform.runtime.lockstep.seat import Seat
+from zenform.runtime.results.traffic import AgentCounters
+from zenform.runtime.transport.bus import CLOCK, CONTROL, Inbox, InboxOverflow, Planes, Watchdog
+from zenform.runtime.transport.memory import Hub
+from zenform.runtime.wire import codec, protocol
+from zenform.runtime.wire.keys import Keys
 
 PAPER = Path(__file__).resolve().parents[3] / "scenarios" / "paper.toml"
 RUN = "inbox"
@@ -34,9 +35,8 @@ B = 6
 
 def _receiver(planes, cod, n_ticks=10, nbrs=(1,)):
     held = np.zeros((len(nbrs), B))
-    c = {"delivered_from": {j: 0 for j in nbrs}, "delivered_bytes_from": {j: 0 for j in nbrs}}
-    ib = Inbound("agent 0", RUN, cod, nbrs, held, {j: B for j in nbrs}, inbox=None, counters=c,
-                 rec=None, n_ticks=n_ticks, wait_timeout=0.2)
+    c = AgentCounters.for_neighbours(nbrs, pid=0, host="")
+    ib = Inbound(Seat(RUN, 0, cod, n_ticks, 0.2), nbrs, held, inbox=None, counters=c)
     return ib, held, c
 
 
@@ -84,7 +84,7 @@ def test_a_state_or_a_quiet_note_in_any_order_across_the_planes(wire):
         ib.take([1], k, deadline)
         assert held[0, 0] == k - 1 and ib.last_seq[1] == k - 1
     assert ib.round(5, deadline) == []                 # tick 4: quiet, with seq 3
-    assert c["delivered_from"][1] == 3 and cod.counts() == {}
+    assert c.delivered_from[1] == 3 and cod.counts() == {}
 
 
 def test_copies_garbage_and_a_note_that_contradicts_the_states_are_refused(wire):

@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import assert_same_run
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.wire import codec, protocol
-from zenform.runtime.network import faults
+from zenform.runtime.engine.reference import run_reference
 from zenform.runtime.launch.in_process import run_in_process
 from zenform.runtime.launch.outcome import assemble_run
-from zenform.runtime.engine.reference import run_reference
-
-from tests.conftest import assert_same_run
+from zenform.runtime.network import faults
+from zenform.runtime.results.rundir import load_fault_events
+from zenform.runtime.wire import codec, protocol
 
 PAPER = Path(__file__).resolve().parents[3] / "scenarios" / "paper.toml"
 # 0.3 s: the transient, where every follower broadcasts often (most messages meet a fault)
@@ -140,13 +140,16 @@ def test_neighbour_sync_under_faults_over_zenoh(name, tmp_path):
     """Real processes on loopback: the record on disk equals the reference; the crash is a
     real SIGKILL, entered as under the grant clock."""
     from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.launch.options import Output
+    from zenform.runtime.lockstep.options import ClockOptions
 
     scenario = load_scenario(PAPER, [SHORT, *CASES[name]])
     ref = run_reference(scenario)
-    run = run_distributed(scenario, out_dir=tmp_path / "run", figures=False, sync=protocol.NEIGHBOURS)
+    run = run_distributed(scenario, clock=ClockOptions(protocol.NEIGHBOURS),
+                          output=Output(tmp_path / "run", figures=False))
     assert_same_run(run.sim_result(scenario), ref)
     _same_faults(run, ref)
-    assert np.array_equal(faults.load_record(tmp_path / "run"), ref.fault_events)
+    assert np.array_equal(load_fault_events(tmp_path / "run"), ref.fault_events)
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["complete"] is True and manifest["sync"] == protocol.NEIGHBOURS
     if name == "crash-heard":
@@ -165,6 +168,8 @@ def test_an_abort_after_a_crash_keeps_the_partial_record(tmp_path):
     crashed agent's record and the survivors', each equal to the reference as far as it went."""
     from zenform.runtime.errors import AgentFailed, AgentLost
     from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.launch.options import Output
+    from zenform.runtime.lockstep.options import ClockOptions, Progress
 
     scenario = load_scenario(PAPER, ["time.duration=20", "faults.crash=[{agent=1, time=0.05}]",
                                      "faults.loss=0.2"])
@@ -176,8 +181,8 @@ def test_an_abort_after_a_crash_keeps_the_partial_record(tmp_path):
             killed.append(d["tick"])
 
     with pytest.raises((AgentLost, AgentFailed), match="agent 2"):
-        run_distributed(scenario, on_start=started.update, progress=progress, progress_interval=0.1,
-                        out_dir=tmp_path / "run", figures=False, sync=protocol.NEIGHBOURS)
+        run_distributed(scenario, clock=ClockOptions(protocol.NEIGHBOURS), progress=Progress(progress, interval=0.1),
+                        output=Output(tmp_path / "run", figures=False), on_start=started.update)
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["complete"] is False and "agent 2" in manifest["error"]
     part = manifest["partial"]

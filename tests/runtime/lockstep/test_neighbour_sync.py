@@ -16,8 +16,10 @@ pytest.importorskip("zenform.agents.agent")
 reference = pytest.importorskip("zenform.runtime.engine.reference")
 
 from zenform.agents.scenario import load_scenario  # noqa: E402
-from zenform.runtime.wire.protocol import PROGRESS_EVERY, check_sync  # noqa: E402
 from zenform.runtime.launch.launcher import run_distributed  # noqa: E402
+from zenform.runtime.launch.options import Output, Topology  # noqa: E402
+from zenform.runtime.lockstep.options import ClockOptions  # noqa: E402
+from zenform.runtime.wire.protocol import PROGRESS_EVERY, check_sync  # noqa: E402
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[3] / "scenarios"
 PAPER = SCENARIOS_DIR / "paper.toml"
@@ -44,9 +46,10 @@ def _same(a, b) -> None:
 def test_neighbour_sync_equals_reference_and_the_coordinator_clock(path, sets, mode, per, tmp_path):
     scenario = load_scenario(path, sets)
     ref = reference.run_reference(scenario)
-    clocked = run_distributed(scenario, figures=False, mode=mode, sync="coordinator")
-    run = run_distributed(scenario, figures=False, mode=mode, agents_per_process=per,
-                          sync="neighbours", out_dir=tmp_path / "run")
+    clocked = run_distributed(scenario, topology=Topology(mode=mode), clock=ClockOptions("coordinator"),
+                              output=Output(figures=False))
+    run = run_distributed(scenario, topology=Topology(mode=mode, agents_per_process=per),
+                          clock=ClockOptions("neighbours"), output=Output(tmp_path / "run", figures=False))
     res = run.sim_result(scenario)
     _same(res, ref)
     for key in ("state_messages_sent", "state_messages_delivered", "state_payload_bytes"):
@@ -91,7 +94,7 @@ def test_multihost_commands_under_neighbour_sync(tmp_path, reaped):
     import subprocess
     import time
 
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
     from zenform.runtime.transport.zenoh_transport import loopback_endpoint
 
     sets = ["time.duration=0.3"]
@@ -116,6 +119,6 @@ def test_multihost_commands_under_neighbour_sync(tmp_path, reaped):
         a_out, a_err = a.communicate(timeout=30)
         assert a.returncode == 0, a_err
     ref = reference.run_reference(load_scenario(PAPER, sets))
-    manifest, dist = load_run(tmp_path / "run")
+    manifest, dist = load_manifest_and_result(tmp_path / "run")
     assert manifest["complete"] is True and manifest["sync"] == "neighbours"
     _same(dist, ref)

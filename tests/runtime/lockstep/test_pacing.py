@@ -13,15 +13,17 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from zenform.cli.main import app
-from zenform.runtime.wire import codec
-from zenform.runtime.lockstep import pacing
-from zenform.runtime.launch.launcher import run_distributed
-from zenform.runtime.results.rundir import load_run
-from tests.conftest import PAPER, assert_same_run, short_sim_run
-from zenform_dummy_agent import DummyAgent, ring
 import zenform_slow_agent as slow
+from tests.conftest import PAPER, assert_same_run, short_sim_run
 from tests.runtime.hosts.test_hosts import router  # noqa: F401  (the fixture: a router on a free loopback port)
+from zenform.cli.main import app
+from zenform.runtime.launch.launcher import run_distributed
+from zenform.runtime.launch.options import Output
+from zenform.runtime.lockstep import pacing
+from zenform.runtime.lockstep.options import ClockOptions, Pacing
+from zenform.runtime.results.rundir import load_manifest_and_result
+from zenform.runtime.wire import codec
+from zenform_dummy_agent import DummyAgent, ring
 
 runner = CliRunner()
 SIM_S = 0.3          # 300 ticks of the paper scenario
@@ -91,7 +93,7 @@ def test_the_grant_carries_the_pace_only_when_paced():
 
 @pytest.fixture(scope="module")
 def sim_run(tmp_path_factory):
-    return load_run(short_sim_run(tmp_path_factory, "pacing-sim", SIM_S))[1]
+    return load_manifest_and_result(short_sim_run(tmp_path_factory, "pacing-sim", SIM_S))[1]
 
 
 @pytest.mark.zenoh
@@ -102,7 +104,7 @@ def test_a_paced_run_follows_the_rate_and_equals_sim(sync, sim_run, tmp_path):
                             "--sync", sync, "--pace", str(SLOW_RATE)])
     assert r.exit_code == 0, r.output
     assert f"pace {SLOW_RATE:g}x" in r.output         # the late-tick line, late ticks or none
-    manifest, res = load_run(out)
+    manifest, res = load_manifest_and_result(out)
     assert_same_run(res, sim_run)                    # pacing only waits: the same numbers
     p = json.loads((out / "traffic.json").read_text())["pacing"]
     assert p["rate"] == SLOW_RATE and p["ticks"] == 300 and p["period_s"] == pytest.approx(0.002)
@@ -120,7 +122,7 @@ def test_paced_wall_time_follows_the_rate(sync):
     from zenform.agents.scenario import load_scenario
 
     sc = load_scenario(PAPER, [f"time.duration={SIM_S}"])
-    run = run_distributed(sc, figures=False, sync=sync, pace=SLOW_RATE)
+    run = run_distributed(sc, clock=ClockOptions(sync, pacing=Pacing(rate=SLOW_RATE)), output=Output(figures=False))
     p, ticks_s = run.traffic["pacing"], run.timing["ticks_s"]
     assert ticks_s >= 299 * 0.002, ticks_s
     # ends by its last deadline plus the lead and its own largest lateness (+1 s of slack for
@@ -135,8 +137,9 @@ def test_a_slowed_agent_makes_its_tick_late_and_is_named(sync):
     ticks of 10 ms at R = 1: that tick ends ~0.14 s late, the latest of the run, finished last
     by that agent; the maths is DummyAgent's, so the run equals an unpaced DummyAgent run."""
     sc = ring(4, 30)
-    plain = run_distributed(sc, agent_factory=DummyAgent, figures=False, sync=sync)
-    run = run_distributed(sc, agent_factory=slow.SlowAgent, figures=False, sync=sync, pace=1.0)
+    plain = run_distributed(sc, agent_factory=DummyAgent, clock=ClockOptions(sync), output=Output(figures=False))
+    run = run_distributed(sc, agent_factory=slow.SlowAgent, clock=ClockOptions(sync, pacing=Pacing(rate=1.0)),
+                          output=Output(figures=False))
     p = run.traffic["pacing"]
     assert p["late_ticks"] >= 1, p
     assert p["worst_tick"] == slow.SLOW_TICK and p["critical_agent"] == slow.SLOW, p
@@ -159,7 +162,7 @@ def test_the_cli_refuses_a_bad_pace(tmp_path):
 
 
 @pytest.mark.zenoh
-def test_a_paced_run_on_host_daemons_equals_sim(tmp_path, reaped, router, sim_run):
+def test_a_paced_run_on_host_daemons_equals_sim(tmp_path, reaped, router, sim_run):  # noqa: F811 (the fixture)
     """``run --hosts --pace``: the daemons need no option, their agents take the pace from
     the coordinator's Grant(0) (neighbour sync, the default) and measure their own ticks."""
     import subprocess
@@ -171,7 +174,7 @@ def test_a_paced_run_on_host_daemons_equals_sim(tmp_path, reaped, router, sim_ru
                        capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr
     assert f"pace {SLOW_RATE:g}x" in r.stdout, r.stdout
-    manifest, res = load_run(tmp_path / "run")
+    manifest, res = load_manifest_and_result(tmp_path / "run")
     assert manifest["complete"] is True and manifest["hosts"] == ["a", "b"]
     assert_same_run(res, sim_run)
     p = json.loads((tmp_path / "run" / "traffic.json").read_text())["pacing"]

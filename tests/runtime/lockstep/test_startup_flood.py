@@ -14,17 +14,18 @@ import time
 import numpy as np
 import pytest
 
-from zenform.runtime.wire import codec
-from zenform.runtime.transport import zenoh_transport as transport
-from zenform.runtime.lockstep.admission import HELLO_BATCH, read_batch
-from zenform.runtime.lockstep.options import ClockOptions, Timeouts
-from zenform.runtime.lockstep.coordinator import Coordinator
-from zenform.runtime.launch.standalone import run_router
-from zenform.runtime.errors import StartupTimeout
-from zenform.runtime.wire.keys import Keys
-from zenform.runtime.launch.launcher import run_distributed
 from tests.runtime.launch.test_reliability_distributed import reap
 from tests.runtime.launch.test_runtime_distributed import in_process
+from zenform.runtime.errors import StartupTimeout
+from zenform.runtime.launch.launcher import run_distributed
+from zenform.runtime.launch.options import Credentials, Output, Topology
+from zenform.runtime.launch.standalone import run_router
+from zenform.runtime.lockstep.admission import HELLO_BATCH, read_batch
+from zenform.runtime.lockstep.coordinator import Coordinator
+from zenform.runtime.lockstep.options import ClockOptions, Timeouts
+from zenform.runtime.transport import zenoh_transport as transport
+from zenform.runtime.wire import codec
+from zenform.runtime.wire.keys import Keys
 from zenform_dummy_agent import DummyAgent, ring
 
 pytestmark = pytest.mark.zenoh
@@ -92,8 +93,9 @@ def test_real_agents_are_admitted_through_a_hello_flood():
     scenario = ring(4, 300)
     router, endpoint, flood, stop, _ = _flooded_router("flood2", 4)
     try:
-        run = run_distributed(scenario, agent_factory=DummyAgent, connect=[endpoint], run_id="flood2",
-                              sync="neighbours", startup_timeout=60.0, figures=False)
+        run = run_distributed(scenario, agent_factory=DummyAgent, topology=Topology(connect=[endpoint]),
+                              clock=ClockOptions("neighbours", timeouts=Timeouts(startup=60.0)),
+                              output=Output(figures=False), credentials=Credentials(run_id="flood2"))
         flooding = flood.is_alive()
     finally:
         stop.set()
@@ -147,7 +149,8 @@ def _in_process_coordinator(startup_timeout: float):
     from zenform.runtime.transport.bus import Watchdog
     from zenform.runtime.transport.memory import Hub
 
-    coord = Coordinator(Hub().transport(), ring(2, 10), run_id="flood3", clock=ClockOptions(timeouts=Timeouts(startup=startup_timeout)))
+    coord = Coordinator(Hub().transport(), ring(2, 10), run_id="flood3",
+                        clock=ClockOptions(timeouts=Timeouts(startup=startup_timeout)))
     coord.wd = Watchdog(coord.bus, coord.codec)        # (its thread is not needed here)
     return coord
 

@@ -15,9 +15,10 @@ from typer.testing import CliRunner
 from zenform.agents.errors import ScenarioError
 from zenform.agents.predictor import compensated_thresholds, predict
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.network import faults
 from zenform.runtime.engine.reference import run_reference
-from zenform.runtime.studies.sweep import late_error, run_sweep
+from zenform.runtime.network import faults
+from zenform.runtime.results.rundir import load_fault_events
+from zenform.runtime.studies.sweep import Grid, late_error, run_sweep
 
 ROOT = Path(__file__).resolve().parents[3]
 PAPER = ROOT / "scenarios" / "paper.toml"
@@ -84,7 +85,7 @@ def test_gilbert_elliott_stationary_loss_and_bursts():
 
 def test_fixed_delay_lands_in_its_tick():
     sc = paper("time.duration=0.1", "faults.delay_ticks=3")
-    box = faults.Inbox(sc, 0, (1, 2), {1: np.zeros(6), 2: np.zeros(6)})
+    box = faults.DelayLine(sc, 0, (1, 2), np.zeros((2, 6)), predictor=True)
     vec = np.arange(6.0) + 1
     box.offer(1, 1, 10, vec)           # broadcast at the end of tick 10: normally held in tick 11
     for k in (11, 12, 13):
@@ -95,7 +96,7 @@ def test_fixed_delay_lands_in_its_tick():
 
 def test_random_delay_and_reordering_keeps_the_newest():
     sc = paper("time.duration=0.1", "faults.tau_max=0.0105")   # up to ceil(10.5) = 11 ticks
-    box = faults.Inbox(sc, 0, (1, 2), {1: np.zeros(6), 2: np.zeros(6)})
+    box = faults.DelayLine(sc, 0, (1, 2), np.zeros((2, 6)), predictor=True)
     for s in range(1, 400):
         box.offer(1, s, s, np.full(6, float(s)))
     delays = [e[5] - e[4] - 1 for e in box.events if e[0] == faults.DELAY]
@@ -186,7 +187,7 @@ def test_sim_writes_the_fault_record(tmp_path):
                                    "--no-figures"])
     assert res.exit_code == 0, res.output
     traffic = json.loads((out / "traffic.json").read_text())
-    events = faults.load_record(out)
+    events = load_fault_events(out)
     assert traffic["state_messages_dropped"] == int(np.isin(events[:, 0], faults.DROPS).sum()) > 0
     assert traffic["crashed"][0]["agent"] == 3 and "state_messages_delayed" in traffic
     res = CliRunner().invoke(app, ["check", str(PAPER), "--set", "faults.tau_max=0.01"])
@@ -194,9 +195,8 @@ def test_sim_writes_the_fault_record(tmp_path):
 
 
 def test_sweep_files_exist_and_parse(tmp_path):
-    rows = run_sweep(scenario_path=str(PAPER), overrides=["time.duration=0.2"],
-                     vary=["faults.loss=0,0.3", "controller.predictor=false,true"], seeds=1,
-                     out=tmp_path, workers=1)
+    rows = run_sweep(Grid(str(PAPER), ("time.duration=0.2",), ("faults.loss=0,0.3", "controller.predictor=false,true"),
+                          seeds=1), out=tmp_path, workers=1)
     assert len(rows) == 4 and not any(r["error"] for r in rows)
     with open(tmp_path / "sweep.csv") as fh:
         table = list(csv.DictReader(fh))

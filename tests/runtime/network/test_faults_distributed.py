@@ -1,5 +1,5 @@
 """Under faults the distributed runtime still equals the in-process engine, bit for bit:
-the same Inbox decisions at each receiving end, and a crash is a real SIGKILL."""
+the same DelayLine decisions at each receiving end, and a crash is a real SIGKILL."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.network import faults
-from zenform.runtime.launch.launcher import run_distributed
 from zenform.runtime.engine.reference import run_reference
+from zenform.runtime.launch.launcher import run_distributed
+from zenform.runtime.launch.options import Output
+from zenform.runtime.results.rundir import load_fault_events
 
 pytestmark = pytest.mark.zenoh
 PAPER = Path(__file__).resolve().parents[3] / "scenarios" / "paper.toml"
@@ -32,7 +33,7 @@ CASES = {
 def test_distributed_equals_reference_under_faults(name, tmp_path):
     scenario = load_scenario(PAPER, CASES[name])
     ref = run_reference(scenario)
-    run = run_distributed(scenario, out_dir=tmp_path / "run", figures=False)
+    run = run_distributed(scenario, output=Output(tmp_path / "run", figures=False))
     dist = run.sim_result(scenario)
     for series in ("x", "v", "u", "w_hat", "w", "error"):
         assert np.array_equal(getattr(dist, series), getattr(ref, series), equal_nan=True), series
@@ -40,7 +41,7 @@ def test_distributed_equals_reference_under_faults(name, tmp_path):
         assert np.array_equal(dist.trigger_ticks[i], ref.trigger_ticks[i])
     # the agents' live fault logs equal the engine's, and the record on disk
     assert np.array_equal(run.fault_events, ref.fault_events)
-    assert np.array_equal(faults.load_record(tmp_path / "run"), ref.fault_events)
+    assert np.array_equal(load_fault_events(tmp_path / "run"), ref.fault_events)
     traffic = json.loads((tmp_path / "run" / "traffic.json").read_text())
     assert traffic["state_messages_dropped"] == ref.info["faults"]["state_messages_dropped"] > 0
     assert traffic["state_messages_delayed"] == ref.info["faults"]["state_messages_delayed"]

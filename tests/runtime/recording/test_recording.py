@@ -42,7 +42,8 @@ def read_rrd(path):
         batch = chunk.to_record_batch()
         for name in batch.schema.names:
             if ":" in name:
-                instances[(chunk.entity_path, name)] += int(batch.column(name).value_lengths().fill_null(0).to_numpy(zero_copy_only=False).sum())
+                lengths = batch.column(name).value_lengths().fill_null(0)
+                instances[(chunk.entity_path, name)] += int(lengths.to_numpy(zero_copy_only=False).sum())
     return reader.recordings(), rows, instances
 
 
@@ -86,9 +87,9 @@ def test_replay_of_the_run_dir_gives_the_metrics_counts(run_dir, tmp_path):
 
 def test_a_swarm_of_16_is_batched_into_one_entity(tmp_path):
     from zenform.agents.scenario import load_scenario
-    from zenform.runtime.studies.jobs import simulate
-    from zenform.runtime.recording import open_stream, log_run
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.recording import log_run, open_stream
+    from zenform.runtime.results.rundir import load_manifest_and_result
+    from zenform.runtime.studies.jobs import simulate_to_dir
 
     n = 16
     ring = [[1 if j == (i - 1) % n else 0 for j in range(n)] for i in range(n)]
@@ -98,8 +99,8 @@ def test_a_swarm_of_16_is_batched_into_one_entity(tmp_path):
             f"formation.phases_deg={[360 * i / n for i in range(n)]}", f"followers.positions={pos}",
             f"followers.velocities={[[0, 0, 0]] * n}", "time.duration=0.05"]
     sc = load_scenario(PAPER, sets)
-    path, metrics = simulate(scenario=sc, out=tmp_path / "swarm", figures=False)
-    _, result = load_run(path)
+    path, metrics = simulate_to_dir(scenario=sc, out=tmp_path / "swarm", figures=False)
+    _, result = load_manifest_and_result(path)
     stream = open_stream("swarm-test", rrd=tmp_path / "swarm.rrd")
     counts = log_run(stream, sc, result)
     stream.flush()
@@ -209,8 +210,8 @@ def drive_recorded(scenario, parts):
     broadcast at the end of tick k is held from tick k+1), each with an ``AgentRecorder``
     writing ``parts[i]`` and called as the agent node calls it. Returns the recorders."""
     from zenform.agents.contract import agent_class_for
+    from zenform.agents.graphs import listeners
     from zenform.runtime.recording import AgentRecorder, open_stream
-    from zenform.runtime.results.traffic_model import listeners
 
     n = scenario.n_followers
     agents = [agent_class_for(scenario)(scenario, i) for i in range(n)]
@@ -224,7 +225,7 @@ def drive_recorded(scenario, parts):
         for j in np.flatnonzero(fired):
             last[j] = agents[j].broadcast()
             recorders[j].broadcast(k)
-            for listener in listeners(scenario, j):
+            for listener in listeners(scenario.adjacency, j):
                 recorders[listener].received(j, k, last[j][:3], False)
     for rec, a in zip(recorders, agents):
         rec.finish(a, scenario.n_ticks)
@@ -234,11 +235,11 @@ def drive_recorded(scenario, parts):
 def test_live_recorder_of_a_plugin_law(law_run, tmp_path):
     from zenform.agents.scenario import scenario_from_dict
     from zenform.runtime.recording import log_shared, merge_rrd, open_stream
-    from zenform.runtime.results.rundir import load_run
+    from zenform.runtime.results.rundir import load_manifest_and_result
 
     name, run = law_run
     series, width = LAWS[name]
-    manifest, result = load_run(run)
+    manifest, result = load_manifest_and_result(run)
     scenario = scenario_from_dict(manifest["scenario"])
     metrics = json.loads((run / "metrics.json").read_text())
     traffic = json.loads((run / "traffic.json").read_text())
@@ -270,7 +271,8 @@ def test_live_recorder_of_a_plugin_law(law_run, tmp_path):
 
 ANALYTICS_PROBE = r"""
 import json, os, sys
-from zenform.runtime.recording import _analytics_paths
+import zenform.runtime.recording.stream
+from zenform.runtime.recording.analytics import _analytics_paths
 config_path = _analytics_paths()[0]   # importing the module ran analytics_off before rerun
 assert "rerun" in sys.modules
 print(json.dumps({"config": json.loads(config_path.read_text()), "path": str(config_path),
@@ -287,7 +289,7 @@ class Probe(importlib.abc.MetaPathFinder):
             seen[name] = os.path.exists(p) and json.load(open(p))["analytics_enabled"] is False
         return None
 sys.meta_path.insert(0, Probe())
-import zenform.runtime.recording
+import zenform.runtime.recording.stream
 print(json.dumps(seen))
 """
 

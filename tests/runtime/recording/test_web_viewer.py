@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 import rerun_cli
 
-from zenform.runtime.recording import _palette, analytics_off
+from zenform.runtime.recording import analytics_off
+from zenform.runtime.recording.draw import _palette
 from zenform.runtime.transport.zenoh_transport import free_port
 
 PAPER = Path(__file__).resolve().parents[3] / "scenarios" / "paper.toml"
@@ -146,4 +147,5 @@ def test_web_viewer_shows_the_streamed_swarm(stream, web_viewer, webgl_page, tmp
             break
         webgl_page.wait_for_timeout(1000)
     (tmp_path / "viewer.png").write_bytes(png)
-    assert shows_swarm(counts), f"no swarm in the 3-D view after {SWARM_WAIT_S} s: {counts}; see {tmp_path / 'viewer.png'}"
+    assert shows_swarm(counts), (f"no swarm in the 3-D view after {SWARM_WAIT_S} s: {counts}; "
+                                 f"see {tmp_path / 'viewer.png'}")

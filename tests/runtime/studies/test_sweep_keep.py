@@ -10,9 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from zenform.cli.main import app
-from zenform.runtime.results.rundir import RunDirError, load_run
-from zenform.runtime.studies.sweep import (FAILED, NOT_CONVERGED, parse_vary, point_dir_name, prepare_folder,
-                                   summarise)
+from zenform.runtime.results.rundir import RunDirError, load_manifest_and_result
+from zenform.runtime.studies.sweep import FAILED, NOT_CONVERGED, parse_vary, point_dir_name, prepare_folder, summarise
 
 runner = CliRunner()
 
@@ -38,7 +37,7 @@ def test_keep_runs_keeps_a_run_directory_per_point(kept, paper_path):
     rows = list(csv.DictReader(open(out / "sweep.csv")))
     assert [r["run_dir"] for r in rows] == ["runs/0-trigger.eps_x=0.01-seed0", "runs/1-trigger.eps_x=0.05-seed0"]
     for row in rows:
-        manifest, result = load_run(out / row["run_dir"])
+        manifest, result = load_manifest_and_result(out / row["run_dir"])
         assert manifest["complete"] is True and manifest["engine"] == "sim"
         assert manifest["scenario"]["trigger"]["eps_x"] == float(row["trigger.eps_x"])
         assert len(result.t) == 301
@@ -54,8 +53,8 @@ def test_a_kept_point_is_the_reference_run_of_its_scenario(kept, tmp_path, paper
     r = invoke("sim", paper_path, "--set", "time.duration=0.3", "--set", "trigger.eps_x=0.05", "--no-figures",
                "--out", tmp_path / "ref")
     assert r.exit_code == 0, r.output
-    _, point = load_run(out / "runs" / "1-trigger.eps_x=0.05-seed0")
-    _, ref = load_run(tmp_path / "ref")
+    _, point = load_manifest_and_result(out / "runs" / "1-trigger.eps_x=0.05-seed0")
+    _, ref = load_manifest_and_result(tmp_path / "ref")
     np.testing.assert_array_equal(point.x, ref.x)                 # bit-identical: same engine, same seed
     assert [list(k) for k in point.trigger_ticks] == [list(k) for k in ref.trigger_ticks]
 
@@ -152,11 +151,11 @@ def test_a_distributed_sweep_keeps_runs_equal_to_the_reference(tmp_path, paper_p
     r = invoke("sweep", paper_path, *sets, "--vary", "trigger.eps_x=0.02", "--distributed", "--keep-runs",
                "--out", tmp_path / "sw")
     assert r.exit_code == 0, r.output
-    manifest, point = load_run(tmp_path / "sw" / "runs" / "0-trigger.eps_x=0.02-seed0")
+    manifest, point = load_manifest_and_result(tmp_path / "sw" / "runs" / "0-trigger.eps_x=0.02-seed0")
     assert manifest["complete"] is True and manifest["engine"] == "distributed"
     assert invoke("sim", paper_path, *sets, "--set", "trigger.eps_x=0.02", "--no-figures",
                   "--out", tmp_path / "ref").exit_code == 0
-    _, ref = load_run(tmp_path / "ref")
+    _, ref = load_manifest_and_result(tmp_path / "ref")
     np.testing.assert_array_equal(point.x, ref.x)
     np.testing.assert_array_equal(point.error, ref.error)
 

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zenform.runtime.wire import codec, protocol
-from zenform.runtime.transport.memory import Hub, matches
 from zenform.runtime.launch.in_process import run_in_process
 from zenform.runtime.launch.outcome import assemble_run
+from zenform.runtime.transport.memory import Hub, matches
+from zenform.runtime.wire import codec, protocol
 from zenform_dummy_agent import DummyAgent, ScalarAgent, WideAgent, ring
 
 PAPER = Path(__file__).resolve().parents[3] / "scenarios" / "paper.toml"
@@ -102,12 +102,13 @@ def test_a_state_of_the_wrong_length_is_rejected_as_malformed():
 @pytest.mark.zenoh
 def test_any_broadcast_length_over_zenoh():
     from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.lockstep.options import Progress
 
     scenario = ring(4, 150, seed=5, threshold=0.02)
     agents, ticks = reference_loop(scenario, WideAgent)
     seen, said = [], []
-    run = run_distributed(scenario, agent_factory=WideAgent, progress=seen.append, progress_interval=0.0,
-                          status=said.append)
+    run = run_distributed(scenario, agent_factory=WideAgent,
+                          progress=Progress(seen.append, interval=0.0, status=said.append))
     assert said[:2] == ["compiling the kernel (once)", "starting 4 processes"] and said[-1] == "tick 0"
     assert len(said) > 3 and all(s.startswith("waiting for agents ") and s.endswith("/4") for s in said[2:-1])
     for i, a in enumerate(agents):
@@ -124,7 +125,8 @@ def test_the_in_process_run_never_imports_zenoh():
     code = ("import sys; sys.path.insert(0, {here!r}); from zenform_dummy_agent import DummyAgent, ring; "
             "from zenform.runtime.launch.in_process import run_in_process; "
             "r = run_in_process(ring(3, 30), agent_factory=DummyAgent); "
-            "print(len(r.results), 'zenoh' in sys.modules)").format(here=str(Path(__file__).resolve().parents[3] / "tests" / "programs"))
+            "print(len(r.results), 'zenoh' in sys.modules)")
+    code = code.format(here=str(Path(__file__).resolve().parents[3] / "tests" / "programs"))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[-2:] == ["3", "False"]
@@ -161,10 +163,13 @@ def test_a_plug_in_law_in_process_equals_the_reference(sets):
 @pytest.mark.parametrize("sync", [protocol.COORDINATOR, protocol.NEIGHBOURS])
 def test_in_process_and_zenoh_give_the_same_run(sync):
     from zenform.runtime.launch.launcher import run_distributed
+    from zenform.runtime.launch.options import Credentials
+    from zenform.runtime.lockstep.options import ClockOptions
 
     scenario = ring(4, 200, seed=2, threshold=0.03)
     a = _run(scenario, agent_factory=DummyAgent, sync=sync)
-    b = run_distributed(scenario, agent_factory=DummyAgent, sync=sync, run_id="inproc")  # same bytes
+    b = run_distributed(scenario, agent_factory=DummyAgent, clock=ClockOptions(sync),
+                        credentials=Credentials(run_id="inproc"))  # same bytes
     for i in range(scenario.n_followers):
         for name, arr in b.histories[i].items():
             assert np.array_equal(a.histories[i][name], arr, equal_nan=True), (i, name)

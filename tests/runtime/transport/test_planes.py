@@ -12,15 +12,17 @@ from pathlib import Path
 import pytest
 
 from zenform.agents.scenario import load_scenario
-from zenform.runtime.wire import codec
+from zenform.runtime.launch.in_process import run_in_process
+from zenform.runtime.launch.launcher import run_distributed
+from zenform.runtime.launch.options import Credentials, Output, Topology
+from zenform.runtime.launch.outcome import assemble_run
+from zenform.runtime.lockstep.options import ClockOptions
+from zenform.runtime.results.traffic_model import periodic_baseline
 from zenform.runtime.transport import zenoh_transport as transport
 from zenform.runtime.transport.bus import CLOCK, CONTROL
 from zenform.runtime.transport.memory import Hub
-from zenform.runtime.launch.in_process import run_in_process
+from zenform.runtime.wire import codec
 from zenform.runtime.wire.keys import Keys
-from zenform.runtime.launch.launcher import run_distributed
-from zenform.runtime.launch.outcome import assemble_run
-from zenform.runtime.results.traffic_model import periodic_baseline
 from zenform_dummy_agent import DummyAgent, ring
 
 PAPER = Path(__file__).resolve().parents[3] / "scenarios" / "paper.toml"
@@ -132,8 +134,8 @@ def test_a_tap_on_each_router_sees_only_its_plane(sync, tmp_path):
             taps[plane] = _Tap(endpoint, info["run_id"])
 
     try:
-        run = run_distributed(scenario, figures=False, sync=sync, secret=secret, on_start=on_start,
-                              out_dir=tmp_path / "run")
+        run = run_distributed(scenario, clock=ClockOptions(sync), output=Output(tmp_path / "run", figures=False),
+                              credentials=Credentials(secret=secret), on_start=on_start)
     finally:
         for tap in taps.values():
             tap.close()
@@ -157,7 +159,8 @@ def test_a_tap_on_each_router_sees_only_its_plane(sync, tmp_path):
 @pytest.mark.parametrize("sync, per", [("coordinator", None), ("neighbours", 2)])
 def test_peer_mesh_measures_each_plane(sync, per):
     scenario = ring(4, 300)
-    run = run_distributed(scenario, agent_factory=DummyAgent, mode="peer", sync=sync, agents_per_process=per)
+    run = run_distributed(scenario, agent_factory=DummyAgent, topology=Topology(mode="peer", agents_per_process=per),
+                          clock=ClockOptions(sync))
     t = run.traffic
     check_planes_add_up(t)
     check_model_agrees(scenario, run, sync)

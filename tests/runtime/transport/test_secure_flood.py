@@ -30,6 +30,6 @@ def test_replay_flood_on_a_shared_router_ends_bounded_and_never_wrong():
         assert sum(out["rejected"].values()) > 0, out
     else:
         # the run's own error: a session's close timing out behind the flood (Zenoh's ZError)
-        # no longer replaces it (launcher ``_Topology.__exit__``)
+        # no longer replaces it (launcher ``Sessions.__exit__``)
         assert out["outcome"].split(":")[0] in NAMED, out    # not the probe's alarm, not a hang
         assert out["wall_s"] < BOUND_S, out

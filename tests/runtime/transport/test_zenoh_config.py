@@ -8,7 +8,8 @@ import pytest
 from typer.testing import CliRunner
 
 from zenform.cli.main import app
-from zenform.runtime.transport import zenoh_transport as transport, zenoh_config
+from zenform.runtime.transport import zenoh_config
+from zenform.runtime.transport import zenoh_transport as transport
 
 
 @pytest.fixture
@@ -23,7 +24,7 @@ def test_file_is_the_base_and_zenforms_settings_win(tmp_path, clean_env):
     path.write_text("""// comments, bare keys and trailing commas: JSON5
     { mode: "peer", metadata: { name: "rig-7", }, listen: { endpoints: ["tcp/0.0.0.0:1"] },
       scouting: { multicast: { enabled: true } }, }""")
-    data = zenoh_config.use(path)
+    data = transport.use_config(path)
     assert zenoh_config.overridden(data) == ["mode", "listen/endpoints", "scouting/multicast/enabled"]
     conf = transport.make_config("client", connect="tcp/127.0.0.1:7447")
     assert json.loads(conf.get_json("mode")) == "client"                     # zenform's

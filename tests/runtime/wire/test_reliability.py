@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from zenform.cli.main import app
-from zenform.runtime.wire import codec
 from zenform.runtime.errors import CodecError
+from zenform.runtime.wire import codec
 
 SECRET = bytes(range(32))
 CODEC = codec.Codec("r1", SECRET)
@@ -28,8 +28,8 @@ runner = CliRunner()
 msgpack_values = st.recursive(
     st.none() | st.booleans() | st.integers(-2**63, 2**64 - 1) | st.floats() | st.text(max_size=30)
     | st.binary(max_size=40),
-    lambda inner: st.lists(inner, max_size=14) | st.dictionaries(st.text(max_size=8) | st.integers(-2**63, 2**64 - 1), inner,
-                                                                  max_size=5),
+    lambda inner: st.lists(inner, max_size=14)
+    | st.dictionaries(st.text(max_size=8) | st.integers(-2**63, 2**64 - 1), inner, max_size=5),
     max_leaves=30)
 
 

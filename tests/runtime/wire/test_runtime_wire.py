@@ -6,9 +6,9 @@ import msgpack
 import numpy as np
 import pytest
 
+from zenform.runtime.errors import CodecError
 from zenform.runtime.wire import codec
 from zenform.runtime.wire.codec import Ack, Codec, Fault, Grant, Rejected, Result, State, Stop, encode_body
-from zenform.runtime.errors import CodecError
 from zenform.runtime.wire.keys import Keys, check_run_id
 
 STATE = State("r1", 2, 7, 3, (0.5, -1.0, 2.25, 0.0, 1e-3, -4.0))

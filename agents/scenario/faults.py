@@ -3,16 +3,19 @@ partitions and crashes (applied at the receiving end of each directed link by
 ``runtime/network/faults.py``), and their validation.
 
 ``read_faults(reader, n, adjacency, duration)`` parses the table with a ``_Reader``
-(``agents/scenario_reader.py``), reporting every problem on the reader.
+(``agents/scenario/reader.py``), reporting every problem on the reader.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from zenform.agents.scenario.reader import _Reader
 
 #: faults.* key -> (kind, default), the ``[faults]`` part of the scenario SCHEMA
 FAULT_KEYS: dict[str, tuple[str, Any]] = {
@@ -69,9 +72,9 @@ class OutageSpec:
 @dataclass(frozen=True)
 class FaultsSpec:
     default: LinkSpec
-    links: dict          # (sender, receiver) -> LinkSpec overrides
-    outages: tuple       # OutageSpec, partitions expanded to their cut links
-    crash: tuple         # (agent, time) pairs
+    links: dict[tuple[int, int], LinkSpec]   # (sender, receiver) -> LinkSpec overrides
+    outages: tuple[OutageSpec, ...]          # partitions expanded to their cut links
+    crash: tuple[tuple[int, float], ...]     # (agent, time) pairs
 
     def link(self, sender: int, receiver: int) -> LinkSpec:
         return self.links.get((sender, receiver), self.default)
@@ -94,46 +97,54 @@ NO_FAULTS = FaultsSpec(LinkSpec(0.0, None, 0, 0.0), {}, (), ())
 
 # ----------------------------------------------------------------------------- parsing
 
-def _number(value) -> bool:
+def _number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def _prob(r, key: str, value, *, below_one: bool = True) -> float | None:
+def _prob(r: _Reader, key: str, value: Any, *, below_one: bool = True) -> float | None:
     if not _number(value):
-        return r.bad(key, value, "must be a probability (a number in [0, 1])")
+        r.bad(key, value, "must be a probability (a number in [0, 1])")
+        return None
     if not (0 <= value < 1 if below_one else 0 <= value <= 1):
-        return r.bad(key, value, "must lie in [0, 1)" if below_one else "must lie in [0, 1]")
+        r.bad(key, value, "must lie in [0, 1)" if below_one else "must lie in [0, 1]")
+        return None
     return float(value)
 
 
-def _burst(r, key: str, value) -> BurstSpec | None:
+def _burst(r: _Reader, key: str, value: Any) -> BurstSpec | None:
     if not isinstance(value, dict):
-        return r.bad(key, value, "must be a table {p_good_bad, p_bad_good, loss_good, loss_bad}")
+        r.bad(key, value, "must be a table {p_good_bad, p_bad_good, loss_good, loss_bad}")
+        return None
     r.unknown(value, list(BURST_KEYS), key + ".")
     missing = [k for k in BURST_KEYS if k not in value and k != "loss_good"]
     if missing:
-        return r.bad(key, value, f"needs {', '.join(missing)} (Gilbert-Elliott)")
-    vals = {k: _prob(r, f"{key}.{k}", value.get(k, 0.0), below_one=k != "loss_bad" and k != "p_bad_good")
+        r.bad(key, value, f"needs {', '.join(missing)} (Gilbert-Elliott)")
+        return None
+    read = {k: _prob(r, f"{key}.{k}", value.get(k, 0.0), below_one=k != "loss_bad" and k != "p_bad_good")
             for k in BURST_KEYS}
-    if any(v is None for v in vals.values()):
+    vals = {k: v for k, v in read.items() if v is not None}
+    if len(vals) < len(read):
         return None
     if vals["p_bad_good"] <= 0:
-        return r.bad(f"{key}.p_bad_good", vals["p_bad_good"], "must be > 0 (the bad state must end)")
+        r.bad(f"{key}.p_bad_good", vals["p_bad_good"], "must be > 0 (the bad state must end)")
+        return None
     spec = BurstSpec(**vals)
     if spec.stationary_loss >= 1:
-        return r.bad(key, value, "the long-run loss rate must stay below 1")
+        r.bad(key, value, "the long-run loss rate must stay below 1")
+        return None
     return spec
 
 
-def _window(r, key: str, item: dict, duration) -> tuple[float, float] | None:
+def _window(r: _Reader, key: str, item: dict[str, Any], duration: float | None) -> tuple[float, float] | None:
     start, end = item.get("start", 0.0), item.get("end", duration if duration is not None else math.inf)
     numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (start, end))
     if not numbers or start < 0 or end <= start:
-        return r.bad(key, item, "needs 0 <= start < end (seconds)")
+        r.bad(key, item, "needs 0 <= start < end (seconds)")
+        return None
     return float(start), float(end)
 
 
-def _default_link(r) -> LinkSpec:
+def _default_link(r: _Reader) -> LinkSpec:
     loss = r.get("faults", "loss")
     delay = r.get("faults", "delay_ticks")
     tau = r.get("faults", "tau_max")
@@ -142,8 +153,9 @@ def _default_link(r) -> LinkSpec:
     return LinkSpec(loss or 0.0, burst, delay or 0, tau or 0.0)
 
 
-def _links(r, n, adjacency, default: LinkSpec) -> dict:
-    links: dict = {}
+def _links(r: _Reader, n: int | None, adjacency: np.ndarray | None,
+           default: LinkSpec) -> dict[tuple[int, int], LinkSpec]:
+    links: dict[tuple[int, int], LinkSpec] = {}
     for key, item in r.tables("faults.links", list(LINK_KEYS), "{from, to, loss, burst, delay_ticks, tau_max}"):
         j, i = r.agent_id(key + ".from", item.get("from"), n), r.agent_id(key + ".to", item.get("to"), n)
         if j is None or i is None:
@@ -164,7 +176,7 @@ def _links(r, n, adjacency, default: LinkSpec) -> dict:
     return links
 
 
-def _outages(r, n, duration) -> list[OutageSpec]:
+def _outages(r: _Reader, n: int | None, duration: float | None) -> list[OutageSpec]:
     outages = []
     for key, item in r.tables("faults.outages", ["from", "to", "start", "end"], "{from, to, start, end}"):
         j, i = r.agent_id(key + ".from", item.get("from"), n), r.agent_id(key + ".to", item.get("to"), n)
@@ -174,7 +186,7 @@ def _outages(r, n, duration) -> list[OutageSpec]:
     return outages
 
 
-def _partitions(r, n, duration) -> list[OutageSpec]:
+def _partitions(r: _Reader, n: int | None, duration: float | None) -> list[OutageSpec]:
     """Each partition as the outages of every link between two of its groups."""
     outages = []
     for idx, item in enumerate(r.list_of_tables("faults.partitions", r.get("faults", "partitions"))):
@@ -183,7 +195,7 @@ def _partitions(r, n, duration) -> list[OutageSpec]:
             r.bad(key, item, "must be a table {groups = [[0, 1], [2, 3]], start, end}")
             continue
         r.unknown(item, ["groups", "start", "end"], key + ".")
-        group_of = {}
+        group_of: dict[int, int] = {}
         for g, members in enumerate(item["groups"]):
             for m in (members if isinstance(members, list) else [members]):
                 a = r.agent_id(key + ".groups", m, n)
@@ -199,8 +211,8 @@ def _partitions(r, n, duration) -> list[OutageSpec]:
     return outages
 
 
-def _crashes(r, n) -> tuple:
-    crash = []
+def _crashes(r: _Reader, n: int | None) -> tuple[tuple[int, float], ...]:
+    crash: list[tuple[int, float]] = []
     for key, item in r.tables("faults.crash", ["agent", "time"], "{agent, time}"):
         a = r.agent_id(key + ".agent", item.get("agent"), n)
         t = item.get("time")
@@ -213,7 +225,7 @@ def _crashes(r, n) -> tuple:
     return tuple(sorted(crash))
 
 
-def read_faults(r, n: int | None, adjacency: np.ndarray | None, duration: float | None) -> FaultsSpec:
+def read_faults(r: _Reader, n: int | None, adjacency: np.ndarray | None, duration: float | None) -> FaultsSpec:
     """The ``[faults]`` table (every key optional) for ``n`` followers on ``adjacency``."""
     default = _default_link(r)
     links = _links(r, n, adjacency, default)

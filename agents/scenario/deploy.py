@@ -1,27 +1,27 @@
 """The ``[deploy]`` table: which host daemons a multi-host run uses, and (optionally) which
-followers each one runs.
+followers each one runs; its keys and their validation.
 
-    [deploy]
-    hosts = ["a", "b"]                   # zenform host --name a / --name b
-    place = { a = [0, 1], b = [2, 3] }   # optional; default: round robin over hosts
-
-Read by ``zenform run SCENARIO --connect ENDPOINT`` (``--hosts`` replaces ``hosts``); a
-local run ignores it. Every problem is reported with the scenario's others: a host name
-that is not one key chunk, a host listed twice, a ``place`` entry naming a host not in
-``hosts``, a follower placed twice, on no host, or out of range.
+``zenform run SCENARIO --connect ENDPOINT`` reads it (``--hosts`` replaces ``hosts``), and a
+local run ignores it. Every problem is reported with the scenario's others. What a placement
+means (round robin, the hosts' capacity) belongs to ``runtime/hosts/placement.py``, which
+checks a table with the same functions. docs/multi-host.md.
 """
 
 from __future__ import annotations
 
 import re
+from typing import TYPE_CHECKING, Any
 
 from zenform.agents.errors import Problem
 
-DEPLOY_KEYS = {"hosts": ("any", None), "place": ("table", None)}
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$")   # as runtime/host_wire.check_host_name
+if TYPE_CHECKING:
+    from zenform.agents.scenario.reader import _Reader
+
+DEPLOY_KEYS: dict[str, tuple[str, Any]] = {"hosts": ("any", None), "place": ("table", None)}
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$")   # as runtime/hosts/plane.check_host_name
 
 
-def check_hosts(hosts, key: str = "deploy.hosts") -> list[Problem]:
+def check_hosts(hosts: object, key: str = "deploy.hosts") -> list[Problem]:
     """Problems with a list of host names."""
     if not isinstance(hosts, list) or not hosts:
         return [Problem(key, hosts, "must be a non-empty list of host names")]
@@ -33,8 +33,9 @@ def check_hosts(hosts, key: str = "deploy.hosts") -> list[Problem]:
     return problems
 
 
-def check_place(n: int, hosts: list[str], place: dict) -> tuple[dict[str, list[int]], list[Problem]]:
-    """``place`` as ``{host: followers}`` (every host of ``hosts``, in order) and its problems."""
+def check_place(n: int, hosts: list[str], place: dict[str, Any]) -> tuple[dict[str, list[int]], list[Problem]]:
+    """The ``place`` table as read, ``{host: followers}`` (every host of ``hosts``, in order, the
+    entries that are valid), and its problems."""
     out: dict[str, list[int]] = {h: [] for h in hosts}
     where: dict[int, str] = {}
     problems: list[Problem] = []
@@ -61,7 +62,7 @@ def check_place(n: int, hosts: list[str], place: dict) -> tuple[dict[str, list[i
     return out, problems
 
 
-def read_deploy(r, n: int | None) -> None:
+def read_deploy(r: _Reader, n: int | None) -> None:
     """Check ``[deploy]`` (problems into the reader) and keep it in ``resolved``."""
     if not r.present("deploy"):
         return

@@ -1,39 +1,38 @@
 """The ``[graph]`` table: a written-out adjacency matrix or a generated graph, and the
-leader links; validated against Assumption 2 (a spanning tree rooted at the leader).
+leader links, validated against Assumption 2 (a spanning tree rooted at the leader).
 
-Two forms, never both:
-
-- ``adjacency = [[...]]`` (a_ij > 0: follower i hears follower j) with ``leader = [b_1, ...]``,
-  one leader weight per follower (the matrix B = diag(b)).
-- ``type = "ring" | "k_nearest" | "random_geometric" | "complete"`` with ``n`` followers
-  and ``leader = [i, ...]``, the *indices* of the followers that hear the leader (weight 1).
-  ``ring``: ``k`` neighbours on each side (default 1), or with ``directed = true`` the ``k``
-  before it (i hears i - 1 .. i - k); ``k_nearest``: ``k`` (required) and ``seed``;
-  ``random_geometric``: ``radius`` (required; the unit square) and ``seed``, and the graph
-  must be connected; ``complete``: nothing else. ``seed`` defaults to 0, not the scenario's
-  seed, so a seed sweep keeps its graph. The generators are ``agents/graphs.py``.
-
-``leader`` is required for the paper's law and optional for a plug-in law (``[agent]``);
-without it every ``b_i`` is 0 and nothing is checked about reaching the followers.
+Either ``adjacency = [[...]]`` with one leader weight per follower, or ``type = "ring" |
+"k_nearest" | "random_geometric" | "complete"`` with ``n`` and the indices of the followers
+that hear the leader; never both. ``leader`` is optional for a plug-in law, and without it
+every ``b_i`` is 0. Every key: docs/scenarios.md, "Scenario files".
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from zenform.agents import graphs
 
+if TYPE_CHECKING:
+    from zenform.agents.scenario.reader import _Reader
+
+#: what a form of the table reads: (adjacency, leader weights, whether both are usable)
+Read = tuple[np.ndarray | None, np.ndarray | None, bool]
+
 #: the generators build dense (n, n) matrices: a bound that keeps them to ~130 MB
 MAX_N = 4096
 GENERATED_KEYS = ("n", "k", "radius", "seed", "directed")
 #: type -> the keys it uses, besides n
-USES = {"ring": ("k", "directed"), "k_nearest": ("k", "seed"),
+USES: dict[str, tuple[str, ...]] = {"ring": ("k", "directed"), "k_nearest": ("k", "seed"),
         "random_geometric": ("radius", "seed"), "complete": ()}
 
 
-def read_graph(r, leader_required: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
+def read_graph(r: _Reader, leader_required: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
     """``(adjacency, leader_weights)`` from the ``[graph]`` table (None where unusable)."""
-    read = _generated if r.given("graph", "type") else _written
+    read: Callable[[_Reader, bool], Read] = _generated if r.given("graph", "type") else _written
     adjacency, leader, ok = read(r, leader_required)
     if adjacency is None:
         return None, leader
@@ -44,7 +43,7 @@ def read_graph(r, leader_required: bool) -> tuple[np.ndarray | None, np.ndarray 
     return adjacency, leader
 
 
-def _written(r, leader_required: bool):
+def _written(r: _Reader, leader_required: bool) -> Read:
     """The adjacency matrix and leader weights written out: (adjacency, leader, ok)."""
     r.not_used("graph", GENERATED_KEYS, "without graph.type (a generated graph)")
     adjacency = r.require("graph", "adjacency", "required (or a generated graph: graph.type = "
@@ -72,7 +71,7 @@ def _written(r, leader_required: bool):
     return adjacency, leader, ok
 
 
-def _check_leader_reach(r, adjacency: np.ndarray, leader: np.ndarray) -> None:
+def _check_leader_reach(r: _Reader, adjacency: np.ndarray, leader: np.ndarray) -> None:
     """Every follower has a neighbour or the leader (d_i + b_i > 0), and the leader reaches
     every follower along the edges j -> i (Assumption 2)."""
     degree = adjacency.sum(axis=1) + leader
@@ -87,7 +86,7 @@ def _check_leader_reach(r, adjacency: np.ndarray, leader: np.ndarray) -> None:
               "the graph must contain a spanning tree rooted at the leader)")
 
 
-def _generated(r, leader_required: bool):
+def _generated(r: _Reader, leader_required: bool) -> Read:
     """A generated graph: (adjacency, leader weights from the listed indices, ok)."""
     kind = r.choice("graph", "type", tuple(graphs.GENERATORS))
     if r.given("graph", "adjacency"):
@@ -104,7 +103,8 @@ def _generated(r, leader_required: bool):
     leader = _leader_indices(r, n, leader_required)
     if n is None or args is None:
         return None, leader, False
-    adjacency = graphs.GENERATORS[kind](n, **args)
+    generate = cast(Callable[..., np.ndarray], graphs.GENERATORS[kind])
+    adjacency = generate(n, **args)
     if kind == "random_geometric":
         parts = graphs.components(adjacency)
         if len(parts) > 1:
@@ -117,7 +117,7 @@ def _generated(r, leader_required: bool):
     return adjacency, leader, leader is not None
 
 
-def _generator_args(r, kind: str, n: int | None) -> dict | None:
+def _generator_args(r: _Reader, kind: str, n: int | None) -> dict[str, Any] | None:
     """The keyword arguments of the ``kind`` generator, validated (None when unusable)."""
     if kind == "complete":
         return {}
@@ -142,7 +142,7 @@ def _generator_args(r, kind: str, n: int | None) -> dict | None:
     return {"k": k, "directed": extra} if kind == "ring" else {"k": k, "seed": extra}
 
 
-def _leader_indices(r, n: int | None, leader_required: bool) -> np.ndarray | None:
+def _leader_indices(r: _Reader, n: int | None, leader_required: bool) -> np.ndarray | None:
     """Leader weights from ``graph.leader = [i, ...]`` (indices of followers hearing it)."""
     if not r.given("graph", "leader"):
         if leader_required:

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
 
 from zenform.agents.errors import Problem
-from zenform.agents.scenario_faults import FAULT_KEYS
-from zenform.agents.scenario_deploy import DEPLOY_KEYS
+from zenform.agents.scenario.deploy import DEPLOY_KEYS
+from zenform.agents.scenario.faults import FAULT_KEYS
 
 # section -> key -> (kind, default); default None means required (or shape-dependent).
 SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
@@ -27,7 +28,7 @@ SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
         "stability_factor": ("pos", 0.5), "max_refine": ("int>=1", 100000),
     },
     # adjacency (and leader weights), or a generated graph: type, n, k, radius, seed,
-    # directed, and leader as a list of follower indices (agents/scenario_graph.py)
+    # directed, and leader as a list of follower indices (agents/scenario/graph.py)
     "graph": {"adjacency": ("matrix", None), "leader": ("vector", None), "type": ("str", None),
               "n": ("int>=2", None), "k": ("int>=1", 1), "radius": ("pos", None),
               "seed": ("int>=0", 0), "directed": ("bool", False)},
@@ -69,7 +70,7 @@ SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
     "faults": FAULT_KEYS,
     # A plug-in law (agents/contract.py): class = "module:attr" or a registered name
     "agent": {"class": ("any", None), "params": ("table", {})},
-    # Which host daemons run the followers (agents/scenario_deploy.py)
+    # Which host daemons run the followers (agents/scenario/deploy.py)
     "deploy": DEPLOY_KEYS,
 }
 
@@ -77,28 +78,28 @@ SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
 class _Bad(Exception):
     """A conversion failure: ``reason``, and the value to report if not the one given."""
 
-    def __init__(self, reason: str, value: Any = None, *, replace: bool = False):
+    def __init__(self, reason: str, value: Any = None, *, replace: bool = False) -> None:
         super().__init__(reason)
         self.reason, self.value, self.replace = reason, value, replace
 
 
-def _number(v) -> bool:
+def _number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _string(kind, value):
+def _string(kind: str, value: Any) -> str:
     if not isinstance(value, str):
         raise _Bad("must be a string")
     return value
 
 
-def _mode(kind, value):
+def _mode(kind: str, value: Any) -> bool | str:
     if not isinstance(value, (bool, str)):
         raise _Bad("must be true, false or a mode name")
     return value
 
 
-def _nonneg(kind, value):
+def _nonneg(kind: str, value: Any) -> float:
     if not _number(value):
         raise _Bad("must be a finite number")
     if kind == "prob" and not 0 <= value < 1:
@@ -108,13 +109,13 @@ def _nonneg(kind, value):
     return float(value)
 
 
-def _boolean(kind, value):
+def _boolean(kind: str, value: Any) -> bool:
     if not isinstance(value, bool):
         raise _Bad("must be true or false")
     return value
 
 
-def _integer(kind, value):
+def _integer(kind: str, value: Any) -> int:
     if not isinstance(value, int) or isinstance(value, bool):
         raise _Bad("must be a whole number")
     low = int(kind.split(">=")[1])
@@ -123,7 +124,7 @@ def _integer(kind, value):
     return value
 
 
-def _real(kind, value):
+def _real(kind: str, value: Any) -> float:
     if not _number(value):
         raise _Bad("must be a finite number")
     if kind == "pos" and value <= 0:
@@ -131,7 +132,7 @@ def _real(kind, value):
     return float(value)
 
 
-def _vec3(kind, value):
+def _vec3(kind: str, value: Any) -> np.ndarray:
     if kind == "gain" and _number(value):
         value = [value] * 3
     if not (isinstance(value, list) and len(value) == 3 and all(_number(v) for v in value)):
@@ -145,7 +146,7 @@ def _vec3(kind, value):
     return arr
 
 
-def _rows(kind, value):
+def _rows(kind: str, value: Any) -> np.ndarray:
     if not (isinstance(value, list) and value and all(isinstance(r, list) for r in value)
             and all(_number(v) for r in value for v in r)):
         raise _Bad("must be a list of lists of numbers")
@@ -157,19 +158,19 @@ def _rows(kind, value):
     return arr
 
 
-def _vector(kind, value):
+def _vector(kind: str, value: Any) -> np.ndarray:
     if not (isinstance(value, list) and value and all(_number(v) for v in value)):
         raise _Bad("must be a list of numbers")
     return np.array(value, dtype=float)
 
 
-def _table(kind, value):
+def _table(kind: str, value: Any) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise _Bad("must be a table")
     return dict(value)
 
 
-_CONVERTERS = {"str": _string, "any": lambda kind, value: value, "mode": _mode,
+_CONVERTERS: dict[str, Callable[[str, Any], Any]] = {"str": _string, "any": lambda kind, value: value, "mode": _mode,
                "prob": _nonneg, "float>=0": _nonneg, "bool": _boolean, "float": _real, "pos": _real,
                "vec3": _vec3, "vec3>=0": _vec3, "gain": _vec3, "matrix": _rows, "points": _rows,
                "vector": _vector, "table": _table}
@@ -186,13 +187,13 @@ def convert(kind: str, value: Any) -> Any:
 class _Reader:
     """Reads one scenario's data: ``get`` converts, ``bad`` records a problem."""
 
-    def __init__(self, data: dict, source: str):
+    def __init__(self, data: dict[str, Any], source: str) -> None:
         self.data = data if isinstance(data, dict) else {}
         self.source = source
         self.problems: list[Problem] = []
         self.resolved: dict[str, Any] = {}
 
-    def table(self, section: str) -> dict:
+    def table(self, section: str) -> dict[str, Any]:
         """The section's table as given ({} when absent or not a table)."""
         if section == "":
             return self.data
@@ -209,7 +210,7 @@ class _Reader:
     def bad(self, key: str, value: Any, reason: str) -> None:
         self.problems.append(Problem(key, value, reason))
 
-    def unknown(self, table: dict, allowed: list[str], prefix: str) -> None:
+    def unknown(self, table: dict[str, Any], allowed: list[str], prefix: str) -> None:
         for k in table:
             if k not in allowed:
                 close = difflib.get_close_matches(k, allowed, n=1)
@@ -226,7 +227,8 @@ class _Reader:
         try:
             ok = convert(kind, value)
         except _Bad as exc:
-            return self.bad(dotted, exc.value if exc.replace else value, exc.reason)
+            self.bad(dotted, exc.value if exc.replace else value, exc.reason)
+            return None
         target = self.resolved if section == "" else self.resolved.setdefault(section, {})
         target[key] = value
         return ok
@@ -237,7 +239,7 @@ class _Reader:
             self.bad(f"{section}.{key}", None, why)
         return value
 
-    def choice(self, section: str, key: str, options) -> str | None:
+    def choice(self, section: str, key: str, options: Sequence[str]) -> Any:
         value = self.get(section, key)
         if value is not None and value not in options:
             close = difflib.get_close_matches(str(value), list(options), n=1)
@@ -246,7 +248,7 @@ class _Reader:
             return None
         return value
 
-    def mode(self, section: str, key: str, options, on: str) -> str:
+    def mode(self, section: str, key: str, options: Sequence[str], on: str) -> str:
         """A boolean-or-name switch: false -> "off", true -> ``on``, else one of ``options``."""
         value = self.get(section, key)
         if value is None or value is False:
@@ -258,20 +260,21 @@ class _Reader:
             hint = f"; did you mean '{close[0]}'?" if close else ""
             self.bad(f"{section}.{key}", value, f"must be true, false or one of {', '.join(options)}{hint}")
             return "off"
-        return value
+        return str(value)
 
-    def not_used(self, section: str, keys, why: str) -> None:
+    def not_used(self, section: str, keys: Sequence[str], why: str) -> None:
         """Report each of ``keys`` given in ``section`` as not applying (``why``)."""
         for key in keys:
             if self.given(section, key):
                 self.bad(f"{section}.{key}", self.table(section)[key], f"not used {why}")
 
-    def agent_id(self, key: str, value, n) -> int | None:
+    def agent_id(self, key: str, value: Any, n: int | None) -> int | None:
         if not isinstance(value, int) or isinstance(value, bool) or n is None or not 0 <= value < n:
-            return self.bad(key, value, f"must be a follower index 0..{(n or 1) - 1}")
+            self.bad(key, value, f"must be a follower index 0..{(n or 1) - 1}")
+            return None
         return value
 
-    def tables(self, name: str, allowed: list[str], shape: str):
+    def tables(self, name: str, allowed: list[str], shape: str) -> Iterator[tuple[str, dict[str, Any]]]:
         """``(key, table)`` for each entry of the list of tables at ``name`` ("faults.links"):
         a non-table is reported (``must be a table SHAPE``) and skipped, unknown keys reported."""
         section, _, key_name = name.partition(".")
@@ -283,7 +286,7 @@ class _Reader:
             self.unknown(item, allowed, key + ".")
             yield key, item
 
-    def list_of_tables(self, key: str, value) -> list:
+    def list_of_tables(self, key: str, value: Any) -> list[Any]:
         if value is None:
             return []
         if not isinstance(value, list):

@@ -1,20 +1,22 @@
 """The scenario as frozen dataclasses: what every engine and law reads once it is validated.
 
-Built only by the loader (``agents/scenario_load.py``); the fault schema's dataclasses are in
-``agents/scenario_faults.py``. A scenario with an ``[agent]`` table (a plug-in law) may leave
+Built only by the loader (``agents/scenario/load.py``); the fault schema's dataclasses are in
+``agents/scenario/faults.py``. A scenario with an ``[agent]`` table (a plug-in law) may leave
 out the paper's tables: ``leader``, ``formation``, ``followers``, ``controller`` and
-``trigger`` are then None.
+``trigger`` are then None. ``ScenarioLike`` is what the runtime reads from any scenario.
 """
 
 from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 
 from zenform.agents import graphs
-from zenform.agents.scenario_faults import NO_FAULTS, FaultsSpec
+from zenform.agents.errors import Problem, ScenarioError
+from zenform.agents.scenario.faults import NO_FAULTS, FaultsSpec
 
 INTEGRATORS = ("euler", "rk4")
 LAWS = ("fixed_time", "finite_time")
@@ -138,7 +140,18 @@ class AgentSpec:
     """
 
     cls: str
-    params: dict = field(default_factory=dict)
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PaperTables:
+    """The tables the paper's law reads, every one present (``Scenario.paper_tables``)."""
+
+    leader: LeaderSpec
+    formation: FormationSpec
+    followers: FollowersSpec
+    controller: ControllerSpec
+    trigger: TriggerSpec
 
 
 @dataclass(frozen=True)
@@ -153,7 +166,7 @@ class Scenario:
     followers: FollowersSpec | None
     controller: ControllerSpec | None
     trigger: TriggerSpec | None
-    resolved: dict = field(repr=False, compare=False)  # the scenario as TOML data, defaults filled
+    resolved: dict[str, Any] = field(repr=False, compare=False)  # the scenario as TOML data, defaults filled
     faults: FaultsSpec = NO_FAULTS
     predictor: str = "off"           # PREDICTORS
     predictor_horizon: float = 0.1   # s: the predictor never extrapolates further
@@ -169,14 +182,27 @@ class Scenario:
         return not self.faults.active and self.predictor == "off" and trigger_plain
 
     @property
-    def agent_params(self) -> dict:
+    def paper_tables(self) -> PaperTables:
+        """The paper's tables; a ``ScenarioError`` names each one missing (a plug-in law's
+        scenario may leave them out)."""
+        leader, formation, followers = self.leader, self.formation, self.followers
+        controller, trigger = self.controller, self.trigger
+        if leader is None or formation is None or followers is None or controller is None or trigger is None:
+            given = zip(("leader", "formation", "followers", "controller", "trigger"),
+                        (leader, formation, followers, controller, trigger))
+            raise ScenarioError([Problem(name, None, "required by the paper's law") for name, spec in given
+                                 if spec is None], self.name)
+        return PaperTables(leader, formation, followers, controller, trigger)
+
+    @property
+    def agent_params(self) -> dict[str, Any]:
         """The ``[agent.params]`` table as a dict ({} without an ``[agent]`` table); a deep
         copy each call, so no agent can change what another one is handed."""
         return copy.deepcopy(self.agent.params) if self.agent is not None else {}
 
     @property
     def n_followers(self) -> int:
-        return self.adjacency.shape[0]
+        return int(self.adjacency.shape[0])
 
     @property
     def n_ticks(self) -> int:
@@ -184,3 +210,38 @@ class Scenario:
 
     def neighbours(self, i: int) -> tuple[int, ...]:
         return graphs.neighbours(self.adjacency, i)
+
+
+class TickLike(Protocol):
+    """The part of ``TimeSpec`` that every scenario's ``time`` has."""
+
+    @property
+    def tick(self) -> float: ...
+
+
+class ScenarioLike(Protocol):
+    """What the runtime reads from any scenario: ``Scenario``, and a test's stand-in
+    (``tests/programs/zenform_dummy_agent.py``) alike."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def time(self) -> TickLike: ...
+    @property
+    def adjacency(self) -> np.ndarray: ...
+    @property
+    def resolved(self) -> dict[str, Any]: ...
+    @property
+    def agent(self) -> AgentSpec | None: ...
+    @property
+    def leader(self) -> LeaderSpec | None: ...
+    @property
+    def formation(self) -> FormationSpec | None: ...
+    @property
+    def plain(self) -> bool: ...
+    @property
+    def n_followers(self) -> int: ...
+    @property
+    def n_ticks(self) -> int: ...
