@@ -8,8 +8,10 @@ second, the late error (``mean_abs_error_late``: mean |error| over the last half
 the post-convergence error (``mean_abs_error_post``) and the convergence time; the Pareto
 front; for every periodic period P whether an event-triggered configuration dominates it
 (no more control-plane messages and a lower late error); and the configurations inside the
-paper's budget (at most 2,530 broadcasts in 30 s, convergence within 1.5 s, mean |error|
-after convergence at most 0.0012 m; judged on the scenario's seed 0, the other seeds shown).
+paper's budget (at most 2,530 broadcasts in 30 s over the four followers, 632.5 per follower,
+convergence within 1.5 s, mean |error| after convergence at most 0.0012 m; judged on the
+scenario's seed 0, the other seeds shown). Counts are given in total and per follower: the
+paper's Table 4 count, 1,265, is read as one follower's (docs/paper-notes.md).
 
 Each point is one ``zenform sweep`` point (``runtime.sweep.run_point``, the reference
 engine in a spawned worker process) and is cached as a JSON row under
@@ -43,6 +45,7 @@ CONDITIONS = {"nominal": {}, "loss20": {"faults.loss": 0.2}, "delay10": {"faults
 #: the configuration shipped as scenarios/paper-economical.toml
 ECONOMICAL = ("dynamic (model basis)", "eps_x=0.002, eps_rel=0.05, sigma=10.0, beta=0.2")
 BUDGET = {"broadcasts": 2530, "convergence_s": 1.5, "post_error_m": 0.0012}
+PAPER_PER_FOLLOWER = 1265        # Table 4's triggering count, read as one follower's in 30 s
 PERIODS = (2, 4, 8, 16, 32, 48, 64)
 HOLD = {"controller.predictor": "true", "controller.predictor_horizon": 1.0}   # first-order hold
 MODEL = {"trigger.rule": "model", "trigger.eps_v": 1.0, **HOLD}
@@ -184,10 +187,16 @@ def summarise(family, label, rows) -> dict:
     return {"family": family, "label": label, "seeds": len(rows),
             "msgs": _mean(rows, "broadcasts_per_second") / N_AGENTS if _mean(rows, "broadcasts_per_second") else None,
             "clock": _mean(rows, "clock_messages_per_second"),
-            "broadcasts": _mean(rows, "triggers_total"), "late": _mean(rows, "mean_abs_error_late"),
+            "broadcasts": _mean(rows, "triggers_total"), "per_follower": per_follower(_mean(rows, "triggers_total")),
+            "late": _mean(rows, "mean_abs_error_late"),
             "post": _mean(rows, "mean_abs_error_post"), "conv": _mean(rows, "convergence_time"),
             "conv_max": max((r["convergence_time"] or np.inf) for r in rows),
             "seed_rows": sorted(rows, key=lambda r: r["seed"]), "seed0": s0}
+
+
+def per_follower(broadcasts: float | None) -> float | None:
+    """A count over the four followers as the mean count per follower."""
+    return None if broadcasts is None else broadcasts / N_AGENTS
 
 
 def collect(condition, seeds, duration, configs) -> list[dict]:
@@ -243,14 +252,16 @@ def report(condition: str, summary: list[dict]) -> str:
     event = [s for s in summary if not s["family"].startswith("periodic")]
     lines = [f"## {condition}: control plane (broadcasts) against late error, 30 s, mean over seeds\n",
              "| family | configuration | seeds | control plane: msgs per agent per s | clock plane: msgs per s "
-             "| broadcasts (30 s) | convergence (s), worst seed | mean abs error post (m) | late (m) |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| broadcasts (30 s) | per follower (30 s) | convergence (s), worst seed | mean abs error post (m) "
+             "| late (m) |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for s in sorted(summary, key=lambda s: (s["family"], s["msgs"] or 0)):
         div = f" (+{s['failed']} diverged)" if s.get("failed") else ""
         lines.append(f"| {s['family']} | {s['label']} | {s['seeds']}{div} | {_f(s['msgs'], '{:.1f}')} | "
                      f"{_f(s['clock'], '{:.0f}')} | {_f(s['broadcasts'], '{:.0f}')} | "
+                     f"{_f(s['per_follower'], '{:.0f}')} | "
                      f"{_f(s['conv_max'], '{:.3f}')} | {_f(s['post'], '{:.2e}')} | {_f(s['late'], '{:.2e}')} |")
-    lines += [f"| {s['family']} | {s['label']} | 0 (diverged: {s['failed']}) | {s['error'][:70]} |||||"
+    lines += [f"| {s['family']} | {s['label']} | 0 (diverged: {s['failed']}) | {s['error'][:70]} ||||||"
               for s in failed]
     lines += ["", "Pareto front (all families, control-plane msgs per agent per s, late error):", ""]
     lines += [f"- {p['family']} {p['label']}: {p['msgs']:.1f} msgs/agent/s, late {p['late']:.2e} m"
@@ -263,11 +274,16 @@ def report(condition: str, summary: list[dict]) -> str:
         who = (f"yes: {d[0]['family']} {d[0]['label']} ({d[0]['msgs']:.1f}, {d[0]['late']:.2e})"
                + (f" and {len(d) - 1} more" if len(d) > 1 else "")) if d else "no"
         lines.append(f"| {p['label']} ({p['msgs']:.1f}, {p['late']:.2e}) | {who} |")
-    lines += ["", "Budget (<= 2,530 broadcasts, convergence <= 1.5 s, post error <= 0.0012 m; seed 0 decides):", ""]
+    lines += ["", f"The paper's Table 4: {PAPER_PER_FOLLOWER:,} broadcasts per follower in 30 s "
+              f"({PAPER_PER_FOLLOWER / 30:.1f} msgs per agent per s).", ""]
+    lines += [f"Budget (<= {BUDGET['broadcasts']:,} broadcasts in total, "
+              f"{per_follower(BUDGET['broadcasts']):.1f} per follower, convergence <= 1.5 s, "
+              "post error <= 0.0012 m; seed 0 decides):", ""]
     for s in sorted(summary, key=lambda s: s["broadcasts"] or 0):
         ok = [in_budget(r) for r in s["seed_rows"]]
         if s["seed0"] and (in_budget(s["seed0"]) or (s["broadcasts"] or 1e9) <= 1.2 * BUDGET["broadcasts"]):
-            cells = "; ".join(f"seed {r['seed']}: {r['triggers_total']} broadcasts, conv "
+            cells = "; ".join(f"seed {r['seed']}: {r['triggers_total']} broadcasts "
+                              f"({per_follower(r['triggers_total']):.0f} per follower), conv "
                               f"{_f(r['convergence_time'], '{:.3f}')} s, "
                               f"post {_f(r['mean_abs_error_post'], '{:.2e}')} m"
                               for r in s["seed_rows"])
@@ -277,7 +293,8 @@ def report(condition: str, summary: list[dict]) -> str:
     if close:
         lines += ["", f"Closest to the budget (fewest broadcasts on seed 0 among the event-triggered settings "
                   f"that converge within 1.5 s with post error <= 0.0012 m on every seed): {close['family']} "
-                  f"{close['label']}, {close['seed0']['triggers_total']} broadcasts on seed 0"]
+                  f"{close['label']}, {close['seed0']['triggers_total']} broadcasts on seed 0 "
+                  f"({per_follower(close['seed0']['triggers_total']):.0f} per follower)"]
     return "\n".join(lines) + "\n"
 
 

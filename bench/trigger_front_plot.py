@@ -1,6 +1,7 @@
 """The figure of ``bench/trigger_front.py``: late error against control-plane messages per
 agent per second, one marker style per trigger family, periodic broadcast as a line, the
-Pareto front, the budget's message rate; one panel per network condition."""
+Pareto front, the budget's message rate and the paper's (its Table 4 count read as one
+follower's, docs/paper-notes.md); one panel per network condition."""
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ STYLE = {  # family: (colour, marker)
 }
 TITLES = {"nominal": "no faults", "loss20": "20% loss (faults.loss = 0.2)",
           "delay10": "delay up to 10 ms (faults.tau_max = 0.01)"}
-BUDGET_RATE = 2530 / 30 / 4      # the paper's budget, control-plane msgs per agent per s
+BUDGET_RATE = 2530 / 30 / 4      # the budget (2,530 in total), control-plane msgs per agent per s
+PAPER_RATE = 1265 / 30           # Table 4's count, read as one follower's: msgs per agent per s
 
 
 def _panel(ax, summary, pareto, legend: bool, highlight=None) -> None:
@@ -51,7 +53,9 @@ def _panel(ax, summary, pareto, legend: bool, highlight=None) -> None:
     front = pareto(summary)
     ax.plot([p["msgs"] for p in front], [p["late"] for p in front], "-", c="k", lw=0.8, alpha=0.6,
             label="Pareto front", zorder=2)
-    ax.axvline(BUDGET_RATE, c="tab:orange", ls=":", lw=1.2, label="paper's budget (2,530 in 30 s)")
+    ax.axvline(BUDGET_RATE, c="tab:orange", ls=":", lw=1.2,
+               label="budget (2,530 in 30 s in total,\n632.5 per follower)")
+    ax.axvline(PAPER_RATE, c="tab:brown", ls="-.", lw=1.0, label="paper's Table 4 (1,265 per follower\nin 30 s)")
     ax.plot([], [], "o", c="gray", mfc="none", label="hollow: some seed not settled\nby the end (above 0.01 m)")
     ax.set_xscale("log")
     ax.set_yscale("log")

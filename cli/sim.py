@@ -23,7 +23,13 @@ from zenform.cli.common import (
     load,
     writable_target,
 )
-from zenform.runtime.studies.paper_table import PAPER_TABLE4, ROW_NAMES  # Table 4 lives in runtime/
+from zenform.runtime.studies.paper_table import (  # Table 4 lives in runtime/
+    PAPER_TABLE4,
+    ROW_NAMES,
+    UNIT_NOTE,
+    paper_value,
+    row_value,
+)
 
 
 def _summary(path: Path, metrics: dict, traffic: dict | None = None) -> str:
@@ -84,26 +90,30 @@ def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol:
                 for label, (p, _) in results.items()}
         fig_comparison(runs, root / "fig7_comparison.png")
         table = table4(results["fixed_time"][1], results["finite_time"][1])
-        (root / "table4.md").write_text(table + "\n")
+        (root / "table4.md").write_text(f"{table}\n\n{UNIT_NOTE}\n")
         (root / "comparison.json").write_text(json.dumps(
             {label: m for label, (_, m) in results.items()} | {"paper": PAPER_TABLE4}, indent=2))
     typer.echo(table)
+    typer.echo(f"\n{UNIT_NOTE}")
     typer.echo(f"\nrun directories, table4.md and fig7_comparison.png in {root}")
 
 
 def table4(fixed: dict, finite: dict) -> str:
-    """Table 4 as markdown: ours beside the paper's, both laws."""
+    """Table 4 as markdown: ours beside the paper's, both laws; the count per follower (mean and
+    range) beside the total over all followers, the paper's count in the per-follower row."""
     lines = ["| metric | fixed-time (ours) | fixed-time (paper) | finite-time (ours) | finite-time (paper) |",
              "|---|---|---|---|---|"]
 
     def fmt(v):
         if v is None:
             return "-"
+        if isinstance(v, str):
+            return v
         return f"{v:d}" if isinstance(v, int) else f"{v:.6g}"
 
     for key, name in ROW_NAMES.items():
-        pf, pn = PAPER_TABLE4[key]
-        lines.append(f"| {name} | {fmt(fixed.get(key))} | {fmt(pf)} | {fmt(finite.get(key))} | {fmt(pn)} |")
+        cells = (row_value(fixed, key), paper_value(key, 0), row_value(finite, key), paper_value(key, 1))
+        lines.append(f"| {name} | " + " | ".join(map(fmt, cells)) + " |")
     return "\n".join(lines)
 
 

@@ -16,6 +16,12 @@ if TYPE_CHECKING:
     from .jobs import simulate_to_dir as simulate_to_dir
     from .paper_table import PAPER_TABLE4 as PAPER_TABLE4
     from .paper_table import ROW_NAMES as ROW_NAMES
+    from .paper_table import UNIT_NOTE as UNIT_NOTE
+    from .paper_table import follower_counts as follower_counts
+    from .paper_table import paper_value as paper_value
+    from .paper_table import per_follower_text as per_follower_text
+    from .paper_table import row_value as row_value
+    from .paper_table import table4_rows as table4_rows
     from .report import write_report as write_report
     from .sweep import FAILED as FAILED
     from .sweep import NOT_CONVERGED as NOT_CONVERGED
@@ -38,22 +44,29 @@ _MODULE_OF = {
     "PAPER_TABLE4": "paper_table",
     "ROW_NAMES": "paper_table",
     "RUNS": "sweep",
+    "UNIT_NOTE": "paper_table",
+    "follower_counts": "paper_table",
     "late_error": "sweep",
+    "paper_value": "paper_table",
     "parse_vary": "sweep",
+    "per_follower_text": "paper_table",
     "plot_sweep": "sweep",
     "point_dir_name": "sweep",
     "prepare_folder": "sweep",
+    "row_value": "paper_table",
     "run_point": "sweep",
     "run_sweep": "sweep",
     "simulate_in_memory": "jobs",
     "simulate_to_dir": "jobs",
     "summarise": "sweep",
+    "table4_rows": "paper_table",
     "write_report": "report",
     "write_table": "sweep",
 }
 __all__ = [
-    "FAILED", "NOT_CONVERGED", "PAPER_TABLE4", "ROW_NAMES", "RUNS", "Grid", "late_error", "parse_vary", "plot_sweep",
-    "point_dir_name", "prepare_folder", "run_point", "run_sweep", "simulate_in_memory", "simulate_to_dir", "summarise",
+    "FAILED", "NOT_CONVERGED", "PAPER_TABLE4", "ROW_NAMES", "RUNS", "UNIT_NOTE", "Grid", "follower_counts",
+    "late_error", "paper_value", "parse_vary", "per_follower_text", "plot_sweep", "point_dir_name", "prepare_folder",
+    "row_value", "run_point", "run_sweep", "simulate_in_memory", "simulate_to_dir", "summarise", "table4_rows",
     "write_report", "write_table",
 ]
 

@@ -31,7 +31,15 @@ from zenform.runtime.results.show import (
     summary_table,
     traffic_tables,
 )
-from zenform.runtime.studies.paper_table import LAW_LABELS, ROW_NAMES, compares_with_paper, paper_column, table4_rows
+from zenform.runtime.studies.paper_table import (
+    LAW_LABELS,
+    ROW_NAMES,
+    UNIT_NOTE,
+    compares_with_paper,
+    paper_column,
+    row_value,
+    table4_rows,
+)
 
 FIGURE_CAPTIONS = {
     "fig2_trajectories.png": "Figure 2: paths of the leader and the followers, the formation at three instants",
@@ -142,7 +150,7 @@ def _law(manifest: dict) -> str:
 def _table4_html(metrics: dict, law: str) -> str:
     label = LAW_LABELS[paper_column(law)]
     return (f"<p>The paper's Table 4, column <b>{escape(label)}</b> (the run's "
-            f"<code>controller.law = {escape(law)}</code>).</p>"
+            f"<code>controller.law = {escape(law)}</code>). {escape(UNIT_NOTE)}</p>"
             + _table(["metric", "this run", "paper (Table 4)", "this run / paper"], table4_rows(metrics, law)))
 
 
@@ -151,7 +159,7 @@ def _metrics_html(metrics: dict, manifest: dict) -> str:
     if compares_with_paper(manifest):
         head = _table4_html(metrics, _law(manifest))
     else:
-        head = _table(["metric", "this run"], [[name, metrics.get(key)] for key, name in ROW_NAMES.items()])
+        head = _table(["metric", "this run"], [[name, row_value(metrics, key)] for key, name in ROW_NAMES.items()])
     return head + "<details><summary>all metrics</summary>" + _kv_table(metrics) + "</details>"
 
 
@@ -235,7 +243,8 @@ def compare_section(folder: Path) -> tuple[str, list[tuple[str, str]]]:
     toc = [("compare", "comparison (Table 4, Figure 7)" if paper else "comparison (both laws, Figure 7)")]
     if (folder / "table4.md").exists():
         if paper:
-            out.append("<h3>Table 4, ours beside the paper's</h3>" + _md_table_html(folder / "table4.md"))
+            out.append("<h3>Table 4, ours beside the paper's</h3>" + _md_table_html(folder / "table4.md")
+                       + f"<p>{escape(UNIT_NOTE)}</p>")
         else:                              # another scenario: the paper's numbers measure something else
             out.append("<h3>Both laws</h3>" + _md_table_html(folder / "table4.md", drop="(paper)"))
     if (folder / "fig7_comparison.png").exists():

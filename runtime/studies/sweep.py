@@ -36,11 +36,12 @@ from zenform.runtime.results.metrics import compute_metrics
 from zenform.runtime.results.rundir import RunDir, RunDirError
 from zenform.runtime.results.traffic_model import clock_plane, default_sync, periodic_baseline
 from zenform.runtime.studies import jobs
+from zenform.runtime.studies.paper_table import follower_mean
 from zenform.runtime.wire.protocol import DEFAULT_SYNC
 
 METRIC_COLUMNS = ("convergence_time", "mean_abs_error_post", "max_abs_error_post",
                   "control_variance_post", "mean_trigger_interval", "min_trigger_interval",
-                  "triggers_total", "broadcasts_per_second", "broadcasts_per_tick_post",
+                  "triggers_total", "triggers_per_follower", "broadcasts_per_second", "broadcasts_per_tick_post",
                   "mean_abs_error_late", "state_messages_dropped", "state_messages_delayed",
                   "clock_messages_per_second")
 #: what a sweep writes into its folder (``prepare_folder`` clears exactly these)
@@ -182,7 +183,8 @@ def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
             fault_totals = result.info.get("faults", {})
         if "mean_abs_error_late" not in metrics:          # a metrics.json of before late_window
             metrics = dict(metrics, mean_abs_error_late=late_error(result), late_window=late_window(result))
-        metrics = dict(metrics, state_messages_dropped=fault_totals.get("state_messages_dropped", 0),
+        metrics = dict(metrics, triggers_per_follower=follower_mean(metrics),
+                       state_messages_dropped=fault_totals.get("state_messages_dropped", 0),
                        state_messages_delayed=fault_totals.get("state_messages_delayed", 0),
                        clock_messages_per_second=_clock_rate(scenario, run.traffic if distributed else None,
                                                                              result.trigger_ticks))
@@ -284,15 +286,16 @@ def write_table(out: Path, rows: list[dict], keys: list[str]) -> None:
     late, per_row = late_header(summary)
     names = keys + ["runs", "convergence time (s)", "mean abs error post (m)", late]
     names += ["late window"] if per_row else []
-    names += ["control plane: broadcasts per s", "clock plane: msgs per s", "dropped", "delayed",
-              NOT_CONVERGED, FAILED]
+    names += ["control plane: broadcasts", "broadcasts per follower", "control plane: broadcasts per s",
+              "clock plane: msgs per s", "dropped", "delayed", NOT_CONVERGED, FAILED]
     lines = ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
     for s in summary:
         cells = [str(s[k]) for k in keys] + [
             str(s["runs"]), _pm(s["convergence_time"]), _pm(s["mean_abs_error_post"], "{:.2e}"),
             _pm(s["mean_abs_error_late"], "{:.2e}")]
         cells += [_window_text(s["late_window"])] if per_row else []
-        cells += [_pm(s["broadcasts_per_second"], "{:.0f}"), _pm(s["clock_messages_per_second"], "{:.0f}"),
+        cells += [_pm(s["triggers_total"], "{:.0f}"), _pm(s["triggers_per_follower"], "{:.0f}"),
+                  _pm(s["broadcasts_per_second"], "{:.0f}"), _pm(s["clock_messages_per_second"], "{:.0f}"),
                   _pm(s["state_messages_dropped"], "{:.0f}"),
                   _pm(s["state_messages_delayed"], "{:.0f}"), str(s[NOT_CONVERGED]), str(s[FAILED])]
         lines.append("| " + " | ".join(cells) + " |")

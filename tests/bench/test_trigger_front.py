@@ -76,3 +76,38 @@ def test_the_economical_configuration_is_in_the_grid_and_in_the_shipped_scenario
     built = load_scenario(root / tf.SCENARIO, tf._sets("nominal", ov, None)).resolved
     assert shipped["trigger"] == built["trigger"]
     assert shipped["controller"] == built["controller"]
+
+
+def _summary(label, rows):
+    for r in rows:
+        r.update(broadcasts_per_second=r["triggers_total"] / 30, clock_messages_per_second=4063.0,
+                 mean_abs_error_late=1.1e-3)
+    return dict(tf.summarise("dynamic (model basis)", label, rows), failed=0)
+
+
+def test_the_report_gives_each_count_per_follower_beside_the_total():
+    summary = [_summary("x", [_row(0, 3154, 1.454, 1.16e-3), _row(1, 3150, 1.49, 1.18e-3)]),
+               _summary("y", [_row(0, 2600, 1.6, 1.0e-3)])]
+    assert summary[0]["per_follower"] == summary[0]["broadcasts"] / 4 == 3152 / 4
+    text = tf.report("nominal", summary)
+    header = text.splitlines()[2]
+    (line,) = [ln for ln in text.splitlines() if ln.startswith("| dynamic (model basis) | x |")]
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    at = [c.strip() for c in header.strip("|").split("|")].index("per follower (30 s)")
+    assert cells[at - 1:at + 1] == ["3152", "788"]
+    assert "1,265 broadcasts per follower in 30 s (42.2 msgs per agent per s)" in text
+    assert "2,530 broadcasts in total, 632.5 per follower" in text
+    assert "3154 broadcasts on seed 0 (788 per follower)" in text     # 788.5, rounded half to even
+    assert "seed 0: 2600 broadcasts (650 per follower), conv 1.600 s" in text
+
+
+def test_the_figure_draws_the_papers_rate_per_follower(tmp_path):
+    sys.path.insert(0, str(BENCH))
+    try:
+        import trigger_front_plot as plot
+    finally:
+        sys.path.remove(str(BENCH))
+    assert plot.PAPER_RATE == 1265 / 30 and plot.BUDGET_RATE == 2530 / 30 / 4
+    point = {"family": "model", "label": "x", "msgs": 26.3, "late": 1.1e-3, "conv": 1.4, "seeds": 1}
+    plot.plot_front({"nominal": [point]}, str(tmp_path / "front.png"), tf.pareto)
+    assert (tmp_path / "front.png").stat().st_size > 1000

@@ -78,13 +78,26 @@ def test_run_report_is_complete_and_self_contained(run_dir, report_page):
 
     for name in ROW_NAMES.values():                      # Table 4 beside the paper's fixed-time column
         assert escape(name) in page
-    assert f"{PAPER_TABLE4['triggers_total'][0]:,}" in page
+    assert f"{PAPER_TABLE4['triggers_per_follower'][0]:,}" in page
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert f"{metrics['triggers_total']:,}" in page
     for key in json.loads((run_dir / "traffic.json").read_text()):
         assert key in page or key == "ratio_to_periodic"  # the same number as event_to_periodic_ratio
     for key in ("eps_x", "k9", "phases_deg", "adjacency"):  # the resolved scenario
         assert key in page
+
+
+def test_run_report_sets_the_papers_count_beside_the_count_per_follower(run_dir, report_page):
+    from html import escape
+
+    from zenform.runtime.studies.paper_table import UNIT_NOTE, per_follower_text
+
+    page = report_page.read_text()
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    row = page[page.index(escape("Triggering events per follower")):]
+    row = row[:row.index("</tr>")]
+    assert escape(per_follower_text(metrics)) in row and ">1,265<" in row
+    assert escape(UNIT_NOTE) in page
 
 
 def _section_order(page: str, anchor: str) -> list[str]:

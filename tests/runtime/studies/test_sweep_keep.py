@@ -179,3 +179,16 @@ def test_run_point_takes_the_late_error_from_metrics_else_computes_it(monkeypatc
     assert old["late_window"] == row["late_window"] == [0.05, 0.1]
     assert old["mean_abs_error_late"] == seen["late"]
     assert row["mean_abs_error_late"] == pytest.approx(seen["late"], rel=1e-12)
+
+
+def test_rows_and_table_give_the_count_per_follower_beside_the_total(kept):
+    out, _ = kept
+    for row in csv.DictReader(open(out / "sweep.csv")):
+        assert float(row["triggers_per_follower"]) == int(row["triggers_total"]) / 4
+    md = (out / "sweep.md").read_text().splitlines()
+    header = [c.strip() for c in md[0].strip("|").split("|")]
+    at = header.index("broadcasts per follower")
+    assert header[at - 1] == "control plane: broadcasts"
+    for line in md[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert float(cells[at]) == round(float(cells[at - 1]) / 4)
