@@ -10,8 +10,9 @@ where a figure is drawn. docs/architecture.md.
 # The face: written by .ci/faces.py (python .ci/faces.py --write).
 # Lazy (PEP 562): a name's module is imported on first use, so importing one module of
 # the room never imports another's heavy packages.
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from zenform.runtime.faces import lazy_face
 
 if TYPE_CHECKING:
     from .draw import PAPER_SERIES as PAPER_SERIES
@@ -62,15 +63,4 @@ __all__ = [
     "job_cost", "nice_ceil", "parse_plan", "prewarm", "raster_windows", "run_here", "series_of", "spare_core",
     "start_figures", "steps", "thinned_indices", "transient_end", "write_figures",
 ]
-
-
-def __getattr__(name: str) -> object:
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

@@ -10,8 +10,9 @@ import it at start-up, so its modules import no matplotlib and no rerun. docs/ru
 # The face: written by .ci/faces.py (python .ci/faces.py --write).
 # Lazy (PEP 562): a name's module is imported on first use, so importing one module of
 # the room never imports another's heavy packages.
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from zenform.runtime.faces import lazy_face
 
 if TYPE_CHECKING:
     from .admission import DRAIN_BATCH as DRAIN_BATCH
@@ -81,15 +82,4 @@ __all__ = [
     "NodeOptions", "Pace", "Pacing", "Progress", "Roster", "Schedule", "Seat", "StopWatch", "Timeouts", "describe",
     "final_counts", "read_batch", "result_of", "summarise",
 ]
-
-
-def __getattr__(name: str) -> object:
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

@@ -10,8 +10,9 @@ when a recording is made. docs/runtime.md, "What a recording holds".
 # The face: written by .ci/faces.py (python .ci/faces.py --write).
 # Lazy (PEP 562): a name's module is imported on first use, so importing one module of
 # the room never imports another's heavy packages.
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from zenform.runtime.faces import lazy_face
 
 if TYPE_CHECKING:
     from .analytics import analytics_off as analytics_off
@@ -43,15 +44,4 @@ __all__ = [
     "DEFAULT_STRIDE", "DEFAULT_TRAIL", "AgentRecorder", "RecordingOptions", "analytics_off", "log_run", "log_shared",
     "merge_rrd", "open_stream", "replay_run", "rerun_face",
 ]
-
-
-def __getattr__(name: str) -> object:
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

@@ -10,8 +10,9 @@ drawn by whoever owns the run. docs/architecture.md.
 # The face: written by .ci/faces.py (python .ci/faces.py --write).
 # Lazy (PEP 562): a name's module is imported on first use, so importing one module of
 # the room never imports another's heavy packages.
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from zenform.runtime.faces import lazy_face
 
 if TYPE_CHECKING:
     from .diff import compare_array as compare_array
@@ -90,15 +91,4 @@ __all__ = [
     "first_trigger_difference", "fmt_value", "kernel_summary", "load_fault_events", "load_manifest_and_result",
     "oriented", "overview", "periodic_baseline", "plane_summary", "read_json", "summary_table", "traffic_tables",
 ]
-
-
-def __getattr__(name: str) -> object:
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

@@ -8,8 +8,9 @@ Table 4). The top room: it may import every other room. docs/studies.md.
 # The face: written by .ci/faces.py (python .ci/faces.py --write).
 # Lazy (PEP 562): a name's module is imported on first use, so importing one module of
 # the room never imports another's heavy packages.
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from zenform.runtime.faces import lazy_face
 
 if TYPE_CHECKING:
     from .jobs import simulate_in_memory as simulate_in_memory
@@ -69,15 +70,4 @@ __all__ = [
     "row_value", "run_point", "run_sweep", "simulate_in_memory", "simulate_to_dir", "summarise", "table4_rows",
     "write_report", "write_table",
 ]
-
-
-def __getattr__(name: str) -> object:
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

@@ -9,8 +9,9 @@ router configuration. It imports only ``wire`` and ``errors``. docs/architecture
 # The face: written by .ci/faces.py (python .ci/faces.py --write).
 # Lazy (PEP 562): a name's module is imported on first use, so importing one module of
 # the room never imports another's heavy packages.
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from zenform.runtime.faces import lazy_face
 
 if TYPE_CHECKING:
     from .bus import CLOCK as CLOCK
@@ -63,15 +64,4 @@ __all__ = [
     "Transport", "Watchdog", "ZenohTransport", "as_planes", "find_stop", "free_port", "loopback_endpoint", "matches",
     "open_client", "open_planes", "read_batch",
 ]
-
-
-def __getattr__(name: str) -> object:
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(f"{__name__}.{_MODULE_OF[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)
