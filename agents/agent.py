@@ -91,6 +91,12 @@ def disturbance_streams(scenario: Scenario) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in children]
 
 
+def disturbance_stream(scenario: Scenario, index: int) -> np.random.Generator:
+    """Follower ``index``'s generator of ``disturbance_streams``, built alone: the child
+    ``spawn(N)[index]`` is ``SeedSequence(seed, spawn_key=(index,))``."""
+    return np.random.default_rng(np.random.SeedSequence(scenario.seed, spawn_key=(int(index),)))
+
+
 class Disturbance:
     """Follower i's ``d_i`` (Section 5): one Gaussian draw per substep and axis, scaled by
     ``disturbance_std``, from its own generator, drawn ``NOISE_CHUNK`` (or ``STEP_NOISE_CHUNK``) ticks at a time
@@ -127,6 +133,9 @@ class FollowerAgent:
 
     #: its broadcast is ``x, x'`` (B = 6): the runtime may hold it predicted (``contract.CAPABILITIES``)
     supports_predictor = True
+    #: how its results read (``contract.PRESENTATION``): SI units of its series, the paper it is
+    units = {"x": "m", "v": "m/s", "u": "N", "error": "m", "w": "m/s²", "w_hat": "m/s²"}
+    title = "Distributed event-triggered fixed-time formation control (Yue et al., Mathematics 2026, 14(4), 588)"
 
     def __init__(self, scenario: Scenario, index: int, *, compiled: bool = True):
         self.scenario = scenario
@@ -147,7 +156,7 @@ class FollowerAgent:
         self._kernel_eps = self._eps
         self._relative = False
         self._slope_mode = "velocity"
-        self.disturbance = Disturbance(disturbance_streams(scenario)[index],
+        self.disturbance = Disturbance(disturbance_stream(scenario, index),
                                        tables.followers.disturbance_std, scenario.time.substeps)
         self._noise = np.empty((0, scenario.time.substeps, 3))
         self._noise_start = 0

@@ -4,8 +4,11 @@ A law is one class, built as ``Class(scenario, index)`` for follower ``index``. 
 call only the four methods of ``Agent``; the delivery rule, faults, traffic accounting and
 the run directory are theirs. A scenario names the class in its ``[agent]`` table, and
 without one the paper's ``FollowerAgent`` runs. ``checked_agent_class(scenario)`` resolves
-the law and steps follower 0 once (``check_agent``), so a bad class is rejected at load
-(``AgentContractError``), never mid-run. docs/write-your-own-law.md.
+the law, checks ``[agent.params]`` against the parameters it declares (``Params``,
+``law_params.py``) and the graph against what it needs (``needs_leader``), and steps
+follower 0 once (``check_agent``), so a bad class, a mistyped parameter or a graph the law
+cannot run on is rejected at load (``ScenarioError``, exit 2), never mid-run.
+docs/write-your-own-law.md.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from zenform.agents import graphs, law_params
 from zenform.agents.errors import Problem, ScenarioError
 
 #: the entry-point group in which installed packages register laws by name
@@ -25,6 +29,11 @@ ENTRY_POINT_GROUP = "zenform.agents"
 #: ``paper`` entry point in pyproject.toml registers the same class)
 PAPER_LAW = "zenform.agents.agent:FollowerAgent"
 METHODS = ("initial_broadcast", "step", "broadcast", "history")
+#: the optional group hook: ``step_group(agents, k, helds)``, a classmethod or staticmethod
+#: that advances several followers of the class (one process's, in scale mode) over tick k,
+#: follower ``agents[i]`` holding ``helds[i]``, and returns whether each broadcasts: what
+#: ``agent.step(k, held)`` of each would do, bit for bit (without it each one ``step``s)
+GROUP_HOOK = "step_group"
 #: the scenario tables the paper's law reads (optional for a plug-in law)
 PAPER_TABLES = ("leader", "formation", "followers", "controller", "trigger")
 
@@ -52,15 +61,20 @@ class Agent(Protocol):
         entry, if present, feeds the convergence metrics."""
 
     # Optional: ``warm_up(scenario, index)``, a classmethod or staticmethod that triggers any
-    # JIT compilation before a distributed agent declares itself ready; and the capabilities
-    # (``CAPABILITIES``) as class attributes.
+    # JIT compilation before a distributed agent declares itself ready; ``Params``, a frozen
+    # dataclass of its ``[agent.params]`` (``law_params.py``: names, types, defaults, ranges),
+    # read with ``law_params.read_params``; and the capabilities (``CAPABILITIES``) as class
+    # attributes.
 
 
 #: what a law may declare as class attributes, with the contract's defaults (a law that
 #: declares nothing gets these): ``supports_predictor``: its broadcast is a 3-D position
 #: then velocity, so the runtime may hold a neighbour's position predicted from its age
-#: (``controller.predictor``, Section 6); otherwise the raw broadcasts are held
-CAPABILITIES = {"supports_predictor": False}
+#: (``controller.predictor``, Section 6); otherwise the raw broadcasts are held.
+#: ``needs_leader``: the graph must hold a spanning tree rooted at the leader (Assumption 2,
+#: ``graph.leader``); False (a leaderless law, e.g. consensus): a spanning tree rooted at
+#: some follower (``graph_problems``). Either way no follower may be cut off.
+CAPABILITIES = {"supports_predictor": False, "needs_leader": True}
 
 
 @dataclass(frozen=True)
@@ -70,11 +84,30 @@ class LawInfo:
 
     broadcast_length: int
     supports_predictor: bool = CAPABILITIES["supports_predictor"]
+    needs_leader: bool = CAPABILITIES["needs_leader"]
 
     @classmethod
     def of(cls, agent) -> LawInfo:
         """The info of ``agent``'s law (an instance: B is measured on it)."""
         return cls(broadcast_length=int(np.size(agent.initial_broadcast())), **capabilities(agent))
+
+
+#: how a law's results read, as class attributes (none declared: no unit, no title):
+#: ``units``, {series name: unit} (``{"error": "m"}``), on the axes, metrics and ``--tol``;
+#: ``title``, what the law is (and whose), as the subtitle of its reports
+PRESENTATION = ("units", "title")
+
+
+def law_units(law) -> dict[str, str]:
+    """The units ``law`` (its class or an instance) declares, by series name; {} if none."""
+    units = getattr(law, "units", None)
+    return {str(k): str(v) for k, v in units.items()} if isinstance(units, dict) else {}
+
+
+def law_title(law) -> str | None:
+    """The title ``law`` declares (what it is and whose), or None."""
+    title = getattr(law, "title", None)
+    return title if isinstance(title, str) and title else None
 
 
 def capabilities(law) -> dict[str, bool]:
@@ -157,8 +190,51 @@ def checked_agent_class(scenario):
             raise AgentContractError(spec, "the paper's law needs the scenario tables "
                                            + ", ".join(f"[{name}]" for name in missing))
         return cls
-    check_agent(cls, scenario, spec=spec if ":" in spec else f"{spec} = {_name(cls)}")
+    named = spec if ":" in spec else f"{spec} = {_name(cls)}"
+    _check_methods(cls, named)
+    problems = graph_problems(scenario, capabilities(cls)["needs_leader"], named)
+    params = law_params.declared(cls)
+    if params is not None:
+        problems += law_params.params_problems(params, agent_params_for(scenario), _short(cls))
+    if problems:
+        raise ScenarioError(problems, source=named)
+    check_agent(cls, scenario, spec=named)
     return cls
+
+
+def graph_problems(scenario, needs_leader: bool, law: str) -> list[Problem]:
+    """What keeps the scenario's graph from running a law that needs (or not) a leader: a
+    follower with no neighbour and no leader link; without a leader link at all, a law that
+    needs one; for a leaderless law, no follower whose broadcasts reach all (a disconnected
+    graph). A graph with leader links was checked at load (Assumption 2, ``scenario/graph.py``)."""
+    a = np.asarray(scenario.adjacency, dtype=float)
+    b = np.asarray(scenario.leader_weights, dtype=float)
+    if a.shape[0] == 0:
+        return []
+    cut = np.flatnonzero(a.sum(axis=1) + b <= 0).tolist()
+    problems = [Problem(f"graph.adjacency[{i}]", a[i].tolist(), f"follower {i} has no neighbour and no leader "
+                        "link (d_i + b_i = 0)") for i in cut]
+    if np.any(b > 0) or problems:
+        return problems
+    if needs_leader:
+        return [Problem("graph.leader", None, f"{law} needs a leader: list the followers that hear it "
+                        "(graph.leader = [0]), or, for a leaderless law, declare needs_leader = False "
+                        "in its class (docs/write-your-own-law.md)")]
+    if graphs.spanning_root(a) is None:
+        parts = graphs.components(a)
+        what = (f"disconnected: {len(parts)} components ({'; '.join(_listed(p) for p in parts)})"
+                if len(parts) > 1 else "without a follower whose broadcasts reach every follower")
+        return [Problem("graph", {"components": len(parts)}, f"the graph is {what}: a leaderless law "
+                        "needs a spanning tree (for an undirected graph: connected)")]
+    return []
+
+
+def _listed(part: list[int]) -> str:
+    return "followers " + ", ".join(map(str, part[:6])) + (", ..." if len(part) > 6 else "")
+
+
+def _short(cls) -> str:
+    return getattr(cls, "__qualname__", None) or repr(cls)
 
 
 def paper_law_class():
@@ -195,18 +271,23 @@ def _vector(spec: str, what: str, value) -> np.ndarray:
     return arr
 
 
-def check_agent(cls, scenario, index: int = 0, *, spec: str | None = None) -> None:
-    """Build follower ``index`` (a throwaway instance), check its methods and, on a first
-    step with the neighbours' initial broadcasts held, the shapes the contract asks for.
-    Raises AgentContractError naming the class (``spec``, default its module:qualname) and
-    what is wrong."""
-    spec = spec or _name(cls)
+def _check_methods(cls, spec: str) -> None:
+    """A class with the contract's methods, else AgentContractError."""
     if not callable(cls):
         raise AgentContractError(spec, "is not a class (not callable as Class(scenario, index))")
     missing = [m for m in METHODS if not callable(getattr(cls, m, None))]
     if missing:
         raise AgentContractError(spec, f"missing method(s) {', '.join(missing)} of the agent contract "
                                        f"({', '.join(METHODS)})")
+
+
+def check_agent(cls, scenario, index: int = 0, *, spec: str | None = None) -> None:
+    """Build follower ``index`` (a throwaway instance), check its methods and, on a first
+    step with the neighbours' initial broadcasts held, the shapes the contract asks for.
+    Raises AgentContractError naming the class (``spec``, default its module:qualname) and
+    what is wrong."""
+    spec = spec or _name(cls)
+    _check_methods(cls, spec)
     if scenario.n_followers == 0:
         return
     nbrs = scenario.neighbours(index)

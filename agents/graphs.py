@@ -137,6 +137,35 @@ def components(adjacency: np.ndarray) -> list[list[int]]:
     return out
 
 
+def spanning_root(adjacency: np.ndarray) -> int | None:
+    """A follower whose information reaches every follower along the edges ``j -> i`` (the
+    root of a directed spanning tree; for an undirected graph, any follower of a connected
+    one), or None when there is none. The last follower a depth-first search finishes lies
+    in a source component, so it is a root whenever one exists (Kosaraju's first pass)."""
+    hears = np.asarray(adjacency) > 0
+    n = hears.shape[0]
+    if n == 0:
+        return None
+    tells = [np.flatnonzero(hears[:, j]).tolist() for j in range(n)]     # j -> the followers hearing j
+    seen = np.zeros(n, dtype=bool)
+    last = 0
+    for start in range(n):
+        if seen[start]:
+            continue
+        seen[start] = True
+        stack = [(start, iter(tells[start]))]
+        while stack:
+            j, rest = stack[-1]
+            nxt = next((i for i in rest if not seen[i]), None)
+            if nxt is None:
+                stack.pop()
+                last = j                    # finished; the last one of all is returned
+            else:
+                seen[nxt] = True
+                stack.append((nxt, iter(tells[nxt])))
+    return last if reached_from(adjacency, [last]).all() else None
+
+
 # ----------------------------------------------------------------------------- swarms built in code
 
 #: the generators a swarm built in code takes its graph from (``bench/scale.py --graph``)

@@ -168,7 +168,7 @@ def traffic_part(n: int, ticks: int, agent: str, mode: str = "client") -> dict:
         else:  # the dummy scenario is not a Scenario the run directory can describe
             tr = run_distributed(scenario, agent_factory=factory, topology=Topology(mode=mode), clock=clock).traffic
     k = int(tr["n_ticks"])
-    sent, delivered = tr["state_messages_sent"], tr["state_messages_delivered"]
+    sent, delivered = tr["state_messages_sent"], tr["state_messages_offered"]
     s = tr["sync"]
     # every crossing of a socket the kernel count covers: client mode counts the router's
     # sockets, where a state goes in once and out once per listener, a grant out to every

@@ -2,6 +2,7 @@
 
     python bench/profile_tick.py                           # N = 4, one process per follower, peer mode
     python bench/profile_tick.py --n 16 --per-process 4 --mode client
+    python bench/profile_tick.py --n 64 --per-process auto --sync neighbours   # the launcher's K
     python bench/profile_tick.py --py-spy                  # also sample every process (pip install py-spy)
     python bench/profile_tick.py --agent dummy             # the runtime alone (toy agent)
     python bench/profile_tick.py --sync neighbours         # ticks started by the neighbours' messages
@@ -35,9 +36,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
 
-def measure(n: int, ticks: int, mode: str, per_process: int, agent: str,
+def _per_process(text: str) -> int | str:
+    return "auto" if text == "auto" else int(text)
+
+
+def measure(n: int, ticks: int, mode: str, per_process: int | str, agent: str,
             sync: str = "coordinator") -> dict:
     import bench_runtime
+
+    from zenform.runtime.launch.options import auto_per_process, usable_cores
+    if per_process == "auto":
+        per_process = auto_per_process(n, usable_cores())
     make = bench_runtime.real_scenario if agent == "real" else bench_runtime.dummy_scenario
     scenario, factory = make(n, ticks)
     r = bench_runtime.one(scenario, factory, mode, per_process if per_process > 1 else None, sync)
@@ -72,7 +81,7 @@ def hot_lines(raw: Path, top: int = 15) -> list[tuple[float, str]]:
     counts, total = collections.Counter(), 0
     for line in raw.read_text().splitlines():
         stack, _, n = line.rpartition(" ")
-        if "phases (" not in stack:     # the agent node's generator (runtime/lockstep/node.py)
+        if "phases (" not in stack and "run_nodes (" not in stack:   # a node's generator, or its driver's
             continue
         total += int(n)
         counts[stack.split(";")[-1]] += int(n)
@@ -84,7 +93,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--n", type=int, default=4)
     ap.add_argument("--ticks", type=int, default=3000)
     ap.add_argument("--mode", choices=["peer", "client"], default="peer")
-    ap.add_argument("--per-process", type=int, default=1, help="agents per process (scale mode if > 1)")
+    ap.add_argument("--per-process", type=_per_process, default=1,
+                    help="agents per process (scale mode if > 1; auto: the launcher's rule)")
     ap.add_argument("--agent", choices=["real", "dummy"], default="real")
     ap.add_argument("--sync", choices=["coordinator", "neighbours"], default="coordinator")
     ap.add_argument("--py-spy", action="store_true", help="sample the run with py-spy (must be installed)")

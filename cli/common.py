@@ -7,6 +7,7 @@ import re
 import sys
 import tempfile
 import time
+from collections import deque
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, NoReturn
@@ -19,10 +20,12 @@ ScenarioArg = Annotated[Path, typer.Argument(help="Scenario TOML file (e.g. scen
                                              metavar="SCENARIO")]
 SetOpt = Annotated[list[str] | None, typer.Option(
     "--set", "-s", metavar="KEY=VALUE",
-    help="Override a key, e.g. --set controller.law=finite_time (a TOML value, else a string). Repeatable.")]
+    help="Override a key, e.g. --set controller.law=finite_time (a TOML value, else a string); KEY= removes "
+         "the key. Repeatable, applied in order.")]
 OutOpt = Annotated[Path | None, typer.Option(
     "--out", "-o", metavar="DIR", help="Run directory (default runs/<name>-<engine>-<time>).")]
-TolOpt = Annotated[float, typer.Option("--tol", help="Convergence tolerance on the largest |error| component (m).")]
+TolOpt = Annotated[float, typer.Option("--tol", help="Convergence tolerance on the largest |error| component, in "
+                                                     "the unit the law declares for it (m for the paper's law).")]
 OverwriteOpt = Annotated[bool, typer.Option("--overwrite", help="Reuse an --out directory that holds a run.")]
 FiguresOpt = Annotated[bool, typer.Option("--figures/--no-figures", help="Draw the paper's figures as PNG.")]
 
@@ -69,14 +72,26 @@ def is_zenoh_error(exc: BaseException) -> bool:
     return type(exc).__module__.split(".")[0] == "zenoh"
 
 
+def law_message(exc) -> str:
+    """A law that raised (``LawError``, either engine): the error, the law's own frames
+    (file, line, source) and where the whole traceback is kept."""
+    lines = [str(exc), *exc.frames.rstrip("\n").split("\n")] if exc.frames else [str(exc)]
+    if exc.error_file:
+        lines.append(f"zenform: the whole traceback is in {exc.error_file}")
+    return "\n".join(lines)
+
+
 @contextmanager
 def errors_to_exit():
     """Library exceptions become one message and an exit status; nothing else prints."""
+    from zenform.runtime.errors import LawError
     from zenform.runtime.launch.options import OptionError
     from zenform.runtime.results.rundir import RunDirError
 
     try:
         yield
+    except LawError as exc:       # before RuntimeError: the law's own frames, no zenform frame
+        fail(law_message(exc), EXIT_RUNTIME)
     except ScenarioError as exc:
         fail(scenario_message(exc), EXIT_INPUT)
     except OptionError as exc:    # options the scenario or each other rule out (they name the option)
@@ -135,8 +150,30 @@ def faults_line(totals: dict) -> str:
             f"{len(totals.get('crashed', []))} follower(s) crashed (faults.npz)")
 
 
+#: seconds over which the live ticks/s is measured (a moving rate, not since the start)
+RATE_WINDOW = 2.0
+
+
+class MovingRate:
+    """Ticks per second over the reports of the last RATE_WINDOW seconds of wall time (over
+    the last two, when they are further apart): a start-up pause (compiling, waiting for
+    agents) leaves the rate with the next report. Keeps at most ``maxlen`` reports."""
+
+    def __init__(self, window: float = RATE_WINDOW, maxlen: int = 256):
+        self.window = window
+        self._seen: deque[tuple[float, int]] = deque(maxlen=maxlen)
+
+    def __call__(self, wall: float, done: int) -> float:
+        seen = self._seen
+        seen.append((wall, done))
+        while len(seen) > 2 and wall - seen[0][0] > self.window:
+            seen.popleft()
+        w0, d0 = seen[0]
+        return (done - d0) / (wall - w0) if wall > w0 else 0.0
+
+
 class ProgressLine:
-    """A live line on stderr: simulated time, ticks per second, broadcasts so far."""
+    """A live line on stderr: simulated time, ticks per second (``MovingRate``), broadcasts so far."""
 
     def __init__(self, tick: float, label: str = ""):
         self.tick = tick
@@ -144,10 +181,12 @@ class ProgressLine:
         self.t0 = time.perf_counter()
         self.tty = sys.stderr.isatty()
         self._last_pct: float = -10
+        self._rate = MovingRate()
+        self._rate(0.0, 0)
 
     def __call__(self, done: int, total: int, sent: int, extra: str = "") -> None:
         wall = time.perf_counter() - self.t0
-        rate = done / wall if wall > 0 else 0.0
+        rate = self._rate(wall, done)
         pct = 100.0 * done / total if total else 100.0
         line = (f"{self.label}t = {done * self.tick:7.3f} / {total * self.tick:.3f} s  "
                 f"{rate:8.0f} ticks/s  {sent} broadcasts{extra}")

@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from zenform.agents.contract import checked_agent_class
 from zenform.cli.common import (
     EXIT_INPUT,
     EXIT_RUNTIME,
@@ -114,10 +115,12 @@ RrdOpt = Annotated[Path | None, typer.Option(
     "--rrd", help="Save the run as one rerun recording (.rrd) instead, outside the run directory.")]
 RerunStrideOpt = Annotated[int, typer.Option(
     "--rerun-stride", help="Log 3-D geometry every N-th tick (time series and trigger events: every one).", min=1)]
-PerProcessOpt = Annotated[int, typer.Option(
-    "--agents-per-process", help="Scale mode: host K followers per OS process (one thread and "
-                                 "one Zenoh session each; every follower is still its own "
-                                 "participant on its own keys). 1 (default): one process each.", min=1)]
+PerProcessOpt = Annotated[str, typer.Option(
+    "--agents-per-process", metavar="K|auto",
+    help="Scale mode: host K followers per OS process (one thread and one Zenoh session per "
+         "plane each; every follower is still its own participant on its own keys). 1 "
+         "(default): one process each; auto: K from the followers and the cores (stated in "
+         "the manifest).")]
 HostsOpt = Annotated[str | None, typer.Option(
     "--hosts", metavar="NAMES",
     help="Place the followers on these `zenform host` daemons (comma-separated names; round "
@@ -216,7 +219,7 @@ def _report(path: Path, run, sc, wall_s: float | None = None) -> None:
     typer.echo(_summary(path, run, wall_s))
     if run.traffic.get("pacing") is not None:
         typer.echo(describe(run.traffic["pacing"]))
-    if not sc.plain:
+    if sc.faults.active:
         typer.echo(faults_line(run.traffic))
     if run.recording:
         where = run.recording.get("rrd") or run.recording.get("connect")
@@ -232,7 +235,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
         mode: ModeOpt = None, run_id: RunIdOpt = None, tol: TolOpt = 0.01, figures: FiguresOpt = True,
         overwrite: OverwriteOpt = False, wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT, rerun: RerunOpt = False,
         rerun_connect: RerunConnectOpt = None, rrd: RrdOpt = None, rerun_stride: RerunStrideOpt = 10,
-        agents_per_process: PerProcessOpt = 1, sync: SyncOpt = Sync(protocol.DEFAULT_SYNC), hosts: HostsOpt = None,
+        agents_per_process: PerProcessOpt = "1", sync: SyncOpt = Sync(protocol.DEFAULT_SYNC), hosts: HostsOpt = None,
         secret_file: SecretOpt = None, zenoh_config: ZenohConfigOpt = None, pace: PaceOpt = None,
         pace_tolerance: PaceTolOpt = None) -> None:
     """Run with one OS process per follower over Zenoh.
@@ -257,6 +260,7 @@ def run(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, connect:
     use_zenoh_config(zenoh_config)
     with errors_to_exit():
         sc = load(scenario, set_)
+        checked_agent_class(sc)       # a bad law, parameter or graph: exit 2 before anything is written
     with input_errors():
         topology = topology.on(sc, None if hosts is None else Hosts.parse(hosts))
     secret = _secret(secret_file, create=False, missing=NO_HOST_SECRET) if topology.hosts else None
@@ -304,6 +308,7 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
     from zenform.runtime.launch.options import Credentials, Output, Topology, new_run_id
     from zenform.runtime.launch.outcome import DISTRIBUTED
     from zenform.runtime.launch.standalone import coordinate
+    from zenform.runtime.results.code_hash import code_hashes, token
     from zenform.runtime.results.rundir import default_run_dir
 
     topology = Topology(connect=tuple(_check_endpoints("--connect", connect)),
@@ -317,10 +322,12 @@ def coordinator(scenario: ScenarioArg, connect: ConnectOpt = None, set_: SetOpt 
         sc = load(scenario, set_)
     secret = _secret(secret_file, create=True)
 
+    code = token(code_hashes(sc))
+
     def started(info):
         typer.echo(f"zenform coordinator: run id {info['run_id']} (key prefix {info['prefix']}/); "
                    f"waiting for {sc.n_followers} agents: zenform agent {scenario} --run-id {info['run_id']} "
-                   f"--id I --connect ENDPOINT", err=True)
+                   f"--id I --connect ENDPOINT --code-hash {code}", err=True)
 
     with errors_to_exit():
         path = Path(out) if out else default_run_dir(sc, DISTRIBUTED)
@@ -334,14 +341,21 @@ def agent(scenario: ScenarioArg, index: IndexOpt, run_id: GivenRunIdOpt, connect
           set_: SetOpt = None, mode: AgentModeOpt = Mode.client, listen: AgentListenOpt = None,
           wait_timeout: WaitOpt = protocol.WAIT_TIMEOUT,
           startup_timeout: GrantTimeoutOpt = protocol.MULTIHOST_STARTUP_TIMEOUT, secret_file: SecretOpt = None,
-          sync: SyncOpt = Sync(protocol.DEFAULT_SYNC), zenoh_config: ZenohConfigOpt = None) -> None:
+          sync: SyncOpt = Sync(protocol.DEFAULT_SYNC), zenoh_config: ZenohConfigOpt = None,
+          code_hash: Annotated[str | None, typer.Option(
+              "--code-hash", metavar="ZENFORM.LAW",
+              help="The coordinator's code hashes (it prints them): refuse, exit 4, if this host's differ.")] = None,
+          ) -> None:
     """One follower of a multi-host run.
 
     Joins the router, steps when granted and exits at the end of the run.
     """
+    import socket
+
     from zenform.runtime.launch.agent_process import run_agent
     from zenform.runtime.launch.options import Credentials
     from zenform.runtime.launch.spawn import NodeSpec
+    from zenform.runtime.results.code_hash import code_hashes, token_mismatch
 
     connect = _check_endpoints("--connect", connect)
     if not connect:
@@ -352,6 +366,10 @@ def agent(scenario: ScenarioArg, index: IndexOpt, run_id: GivenRunIdOpt, connect
         sc = load(scenario, set_)
     if index >= sc.n_followers:
         fail(f"--id {index}: the scenario has followers 0..{sc.n_followers - 1}", EXIT_INPUT)
+    why = None if code_hash is None else token_mismatch(code_hash, code_hashes(sc), me=f"host {socket.gethostname()}",
+                                                        them="the coordinator")
+    if why is not None:
+        fail(why, EXIT_RUNTIME)
     spec = NodeSpec(index, Credentials(run_id, _secret(secret_file, create=False)), None,
                     _clock(sync, wait_timeout, startup_timeout), mode.value, connect=connect, listen=listen or None)
     with errors_to_exit():

@@ -25,10 +25,11 @@ def host(connect: ConnectOpt = None,
          zenoh_config: ZenohConfigOpt = None, secret_file: SecretOpt = None) -> None:
     """Host followers of multi-host runs on this machine until Ctrl-C.
 
-    Announces itself on the router (name, capacity, zenform version, a hash of its agents/
+    Announces itself on the router (name, capacity, zenform version, a hash of its zenform
     code), starts the agent processes a `zenform run --hosts` assigns to it, reports their
     exits and reaps them when the run ends or the coordinator vanishes. It runs only the code
-    it was installed with: the scenario travels, the code does not.
+    installed here: the scenario travels, the code does not, and a run whose law hashes
+    otherwise here than on the launcher is refused.
     """
     from zenform.runtime.hosts.daemon import serve_host
     from zenform.runtime.hosts.plane import check_host_name

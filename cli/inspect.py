@@ -132,6 +132,10 @@ def diff(run_a: RunArg, run_b: RunArg,
         rows = tuple((m.key, m.a, m.b, m.abs_diff) for m in r.metrics)
         t = Table(f"metrics that differ ({len(r.metrics)} of {r.n_metrics})", ("metric", "A", "B", "|A-B|"), rows)
         typer.echo("\n".join(render(t)) + "\n")
+    for note in r.code:
+        typer.echo(f"code: {note}")
+    if r.code:
+        typer.echo("")
     how = "bit for bit" if tol == 0 else f"within {tol:g}"
     if r.identical:
         typer.echo(f"identical: {len(r.arrays)} arrays and {r.n_metrics} metrics equal {how}")

@@ -33,16 +33,20 @@ from zenform.runtime.studies.paper_table import (  # Table 4 lives in runtime/
 
 
 def _summary(path: Path, metrics: dict, traffic: dict | None = None) -> str:
-    """One line: convergence, both traffic planes (the clock plane's as a distributed run
-    under the default clock would send it), mean interval between broadcasts."""
-    from zenform.runtime.results.traffic_model import plane_summary
-
+    """One line: convergence, the control plane's broadcasts against periodic broadcasting,
+    the mean interval between broadcasts (an in-process run has no clock plane: its count
+    under a distributed clock is in traffic.json's ``planes``)."""
     conv = metrics["convergence_time"]
     conv_s = "not reached" if conv is None else f"{conv:.3f} s"
-    planes = (plane_summary(traffic) if traffic else
-              f"control plane: {metrics['triggers_total']:,} broadcasts "
-              f"({metrics['triggers_total'] / max(1, metrics['periodic_broadcasts']):.1%} of periodic)")
-    return (f"{path}: convergence {conv_s}, {planes}, "
+    control = ((traffic or {}).get("planes") or {}).get("control")
+    if isinstance(control, dict) and "messages" in control:
+        share = control.get("of_periodic")
+        plane = f"control plane: {control['messages']:,} state messages" + (
+            f" ({share:.1%} of periodic)" if share is not None else "")
+    else:
+        plane = (f"control plane: {metrics['triggers_total']:,} broadcasts "
+                 f"({metrics['triggers_total'] / max(1, metrics['periodic_broadcasts']):.1%} of periodic)")
+    return (f"{path}: convergence {conv_s}, {plane}, "
             f"mean interval {metrics['mean_trigger_interval'] or float('nan'):.4f} s")
 
 
@@ -59,7 +63,7 @@ def sim(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol: Tol
         run = simulate(sc, engine="sim", out=out, tol=tol, figures=figures, overwrite=overwrite,
                        progress=ProgressLine(sc.time.tick, "sim "), status=StatusLine("sim: "))
     typer.echo(_summary(run.path, run.metrics, run.traffic))
-    if not sc.plain:                      # the fault totals simulate_to_dir merged into traffic.json
+    if sc.faults.active:                  # the fault totals simulate_to_dir merged into traffic.json
         typer.echo(faults_line(run.traffic or {}))
 
 
@@ -88,7 +92,7 @@ def compare(scenario: ScenarioArg, set_: SetOpt = None, out: OutOpt = None, tol:
             results[label] = (path, metrics)
         runs = {f"{label.replace('_', '-')} law": load_manifest_and_result(p)[1]
                 for label, (p, _) in results.items()}
-        fig_comparison(runs, root / "fig7_comparison.png")
+        fig_comparison(runs, root / "fig7_comparison.png", tol=tol)
         table = table4(results["fixed_time"][1], results["finite_time"][1])
         (root / "table4.md").write_text(f"{table}\n\n{UNIT_NOTE}\n")
         (root / "comparison.json").write_text(json.dumps(
@@ -176,7 +180,7 @@ def sweep(scenario: ScenarioArg,
               "--out", "-o", metavar="DIR", help="Sweep folder (default runs/sweep-<keys>).")] = None,
           tol: TolOpt = 0.01,
           workers: Annotated[int | None, typer.Option(
-              help="Parallel processes (default: cores; 1 with --distributed).", min=1)] = None,
+              help="Parallel processes (default: cores; 1 with --distributed); without --cluster.", min=1)] = None,
           distributed: Annotated[bool, typer.Option(
               "--distributed",
               help="Run every point through the real runtime (router, coordinator, one process per follower).")
@@ -186,30 +190,37 @@ def sweep(scenario: ScenarioArg,
           ] = False,
           overwrite: Annotated[bool, typer.Option(
               "--overwrite", help="Replace an earlier sweep in --out (its tables, plot, report and runs).")] = False,
+          cluster: Annotated[str | None, typer.Option(
+              "--cluster", metavar="local|tcp://HOST:PORT",
+              help="Run the points on Dask: 'local' (a cluster on this machine) or a running scheduler.")] = None,
+          retry_failed: Annotated[bool, typer.Option(
+              "--retry-failed", help="Run again the points the table holds as failed.")] = False,
           ) -> None:
     """Run a grid of scenarios; write a table and a plot.
 
-    The points run in parallel processes; the folder gets sweep.csv, sweep.md, sweep.json
-    and sweep.png (and with --keep-runs a run directory per point under runs/).
+    The points run in parallel processes or on a Dask cluster (--cluster); each finished
+    point lands in the Parquet table DIR/sweep.parquet at once, and the same command again
+    runs only the points it lacks. From the table: sweep.csv, sweep.md, sweep.json and
+    sweep.png (and with --keep-runs a run directory per point under runs/). docs/sweeps.md.
     """
     import sys
 
-    from zenform.runtime.studies.sweep import RUNS, Grid, run_sweep
+    from zenform.api import sweep as run_grid
+    from zenform.runtime.studies.sweep import RUNS
 
     tty = sys.stderr.isatty()
 
-    def progress(done, total):
-        if tty:
-            sys.stderr.write(f"\rsweep: {done}/{total} runs done" + ("\n" if done == total else ""))
-        else:
-            sys.stderr.write(f"sweep: {done}/{total} runs done\n")
+    def progress(p):
+        end = "\n" if p.done == p.total and p.running == 0 else ""
+        sys.stderr.write(f"\rsweep: {p.text()}\033[K{end}" if tty else f"sweep: {p.text()}\n")
         sys.stderr.flush()
 
     folder = out or Path("runs") / ("sweep-" + "-".join(v.split("=")[0].split(".")[-1] for v in vary))
     writable_target(folder, "--out", is_file=False)
     with errors_to_exit():
-        run_sweep(Grid(str(scenario), tuple(set_ or ()), tuple(vary), seeds), out=folder, tol=tol, workers=workers,
-                  progress=progress, distributed=distributed, keep_runs=keep_runs, overwrite=overwrite)
+        run_grid(scenario, vary=vary, overrides=set_, seeds=seeds, out=folder, tol=tol, workers=workers,
+                 distributed=distributed, keep_runs=keep_runs, overwrite=overwrite, retry_failed=retry_failed,
+                 cluster=cluster, progress=progress)
     typer.echo((folder / "sweep.md").read_text())
     kept = f", a run directory per point in {folder / RUNS}" if keep_runs else ""
-    typer.echo(f"sweep.csv, sweep.md, sweep.png in {folder}{kept}")
+    typer.echo(f"sweep.parquet, sweep.csv, sweep.md, sweep.png in {folder}{kept}")

@@ -46,12 +46,41 @@ class AgentLost(TransportError):
         super().__init__(f"agent {agent} lost {when}: {detail}")
 
 
-class AgentFailed(TransportError):
-    """An agent reported an error of its own (for instance a lock-step timeout it saw)."""
+#: the first line of a traceback as Python prints it
+TRACEBACK_HEAD = "Traceback (most recent call last):"
 
-    def __init__(self, agent: int, tick: int, reason: str):
-        self.agent, self.tick, self.reason = agent, tick, reason
-        super().__init__(f"agent {agent} failed at tick {tick}: {reason}")
+
+class AgentFailed(TransportError):
+    """An agent reported an error of its own (for instance a lock-step timeout it saw).
+
+    ``reason``: its first line. An exception of the agent's law also sends the law's own
+    frames and the whole traceback after it (``results/failure.py`` ``fault_reason``), kept as
+    ``frames`` and ``traceback`` ('' otherwise); ``error_file``: where the run directory keeps
+    that traceback, once written (``error.txt``)."""
+
+    def __init__(self, agent: int, tick: int | None, reason: str):
+        summary, _, rest = reason.partition("\n")
+        frames, head, tb = rest.partition(TRACEBACK_HEAD)
+        self.agent, self.tick, self.reason = agent, tick, summary
+        self.frames, self.traceback = frames, head + tb
+        self.error_file: str | None = None
+        super().__init__(self.headline())
+
+    def headline(self) -> str:
+        return f"agent {self.agent} failed at tick {self.tick}: {self.reason}"
+
+
+class LawError(AgentFailed):
+    """A follower's law raised, under either engine: ``agent``, ``tick`` (the tick it was
+    running; None: its constructor), ``reason`` (``Type: message``), ``frames`` (the law's own, as Python prints
+    them), ``traceback`` (the whole) and ``partial`` (the reference engine's record so far:
+    ``results.rundir.PartialRecord``; None from a distributed run, whose coordinator keeps it)."""
+
+    partial: object = None
+
+    def headline(self) -> str:
+        when = "before tick 0" if self.tick is None else f"at tick {self.tick}"
+        return f"agent {self.agent}'s law raised {when}: {self.reason}"
 
 
 class CoordinatorLost(TransportError):

@@ -3,8 +3,10 @@
 ``simulate(scenario, engine="sim" | "distributed", ...)`` writes the same run directory as
 ``zenform sim`` (the in-process reference engine) or ``zenform run`` (one OS process per
 follower over Zenoh) and returns it as a ``Run``. ``load_run(path)`` reads any run directory
-back. Errors are the library's exceptions (``ScenarioError``, ``AgentContractError``,
-``DivergenceError``, ``TransportError``...); nothing is printed. README.md, "Write your own law".
+back, a failed run's partial record too. Errors are the library's exceptions
+(``ScenarioError``, ``AgentContractError``, ``DivergenceError``, ``LawError`` for a law that
+raises under either engine, ``TransportError``...); nothing is printed. README.md, "Write
+your own law".
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from zenform.runtime.recording.options import RecordingOptions
 from zenform.runtime.results.metrics import DEFAULT_TOL
 from zenform.runtime.results.result import SimResult
 from zenform.runtime.results.rundir import default_run_dir, load_manifest_and_result
+from zenform.runtime.results.traffic import read_traffic
 from zenform.runtime.wire import protocol
 
 ENGINES = ("sim", "distributed")
@@ -65,13 +68,26 @@ class Run:
     def complete(self) -> bool:
         return bool(self.manifest.get("complete"))
 
+    @property
+    def partial(self) -> bool:
+        """Whether this is the record of a run that failed (``partial.npz``): ``result`` and
+        ``timeseries`` hold what the followers had done, ``last_tick`` how far each got."""
+        return self.result.partial
+
+    @property
+    def last_tick(self) -> np.ndarray | None:
+        """Per follower, the last tick whose row the partial record holds (rows past it are
+        NaN; -1: no record came); None for a complete run."""
+        return self.result.last_tick
+
 
 def load_run(path: str | Path) -> Run:
-    """Read a run directory written by any engine (``zenform sim``/``run``/``simulate``)."""
+    """Read a run directory written by any engine (``zenform sim``/``run``/``simulate``); of
+    a run that failed, its partial record (``run.partial``, ``run.last_tick``)."""
     path = Path(path)
     manifest, result = load_manifest_and_result(path)
     return Run(path=path, manifest=manifest, metrics=_json(path / "metrics.json") or {},
-               traffic=_json(path / "traffic.json"), _result=result)
+               traffic=read_traffic(_json(path / "traffic.json")), _result=result)
 
 
 def simulate(scenario: str | Path | Scenario, engine: str = "sim", out: str | Path | None = None,
@@ -83,7 +99,7 @@ def simulate(scenario: str | Path | Scenario, engine: str = "sim", out: str | Pa
     ``overrides``: ``{"controller.law": "finite_time"}`` (Python values) or a list of
     ``"key=value"`` strings, as ``--set``. ``options`` go to the engine: for ``"sim"``
     ``progress(done, total, broadcasts)`` and ``status(text)``; for ``"distributed"``
-    ``DISTRIBUTED_OPTIONS`` (``mode``, ``sync``, ``agents_per_process``, ``wait_timeout``,
+    ``DISTRIBUTED_OPTIONS`` (``mode``, ``sync``, ``agents_per_process`` (K or ``"auto"``), ``wait_timeout``,
     ``progress(d)``, ``recording={"rrd": FILE}``...), which become the options objects of
     ``zenform.runtime.hosts.launch.launch``.
     """
@@ -127,7 +143,7 @@ def _launch(sc: Scenario, path: Path, tol: float, figures: bool, overwrite: bool
 def written_run(path: Path) -> Run:
     """A run directory just written: its small files now, the arrays when first asked for."""
     return Run(path=path, manifest=_json(path / "manifest.json"), metrics=_json(path / "metrics.json") or {},
-               traffic=_json(path / "traffic.json"))
+               traffic=read_traffic(_json(path / "traffic.json")))
 
 
 def scenario_of(scenario: str | Path | Scenario, overrides: Overrides = None) -> Scenario:
@@ -141,11 +157,12 @@ def scenario_of(scenario: str | Path | Scenario, overrides: Overrides = None) ->
 
 
 def override_strings(overrides: Overrides) -> list[str]:
-    """``{"a.b": value}`` as ``["a.b=<TOML value>"]``; a list of strings unchanged."""
+    """``{"a.b": value}`` as ``["a.b=<TOML value>"]`` (``None``: ``"a.b="``, which removes the
+    key, as ``--set a.b=``); a list of strings unchanged."""
     if overrides is None:
         return []
     if isinstance(overrides, dict):
-        return [f"{key}={toml_value(value)}" for key, value in overrides.items()]
+        return [f"{key}=" + ("" if value is None else toml_value(value)) for key, value in overrides.items()]
     if isinstance(overrides, str):
         return [overrides]
     return [str(item) for item in overrides]
@@ -167,6 +184,23 @@ def toml_value(value: Any) -> str:
     if isinstance(value, (list, tuple, np.ndarray)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"override value {value!r} ({type(value).__name__}) has no TOML form")
+
+
+def sweep(scenario: str | Path, vary: Mapping[str, Sequence[Any]] | Sequence[str], overrides: Overrides = None, *,
+          seeds: int = 1, out: str | Path, cluster: Any = None, progress: Any = None, **options: Any) -> list[dict]:
+    """Run the grid ``vary`` (``{"faults.loss": [0, 0.1]}`` or ``["faults.loss=0,0.1"]``) times
+    ``seeds`` seeds of the scenario file ``scenario`` into the sweep folder ``out``, as
+    ``zenform sweep``; return the grid's rows. ``cluster``: None (local processes),
+    ``"local"`` (a Dask ``LocalCluster``), a scheduler address (``"tcp://host:8786"``) or a
+    ``distributed.Client`` (e.g. of dask-jobqueue's ``SLURMCluster``); ``progress(p)`` gets a
+    ``SweepProgress``; ``options``: ``SweepOptions``' fields (``tol``, ``workers``,
+    ``distributed``, ``keep_runs``, ``overwrite``, ``retry_failed``). docs/sweeps.md."""
+    from zenform.runtime.studies.sweep import Grid, run_sweep  # lazy: the sweep's packages only for a sweep
+
+    if isinstance(vary, Mapping):
+        vary = [f"{key}=" + ",".join(toml_value(v) for v in values) for key, values in vary.items()]
+    grid = Grid(str(scenario), tuple(override_strings(overrides)), tuple(vary), seeds)
+    return run_sweep(grid, out=out, progress=progress, cluster=cluster, **options)
 
 
 def _json(path: Path) -> Any:

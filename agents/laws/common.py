@@ -1,4 +1,4 @@
-"""What the example laws share: reading ``[agent.params]``, initial values, graph checks."""
+"""What the example laws share: reading their declared ``[agent.params]``, initial values, graph checks."""
 
 from __future__ import annotations
 
@@ -6,23 +6,13 @@ import numpy as np
 
 from zenform.agents.contract import agent_params_for
 from zenform.agents.errors import Problem, ScenarioError
+from zenform.agents.law_params import read_params
 
 
-def read_params(scenario, defaults: dict, law: str) -> dict:
-    """``[agent.params]`` over ``defaults``; an unknown key or a non-number is a ScenarioError."""
-    given = agent_params_for(scenario)
-    problems = [Problem(f"agent.params.{k}", v, f"not a parameter of {law} "
-                        f"(known: {', '.join(sorted(defaults))})") for k, v in given.items() if k not in defaults]
-    out = dict(defaults)
-    for k, v in given.items():
-        if k in defaults and defaults[k] is not None and not isinstance(defaults[k], list):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-                problems.append(Problem(f"agent.params.{k}", v, "must be a finite number >= 0"))
-                continue
-        out[k] = v
-    if problems:
-        raise ScenarioError(problems, source=law)
-    return out
+def params_of(scenario, law):
+    """``[agent.params]`` as ``law``'s declared ``Params`` (``law_params.read_params``: an unknown
+    key, a wrong type or a value out of range is a ScenarioError)."""
+    return read_params(law.Params, agent_params_for(scenario), law.__name__)
 
 
 def initial_values(scenario, value, dim: int, key: str, law: str, *, stream: int = 0,

@@ -9,23 +9,39 @@ docs/write-your-own-law.md, "The example laws that ship".
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from zenform.agents.laws.common import initial_values, read_params, require_undirected
+from zenform.agents.law_params import param
+from zenform.agents.laws.common import initial_values, params_of, require_undirected
 
-DEFAULTS = {"c0": 0.0, "c1": 0.1, "alpha": 0.5, "sigma": 0.0, "dim": 1, "x0": None}
+
+@dataclass(frozen=True)
+class ConsensusParams:
+    """The ``[agent.params]`` of ``EventConsensus``: the threshold c0 + c1 exp(-alpha t) + sigma |z_i|."""
+
+    c0: float = param(0.0, ge=0, doc="the threshold's floor")
+    c1: float = param(0.1, ge=0, doc="the decaying part of the threshold at t = 0")
+    alpha: float = param(0.5, ge=0, doc="its decay rate (1/s), below lambda_2(L) for convergence")
+    sigma: float = param(0.0, ge=0, doc="the state-dependent part, times |z_i|")
+    dim: int = param(1, ge=1, doc="the state's dimension")
+    x0: list | None = param(None, doc="N rows of dim numbers; absent: uniform in [-1, 1] from the seed")
 
 
 class EventConsensus:
-    """Follower ``index``: ``[agent.params]`` c0, c1, alpha, sigma, dim, x0 (N rows)."""
+    """Follower ``index``: ``[agent.params]`` c0, c1, alpha, sigma, dim, x0 (``ConsensusParams``)."""
+
+    Params = ConsensusParams
+    needs_leader = False
 
     def __init__(self, scenario, index: int):
-        p = read_params(scenario, DEFAULTS, "EventConsensus")
+        p = params_of(scenario, EventConsensus)
         a = require_undirected(scenario, "EventConsensus")
-        x0 = initial_values(scenario, p["x0"], p["dim"], "x0", "EventConsensus")
+        x0 = initial_values(scenario, p.x0, p.dim, "x0", "EventConsensus")
         self.nbr = list(scenario.neighbours(index))
         self.a = a[index, self.nbr]                     # (K,) weights a_ij
-        self.c0, self.c1, self.alpha, self.sigma = p["c0"], p["c1"], p["alpha"], p["sigma"]
+        self.c0, self.c1, self.alpha, self.sigma = p.c0, p.c1, p.alpha, p.sigma
         self.h = scenario.time.tick
         self.x = x0[index].copy()
         self.x_hat = self.x.copy()                      # the last broadcast

@@ -9,24 +9,41 @@ its convergence and its sources: docs/write-your-own-law.md, "The example laws t
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from zenform.agents.laws.common import initial_values, read_params, require_undirected
+from zenform.agents.law_params import param
+from zenform.agents.laws.common import initial_values, params_of, require_undirected
 
-DEFAULTS = {"gamma": 1.5, "c0": 0.0, "c1": 0.1, "alpha": 0.4, "dim": 2, "x0": None, "v0": None}
+
+@dataclass(frozen=True)
+class DoubleIntegratorParams:
+    """The ``[agent.params]`` of ``EventDoubleIntegrator``: the gain and the threshold c0 + c1 exp(-alpha t)."""
+
+    gamma: float = param(1.5, ge=0, doc="the velocity gain of u (> 0 for convergence)")
+    c0: float = param(0.0, ge=0, doc="the threshold's floor")
+    c1: float = param(0.1, ge=0, doc="the decaying part of the threshold at t = 0")
+    alpha: float = param(0.4, ge=0, doc="its decay rate (1/s)")
+    dim: int = param(2, ge=1, doc="the dimension of x and v")
+    x0: list | None = param(None, doc="N rows of dim numbers; absent: uniform in [-1, 1] from the seed")
+    v0: list | None = param(None, doc="N rows of dim numbers; absent: uniform in [-0.5, 0.5] from the seed")
 
 
 class EventDoubleIntegrator:
-    """Follower ``index``: ``[agent.params]`` gamma, c0, c1, alpha, dim, x0, v0 (N rows each)."""
+    """Follower ``index``: ``[agent.params]`` gamma, c0, c1, alpha, dim, x0, v0 (``DoubleIntegratorParams``)."""
+
+    Params = DoubleIntegratorParams
+    needs_leader = False
 
     def __init__(self, scenario, index: int):
-        p = read_params(scenario, DEFAULTS, "EventDoubleIntegrator")
+        p = params_of(scenario, EventDoubleIntegrator)
         a = require_undirected(scenario, "EventDoubleIntegrator")
-        x0 = initial_values(scenario, p["x0"], p["dim"], "x0", "EventDoubleIntegrator")
-        v0 = initial_values(scenario, p["v0"], p["dim"], "v0", "EventDoubleIntegrator", stream=1, spread=0.5)
+        x0 = initial_values(scenario, p.x0, p.dim, "x0", "EventDoubleIntegrator")
+        v0 = initial_values(scenario, p.v0, p.dim, "v0", "EventDoubleIntegrator", stream=1, spread=0.5)
         self.nbr = list(scenario.neighbours(index))
         self.a = a[index, self.nbr]
-        self.gamma, self.c0, self.c1, self.alpha = p["gamma"], p["c0"], p["c1"], p["alpha"]
+        self.gamma, self.c0, self.c1, self.alpha = p.gamma, p.c0, p.c1, p.alpha
         d = x0.shape[1]
         self.h, self.d = scenario.time.tick, d
         self.x, self.v = x0[index].copy(), v0[index].copy()

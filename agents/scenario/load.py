@@ -44,17 +44,27 @@ from zenform.agents.triggers import BASES, BOUNDARIES, RULES, SLOPES
 
 # ----------------------------------------------------------------------------- loading
 
+#: what ``parse_override`` gives for ``KEY=`` (nothing after ``=``): remove the key
+REMOVE = object()
+
+
 def parse_override(text: str) -> tuple[list[str], Any]:
-    """``a.b=VALUE``: VALUE is TOML, or else a plain string (``law=finite_time`` works)."""
+    """``a.b=VALUE``: VALUE is TOML, or else a plain string (``law=finite_time`` works);
+    ``a.b=`` with nothing after ``=`` is ``REMOVE`` (the key goes, its default applies;
+    an empty string is ``a.b=""``)."""
     if "=" not in text:
         raise ScenarioError([Problem(text, text, "an override is KEY=VALUE, e.g. controller.law=finite_time")],
                             "--set")
     key, value = text.split("=", 1)
     key = key.strip()
-    try:
-        parsed = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
-        parsed = value.strip()
+    parsed: Any
+    if not value.strip():
+        parsed = REMOVE
+    else:
+        try:
+            parsed = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            parsed = value.strip()
     parts = key.split(".")
     if not key or any(not p for p in parts):
         raise ScenarioError([Problem(key, value, "not a dotted key")], "--set")
@@ -62,18 +72,26 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 
 
 def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]) -> dict[str, Any]:
-    """Return a copy of the scenario data with ``--set`` overrides applied (the tables on an
-    override's path are copied, so ``data`` itself is never changed)."""
+    """Return a copy of the scenario data with ``--set`` overrides applied in order (the
+    tables on an override's path are copied, so ``data`` itself is never changed). ``KEY=``
+    removes KEY, so that one override can undo a key another makes invalid
+    (``--set graph.type=random_geometric --set graph.k=``)."""
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
     for text in overrides:
         parts, value = parse_override(text)
+        key = ".".join(parts)
         node = out
         for p in parts[:-1]:
             child = node.setdefault(p, {})
             if not isinstance(child, dict):
-                raise ScenarioError([Problem(".".join(parts), value, f"{p} is not a table")], "--set")
+                raise ScenarioError([Problem(key, value, f"{p} is not a table")], "--set")
             node[p] = node = dict(child)
-        node[parts[-1]] = value
+        if value is not REMOVE:
+            node[parts[-1]] = value
+        elif parts[-1] in node:
+            del node[parts[-1]]
+        else:
+            raise ScenarioError([Problem(key, "", "not in the scenario (nor set before): nothing to remove")], "--set")
     return out
 
 

@@ -93,15 +93,15 @@ def warm_kernel_cache(agent_factory, scenario, status: Callable[[str], None] | N
     ``cache=True``) is in the on-disk cache before N agents start and load it, instead of
     compiling it N times at once (docs/performance.md, "Agent start-up"). The paper's kernel
     leaves ``jit.warm_marker()`` once compiled, and later runs skip the step; ``status`` is
-    told only when the step is taken."""
+    told only when the step is taken, for the paper's law or a law with ``warm_up``."""
     factory = agent_factory_for(agent_factory, scenario)
     if int(scenario.n_followers) == 0:
         return
     paper = factory is contract.paper_law_class()
     if paper and jit.warm_marker().exists():
         return                            # compiled by an earlier run: the agents load it
-    if status is not None:
-        status("compiling the kernel (once)")
+    if status is not None and (paper or callable(getattr(factory, "warm_up", None))):
+        status("compiling the kernel (once)")    # a law without ``warm_up`` declares no kernel to compile
     agent = factory(scenario, 0)
     nbrs = neighbours_of(agent, scenario, 0)
     b = law_info(factory, scenario, agent).broadcast_length

@@ -22,21 +22,37 @@ from zenform.agents.contract import LawInfo, checked_agent_class
 from zenform.agents.errors import DivergenceError
 from zenform.agents.scenario import Scenario
 from zenform.runtime.engine.factory import held_rows
+from zenform.runtime.errors import LawError
 from zenform.runtime.network import faults
 from zenform.runtime.network.delivery import held_from
+from zenform.runtime.results.failure import law_error
 from zenform.runtime.results.result import SimResult
+from zenform.runtime.results.rundir import PartialRecord
 
 #: progress(ticks_done, n_ticks, broadcasts_so_far) is called about this often (s)
 PROGRESS_PERIOD = 0.5
+#: bytes of one half of the grouped engine's double-buffered disturbance draws: a chunk of
+#: ticks holds at most ``NOISE_CHUNK`` ticks and at most this much (N x ticks x substeps x 3)
+NOISE_BYTES = 64 * 2**20
 
 
 def build_agents(scenario: Scenario, *, compiled: bool = True) -> list:
     """Every follower of the scenario's law (its ``[agent]`` class, else ``FollowerAgent``);
-    a plug-in class is checked against the contract first (``AgentContractError``)."""
+    a plug-in class is checked against the contract first (``AgentContractError``), and a
+    constructor that raises is a ``LawError`` before tick 0."""
     cls = checked_agent_class(scenario)
     if cls is FollowerAgent:
         return [FollowerAgent(scenario, i, compiled=compiled) for i in range(scenario.n_followers)]
-    return [cls(scenario, i) for i in range(scenario.n_followers)]
+    agents: list = []
+    try:
+        for i in range(scenario.n_followers):
+            agents.append(cls(scenario, i))
+    except Exception as exc:
+        failed = law_error(exc, len(agents), None)
+        if failed is None:
+            raise
+        raise failed from exc
+    return agents
 
 
 def run_reference(scenario: Scenario, *, compiled: bool = True,
@@ -92,18 +108,28 @@ def _run_faulted(scenario, agents, progress):
     ticks: list[list[int]] = [[] for _ in range(n)]
     sent = 0
     t_last = time.perf_counter()
-    for k in range(n_ticks):
-        fired = [i for i, a in enumerate(agents)
-                 if faults.alive(crash, i, k) and a.step(k, inboxes[i].held(k))]
-        for j in fired:                   # offered for tick k+1, after every agent stepped
-            seq[j] += 1
-            ticks[j].append(k)
-            vec = np.asarray(agents[j].broadcast(), dtype=float)
-            for i in listeners[j]:
-                if faults.receives(crash, i, k):
-                    inboxes[i].offer(j, seq[j], k, vec)
-        sent += len(fired)
-        t_last = _report(progress, k + 1, n_ticks, sent, t_last)
+    i = k = 0
+    try:
+        for k in range(n_ticks):
+            fired = []
+            for i, a in enumerate(agents):
+                if faults.alive(crash, i, k) and a.step(k, inboxes[i].held(k)):
+                    fired.append(i)
+            for j in fired:                   # offered for tick k+1, after every agent stepped
+                seq[j] += 1
+                ticks[j].append(k)
+                i = j
+                vec = np.asarray(agents[j].broadcast(), dtype=float)
+                for r in listeners[j]:
+                    if faults.receives(crash, r, k):
+                        inboxes[r].offer(j, seq[j], k, vec)
+            sent += len(fired)
+            t_last = _report(progress, k + 1, n_ticks, sent, t_last)
+    except Exception as exc:
+        failed = law_failed(exc, agents, ticks, i, k)
+        if failed is None:
+            raise
+        raise failed from exc
     events = faults.crash_events(scenario)
     for box in inboxes:
         box.finish()
@@ -120,21 +146,47 @@ def _run_stepwise(scenario, agents, progress) -> list[list[int]]:
     sent = 0
     t_last = time.perf_counter()
     arriving: dict[int, list] = {}        # tick -> broadcasts held from it on
-    for k in range(n_ticks):
-        for i, vec in arriving.pop(k, ()):
-            held[i] = vec
-        fired = [i for i, a in enumerate(agents) if a.step(k, held[rows[i]])]
-        for i in fired:                   # read after every agent stepped, held from tick k+1
-            arriving.setdefault(held_from(k), []).append((i, agents[i].broadcast()))
-            ticks[i].append(k)
-        sent += len(fired)
-        t_last = _report(progress, k + 1, n_ticks, sent, t_last)
+    i = k = 0
+    try:
+        for k in range(n_ticks):
+            for j, vec in arriving.pop(k, ()):
+                held[j] = vec
+            fired = []
+            for i, a in enumerate(agents):
+                if a.step(k, held[rows[i]]):
+                    fired.append(i)
+            for i in fired:                   # read after every agent stepped, held from tick k+1
+                arriving.setdefault(held_from(k), []).append((i, agents[i].broadcast()))
+                ticks[i].append(k)
+            sent += len(fired)
+            t_last = _report(progress, k + 1, n_ticks, sent, t_last)
+    except Exception as exc:
+        failed = law_failed(exc, agents, ticks, i, k)
+        if failed is None:
+            raise
+        raise failed from exc
     return ticks
+
+
+def law_failed(exc: BaseException, agents: list, ticks: list[list[int]], i: int, k: int) -> LawError | None:
+    """``exc``, raised by follower ``i``'s law in tick ``k``, as a ``LawError`` holding the
+    record so far: the followers before ``i`` got to row k + 1, the others to row k (none if
+    a law's ``history()`` raises too). None: ``exc`` is not the law's (``failure.law_error``)
+    or is a ``DivergenceError``, which keeps its own exit."""
+    if isinstance(exc, DivergenceError):
+        return None
+    try:
+        record = PartialRecord(histories={j: a.history() for j, a in enumerate(agents)},
+                               trigger_ticks={j: list(t) for j, t in enumerate(ticks)},
+                               last_tick={j: k + 1 if j < i else k for j in range(len(agents))})
+    except Exception:  # noqa: BLE001 - a law broken beyond its step: the error without the record
+        record = None
+    return law_error(exc, i, k, record)
 
 
 def _run_grouped(scenario, agents, progress, status=None) -> None:
     """All agents' ticks in ``lanes.lane_ticks`` (where it applies) or ``kernel.group_ticks``,
-    one compiled call per ``NOISE_CHUNK`` ticks, on the agents' own buffers
+    one compiled call per chunk of ``noise_chunk`` ticks, on the agents' own buffers
     (``FollowerAgent.kernel_buffers``), which end as ``step`` would have left them. The kernel
     releases the GIL: the next chunk's disturbance is drawn on a second thread while it runs
     (double-buffered; the same values as drawing tick by tick)."""
@@ -160,8 +212,8 @@ def _run_grouped(scenario, agents, progress, status=None) -> None:
         np.stack([getattr(b, name) for b in bufs]) for name in ("state", "last", "record", "aux_first", "aux_last"))
     refine = np.array([a.max_refine_seen for a in agents], dtype=np.int64)
     eps_x, eps_v = agents[0].thresholds
-    chunk = NOISE_CHUNK
-    noise = [np.empty((n, chunk, scenario.time.substeps, 3)) for _ in range(2)]
+    chunk = noise_chunk(n, scenario.time.substeps, n_ticks)
+    noise = [np.empty((n, chunk, scenario.time.substeps, 3)) for _ in range(2 if n_ticks > chunk else 1)]
 
     def draw(out: np.ndarray) -> np.ndarray:
         for i, a in enumerate(agents):
@@ -199,6 +251,13 @@ def _run_grouped(scenario, agents, progress, status=None) -> None:
         b.record[:] = rec[i]
         b.aux_first[:] = aux_first[i]
         b.aux_last[:] = aux_last[i]
+
+
+def noise_chunk(n: int, substeps: int, n_ticks: int) -> int:
+    """Ticks per compiled call of the grouped engine: ``NOISE_CHUNK``, fewer for a shorter
+    run or where ``n`` followers' draws of that many ticks would pass ``NOISE_BYTES``."""
+    per_tick = max(1, int(n) * int(substeps) * 3 * 8)
+    return max(1, min(NOISE_CHUNK, int(n_ticks), NOISE_BYTES // per_tick))
 
 
 def _mark(marker) -> None:

@@ -20,7 +20,7 @@ from zenform.agents.formation import polygon_order
 from zenform.agents.leader import leader_trajectory
 from zenform.runtime.figures import pool as figure_pool
 from zenform.runtime.figures.layout import SeriesSpec, Timing, paper_specs, transient_end
-from zenform.runtime.results.metrics import DEFAULT_TOL, convergence_index
+from zenform.runtime.results.metrics import DEFAULT_TOL, convergence_index, presentation
 
 __all__ = ["write_figures", "start_figures", "prewarm", "fig_comparison", "series_of", "PAPER_SERIES"]
 
@@ -151,12 +151,16 @@ def figure_jobs(folder: str | Path, scenario, r, *, tol: float = DEFAULT_TOL) ->
     t = np.asarray(r.t)
     tick = scenario.time.tick
     paper = all(name in series for name in PAPER_SERIES)
-    criterion = f"|e| < {tol:g} m" if paper else f"|error| < {tol:g}" if "error" in series else ""
+    units = presentation(scenario).units
+    given = (getattr(r, "info", None) or {}).get("units")
+    units = {**units, **given} if isinstance(given, dict) else units
+    unit = f" {units['error']}" if units.get("error") else ""
+    criterion = f"|e| < {tol:g} m" if paper else f"|error| < {tol:g}{unit}" if "error" in series else ""
     timing = _timing(t, series, tick, tol, criterion)
     if paper:
         jobs = _paper_jobs(folder, scenario, t, series, timing)
     else:
-        jobs = _generic_jobs(folder, t, series, timing, getattr(r, "info", None) or {})
+        jobs = _generic_jobs(folder, t, series, timing, units)
     ticks = [np.asarray(k) for k in r.trigger_ticks]
     jobs.append((FIG_TRIGGERS, (ticks, tick, float(t[-1]), folder / "fig6_triggers.png",
                                 timing.split, timing.convergence)))
@@ -173,9 +177,8 @@ def _paper_jobs(folder: Path, scenario, t, series: dict, timing: Timing) -> list
     return jobs
 
 
-def _generic_jobs(folder: Path, t, series: dict, timing: Timing, info: dict) -> list:
-    given = info.get("units")
-    units: dict = given if isinstance(given, dict) else {}
+def _generic_jobs(folder: Path, t, series: dict, timing: Timing, units: dict) -> list:
+    """A figure per numeric series of a plug-in law, in the units the law declares (none: no unit)."""
     jobs = []
     for name, arr in series.items():
         arr = np.asarray(arr)
@@ -187,33 +190,15 @@ def _generic_jobs(folder: Path, t, series: dict, timing: Timing, info: dict) -> 
             y = np.linalg.norm(y, axis=2, keepdims=True)
             symbol = rf"\Vert {symbol} \Vert"
         comps = ("",) if y.shape[2] == 1 else tuple(str(c) for c in range(y.shape[2]))
-        spec = SeriesSpec(f"Series {name!r} per follower", symbol, str(units.get(name, "law's units")), comps,
+        spec = SeriesSpec(f"Series {name!r} per follower", symbol, str(units.get(name, "")), comps,
                           tol=timing.tol if name == "error" else None)
         jobs.append((FIG_SERIES, (t, y, spec, timing, folder / f"series_{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}.png")))
     return jobs
 
 
-def fig_comparison(runs: dict, path: str | Path, t_max: float | None = None) -> Path:
-    """Figure 7: formation-error norm per follower, one line per law."""
-    from zenform.runtime.figures.style import DPI, plt  # lazy: matplotlib only in a process that draws here
+def fig_comparison(runs: dict, path: str | Path, *, tol: float = DEFAULT_TOL) -> Path:
+    """Figure 7: formation-error norm per follower, one line per law, each law's convergence
+    (``tol``: the metrics' tolerance) marked (``figures.comparison``)."""
+    from zenform.runtime.figures.comparison import fig_comparison_panels  # lazy: matplotlib only where it draws
 
-    first = next(iter(runs.values()))
-    n = first.n_followers
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.7 * n + 1), sharex=True, squeeze=False)
-    styles = {0: "b-", 1: "r-", 2: "g-"}
-    for j, (label, r) in enumerate(runs.items()):
-        mask = slice(None) if t_max is None else r.t <= t_max
-        norm = np.linalg.norm(r.error, axis=2)
-        for i in range(n):
-            axes[i, 0].plot(r.t[mask], norm[mask, i], styles.get(j, "-"), lw=0.9, label=label)
-    for i in range(n):
-        axes[i, 0].set_ylabel(f"||e_{i}|| (m)", fontsize=8)
-        axes[i, 0].set_yscale("log")
-        axes[i, 0].grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
-    axes[0, 0].set_title("Formation error: fixed-time law against the finite-time comparator")
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return Path(path)
+    return fig_comparison_panels(runs, path, tol)

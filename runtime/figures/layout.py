@@ -22,6 +22,11 @@ SPIKE_FACTOR = 20.0
 SYMLOG_LINSCALE = 2.0
 #: broadcasts shown tick by tick in each raster window of Figure 6
 RASTER_TICKS = 200
+#: a line that sweeps the panel's full height more often than once per this many pixel
+#: columns paints a solid block: the panel then shows its envelope instead (``is_dense``)
+DENSE_COLUMNS_PER_SWEEP = 8
+#: the per-follower range strip: the inner bar spans these percentiles of the samples
+RANGE_PERCENTILES = (5.0, 95.0)
 
 
 @dataclass(frozen=True)
@@ -122,6 +127,52 @@ def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> Envelope:
     return Envelope(centre, lo, hi, mean, decimated=True)
 
 
+def symlog_values(y: np.ndarray, linthresh: float | None) -> np.ndarray:
+    """``y`` as a symlog axis spaces it (linear within ``linthresh``, log beyond); None: unchanged."""
+    y = np.asarray(y, dtype=float)
+    if linthresh is None:
+        return y
+    return np.sign(y) * np.log10(1.0 + np.abs(y) / linthresh)
+
+
+def is_dense(y: np.ndarray, columns: int, linthresh: float | None = None) -> bool:
+    """Whether drawing ``y`` (K, N) sample by sample fills the panel: some follower's line
+    travels the panel's full height more than ``columns / DENSE_COLUMNS_PER_SWEEP`` times
+    (a chattering input). Measured on the axis' scale (symlog with ``linthresh``); NaN
+    samples (a crashed follower) are left out."""
+    v = symlog_values(y, linthresh).reshape(len(y), -1)
+    finite = v[np.isfinite(v)]
+    if len(v) < 2 or finite.size == 0:
+        return False
+    span = float(finite.max() - finite.min())
+    if not span > 0:
+        return False
+    travel = np.nansum(np.abs(np.diff(v, axis=0)), axis=0)
+    return bool(travel.max() / span > columns / DENSE_COLUMNS_PER_SWEEP)
+
+
+@dataclass(frozen=True)
+class Ranges:
+    """Per follower, over a panel's samples: ``lo``, ``hi`` (min, max) and the
+    RANGE_PERCENTILES ``inner_lo``, ``inner_hi`` (N,); NaN for a follower with no sample."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    inner_lo: np.ndarray
+    inner_hi: np.ndarray
+
+
+def follower_ranges(y: np.ndarray) -> Ranges:
+    """Each follower's spread over ``y`` (K, N): whose spread is whose, beside a band of all."""
+    y = np.asarray(y, dtype=float).reshape(len(y), -1)
+    out = np.full((4, y.shape[1]), np.nan)
+    for i in range(y.shape[1]):
+        col = y[:, i][np.isfinite(y[:, i])]
+        if col.size:
+            out[:, i] = (col.min(), col.max(), *np.percentile(col, RANGE_PERCENTILES))
+    return Ranges(*out)
+
+
 @dataclass(frozen=True)
 class AxisChoice:
     """How one panel's y axis is drawn: ``scale`` "linear" or "symlog" (linear within
@@ -184,6 +235,39 @@ def broadcast_rate(trigger_ticks: np.ndarray, n_ticks: int, tick: float,
     counts = np.bincount(np.asarray(trigger_ticks, dtype=np.int64) // ticks_per_bin, minlength=n_bins)[:n_bins]
     edges_ticks = np.minimum(np.arange(n_bins + 1) * ticks_per_bin, n_ticks)
     return edges_ticks * tick, counts / (np.diff(edges_ticks) * tick)
+
+
+#: Figure 6's intervals per tick up to this many ticks (the last bar: this many or more)
+MAX_INTERVAL_BARS = 12
+#: the share of intervals the per-tick bars must hold, else the bins are logarithmic
+INTERVAL_SHARE = 0.95
+#: logarithmic interval bins, about this many
+LOG_INTERVAL_BINS = 16
+#: the rate panel's bins hold about this many broadcasts of one follower each, at least
+RATE_COUNTS_PER_BIN = 5
+
+
+def interval_bins(gaps: list[np.ndarray]) -> np.ndarray | None:
+    """How Figure 6 bins the intervals between broadcasts (in ticks): None for one bar per
+    tick up to MAX_INTERVAL_BARS (when they hold INTERVAL_SHARE of the intervals, as in the
+    paper's run); else LOG_INTERVAL_BINS logarithmic bin edges from the shortest to the
+    longest interval."""
+    pooled = np.concatenate([np.asarray(g, dtype=float) for g in gaps]) if gaps else np.zeros(0)
+    if pooled.size == 0 or np.mean(pooled < MAX_INTERVAL_BARS) >= INTERVAL_SHARE:
+        return None
+    lo, hi = float(pooled.min()), float(pooled.max())
+    return np.geomspace(max(lo, 1.0) * 0.999, max(hi, lo + 1.0) * 1.001, LOG_INTERVAL_BINS + 1)
+
+
+def rate_bin_ticks(duration: float, tick: float, mean_interval: float | None, bins: int) -> int:
+    """Ticks per bin of the rate panel: about ``bins`` bins over the run, wider when a
+    follower broadcasts so rarely that a bin would hold fewer than RATE_COUNTS_PER_BIN of
+    its broadcasts (``mean_interval`` in s), and at least 10 ticks."""
+    width = duration / bins
+    if mean_interval is not None and mean_interval > 0:
+        width = max(width, RATE_COUNTS_PER_BIN * mean_interval)
+    width = min(nice_ceil(width), duration)
+    return max(10, int(round(width / tick)))
 
 
 def thinned_indices(n: int, full_until: int, budget: int) -> np.ndarray:

@@ -76,9 +76,9 @@ def place(fig, gs, width: float, height: float, margins: Margins) -> None:
     gs.update(**margins.fractions((width, height), rows, cols))
 
 
-def save(fig, path: Path) -> Path:
+def save(fig, path: Path, dpi: int = DPI) -> Path:
     path = Path(path)
-    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS})
+    fig.savefig(path, dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS})
     plt.close(fig)
     return path
 
@@ -88,21 +88,42 @@ def panel_title(ax, text: str, size: float = 8) -> None:
     ax.set_title(text, fontsize=size, loc="left", y=1.0, pad=4)
 
 
-def title(fig, text: str) -> None:
-    fig.suptitle(text, y=1 - 0.08 / fig.get_size_inches()[1], va="top")
+def title(fig, text: str, size: float | None = None) -> None:
+    sized = {} if size is None else {"fontsize": size}       # else the figure title's own size
+    fig.suptitle(text, y=1 - 0.08 / fig.get_size_inches()[1], va="top", **sized)
 
 
 def legend_rows(n_handles: int, ncol: int) -> int:
     return -(-n_handles // max(1, ncol))
 
 
+#: points per character and per entry besides its text (handle and spacing), at 8 pt
+LEGEND_CHAR_PT, LEGEND_ENTRY_PT = 4.6, 40.0
+
+
+def legend_columns(labels: list[str], width: float, most: int = 6) -> int:
+    """The most columns (at most ``most``) in which the ``labels`` fit across ``width``
+    inches when matplotlib sizes every column to its widest entry."""
+    for ncol in range(min(most, len(labels)), 1, -1):
+        rows = legend_rows(len(labels), ncol)
+        widest = [max(len(labels[r * ncol + c]) for r in range(rows) if r * ncol + c < len(labels))
+                  for c in range(ncol)]
+        if sum(w * LEGEND_CHAR_PT + LEGEND_ENTRY_PT for w in widest) <= width * 72 * 0.96:
+            return ncol
+    return 1
+
+
 LEGEND_ROW = 0.2   # inches per legend row
 LEGEND_COLUMNS = 6
 
 
-def legend_height(groups: list[list], ncol: int = LEGEND_COLUMNS) -> float:
-    """Inches the legends of ``legend_below`` take."""
-    return LEGEND_ROW * sum(legend_rows(len(g), ncol) for g in groups if g) + 0.05
+def legend_height(groups: list[list], ncol: int = LEGEND_COLUMNS, width: float = 10.0) -> float:
+    """Inches the legends of ``legend_below`` take in a figure ``width`` inches wide."""
+    rows = 0
+    for g in groups:
+        if g:
+            rows += legend_rows(len(g), legend_columns([h.get_label() for h in g], width, ncol))
+    return LEGEND_ROW * rows + 0.05
 
 
 def legend_below(fig, groups: list[list], ncol: int = LEGEND_COLUMNS) -> None:
@@ -112,7 +133,7 @@ def legend_below(fig, groups: list[list], ncol: int = LEGEND_COLUMNS) -> None:
     y = 0.03 / fig.get_size_inches()[1]
     most = ncol
     for handles in reversed([g for g in groups if g]):
-        ncol = min(most, len(handles))
+        ncol = legend_columns([h.get_label() for h in handles], fig.get_size_inches()[0], most)
         rows = legend_rows(len(handles), ncol)
         # matplotlib fills columns first: reorder so the handles read row by row
         order = [handles[r * ncol + c] for c in range(ncol) for r in range(rows) if r * ncol + c < len(handles)]

@@ -15,6 +15,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from zenform.agents.contract import PAPER_LAW
 from zenform.agents.scenario import scenario_from_dict
 from zenform.runtime.engine.factory import warm_kernel_cache
 from zenform.runtime.hosts import identity as host_identity
@@ -38,6 +39,8 @@ from zenform.runtime.launch.launcher import check_agents_per_process
 from zenform.runtime.launch.options import Credentials
 from zenform.runtime.launch.spawn import NodeSpec
 from zenform.runtime.lockstep.options import ClockOptions, Timeouts
+from zenform.runtime.results.code_hash import CodeHashes, code_hashes_for
+from zenform.runtime.results.code_hash import mismatch as code_mismatch
 from zenform.runtime.transport.bus import Publisher
 from zenform.runtime.transport.zenoh_transport import ZenohTransport
 from zenform.runtime.wire import protocol
@@ -192,6 +195,9 @@ class HostDaemon:
         why = host_identity.mismatch(self.identity, theirs, me=f"host {self.name}", them="the launcher")
         if why is not None:
             return why
+        why = self._code_refusal(msg)
+        if why is not None:
+            return why
         try:
             check_run_id(msg.run_id)
         except ValueError as exc:
@@ -204,6 +210,16 @@ class HostDaemon:
         if len(msg.indices) > free:
             return f"{len(msg.indices)} followers asked, room for {free} (capacity {self.capacity})"
         return None
+
+    def _code_refusal(self, msg: Assign) -> str | None:
+        """Why the law this host would run is not the launcher's (``code_hash.mismatch``), or None."""
+        theirs = CodeHashes.from_dict(msg.code)
+        if theirs is None:
+            return "the launcher sent no code hashes (another zenform?)"
+        agent = msg.scenario.get("agent") if isinstance(msg.scenario, dict) else None
+        spec = agent.get("class") if isinstance(agent, dict) else None
+        mine = code_hashes_for(spec if isinstance(spec, str) and spec else PAPER_LAW)
+        return code_mismatch(theirs, mine, me="the launcher", them=f"host {self.name}")
 
     def _assign(self, msg: Assign) -> None:
         why = self._refusal(msg)
@@ -232,8 +248,10 @@ class HostDaemon:
                                  Timeouts(float(opts.get("startup_timeout", protocol.MULTIHOST_STARTUP_TIMEOUT)),
                                           float(opts.get("wait_timeout", protocol.WAIT_TIMEOUT))))
 
+            expected = CodeHashes.from_dict(msg.code)
+
             def spec(i: int) -> NodeSpec:
-                return NodeSpec(i, credentials, None, clock, "client", connect=self.connect)
+                return NodeSpec(i, credentials, None, clock, "client", connect=self.connect, code=expected)
 
             warm_kernel_cache(None, scenario)
             self._spawn_q.put((run, HostedProcesses(scenario, per, spec, [], run.indices)))

@@ -45,6 +45,7 @@ from zenform.runtime.launch.options import NEW_RUN, NO_RUN_DIR, THIS_MACHINE, Cr
 from zenform.runtime.launch.outcome import DistributedRun, RunFrame
 from zenform.runtime.lockstep.coordinator import Coordinator
 from zenform.runtime.lockstep.options import ClockOptions, CoordinatorHooks, Progress
+from zenform.runtime.results.code_hash import code_hashes
 from zenform.runtime.transport import zenoh_transport as transport
 from zenform.runtime.wire.keys import Keys
 
@@ -323,7 +324,8 @@ class _Hosted:
             _watch(plane, coord, placement)
             progress.say(f"assigning {len(self.holder)} followers to {len(placement)} hosts")
             pids = plane.assign(run_id, placement, clock.timeouts.startup, nonce=nonce, version=me.version,
-                                code_hash=me.code_hash, scenario=self.scenario.resolved,
+                                code_hash=me.code_hash, code=code_hashes(self.scenario).as_dict(),
+                                scenario=self.scenario.resolved,
                                 options={"agents_per_process": self.per, "wait_timeout": clock.timeouts.wait,
                                          "startup_timeout": clock.timeouts.startup, "sync": clock.sync})
             processes.extend(_processes(pids, self.per))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import re
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import msgpack
 
@@ -89,6 +89,7 @@ class Assign:         # launcher -> daemon: host these followers of this run
     scenario: dict    # Scenario.resolved
     indices: list
     options: dict     # agents_per_process, wait_timeout, startup_timeout, sync
+    code: dict = field(default_factory=dict)   # the launcher's code hashes (code_hash.CodeHashes)
 
 
 @dataclass(frozen=True)
@@ -133,7 +134,7 @@ TYPES = {32: Probe, 33: Info, 34: Assign, 35: Accepted, 36: Refused, 37: Exited,
 _CODE = {cls: code for code, cls in TYPES.items()}
 _KINDS = {"host": str, "nonce": bytes, "capacity": int, "version": str, "code_hash": str, "busy": int,
           "run_id": str, "scenario": dict, "indices": list, "options": dict, "pids": dict, "reason": str,
-          "index": int, "detail": str, "tick": int, "info": dict}
+          "index": int, "detail": str, "tick": int, "info": dict, "code": dict}
 
 
 class HostRejected(ValueError):

@@ -5,6 +5,8 @@
 then a fork of that server, which never imports Zenoh. ``entry`` gives a forked agent what a
 spawned child gets from its parent: the environment, stdio, working directory and ``sys.path``.
 ``fingerprint`` detects stale preloaded code, and then the agents are spawned instead.
+``main_left_out`` starts an agent, forked or spawned, without the caller's ``__main__`` (a
+script without an ``if __name__ == "__main__"`` guard, a notebook's kernel, ``python -m``).
 docs/runtime.md, "Where agent processes come from".
 """
 
@@ -14,7 +16,11 @@ import atexit
 import multiprocessing as mp
 import os
 import sys
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from multiprocessing import spawn as mp_spawn
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +33,14 @@ START_ENV = "ZENFORM_AGENT_START"
 #: environment variables read when the preloaded modules are imported
 IMPORT_ENV = ("NUMBA_", "PYTHON", "OMP_", "OPENBLAS_", "MKL_", "LLVM", "XDG_CACHE_HOME", "HOME")
 
+#: the keys of ``multiprocessing``'s preparation data that make a new process import the
+#: parent's ``__main__`` (by module name, ``python -m``; or by path, a script) before its target
+MAIN_KEYS = ("init_main_from_name", "init_main_from_path")
+
 _started: tuple | None = None      # (pid, fingerprint) of the server this process started
+_no_main = threading.local()       # set while this thread starts an agent (``main_left_out``)
+_stdlib_preparation_data: Any = None   # multiprocessing.spawn's own, once ``main_left_out`` wraps it
+_wrap_lock = threading.Lock()
 
 
 def available() -> bool:
@@ -84,6 +97,46 @@ def context():
     if prestart() and _started is not None and _started[1] == fingerprint():
         return mp.get_context("forkserver")
     return mp.get_context("spawn")
+
+
+def _preparation_data(name: str) -> dict:
+    """``multiprocessing.spawn.get_preparation_data``, less ``MAIN_KEYS`` for a process this
+    thread starts inside ``main_left_out`` (every other caller gets it unchanged)."""
+    data = _stdlib_preparation_data(name)
+    if getattr(_no_main, "on", False):
+        for key in MAIN_KEYS:
+            data.pop(key, None)
+    return data
+
+
+def defined_in_main(obj: object) -> bool:
+    """Whether ``obj`` (an ``agent_factory``) pickles as a name in ``__main__``: an agent can
+    only find it by running the caller's ``__main__`` (a guarded script's)."""
+    return getattr(obj, "__module__", None) == "__main__"
+
+
+@contextmanager
+def main_left_out(leave_out: bool = True) -> Iterator[None]:
+    """Processes this thread starts in the block (fork server or spawn alike) do not import
+    the caller's ``__main__`` (``leave_out`` False: they do, as ``multiprocessing`` does by
+    default). An agent's target, its spec and the law are importable by name, so re-running a
+    script's top level (or a notebook kernel's launcher) is not needed, and a script without a
+    ``__main__`` guard would start a second run in each agent. ``multiprocessing`` reads the
+    preparation data from ``spawn.get_preparation_data`` while a process starts; that function
+    is wrapped once, and only this thread's starts see the change."""
+    if not leave_out:
+        yield
+        return
+    global _stdlib_preparation_data
+    with _wrap_lock:
+        if _stdlib_preparation_data is None:
+            _stdlib_preparation_data = mp_spawn.get_preparation_data
+            setattr(mp_spawn, "get_preparation_data", _preparation_data)  # noqa: B010 - a module's function
+    _no_main.on = True
+    try:
+        yield
+    finally:
+        _no_main.on = False
 
 
 class Stdio:

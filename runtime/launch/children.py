@@ -2,7 +2,8 @@
 
 Every follower runs in its own process, or in scale mode every group of K followers does.
 The process target is ``agent_process.agent_main``, in a fork of the agents' fork server
-(``agent_server``) or else a spawned interpreter. A process that exits before the run is
+(``agent_server``) or else a spawned interpreter, neither of which imports the caller's
+``__main__`` (``agent_server.main_left_out``). A process that exits before the run is
 over is reported to the coordinator (``AgentLost``). At the end every process is reaped: a
 grace period, then SIGTERM, then SIGKILL.
 """
@@ -112,7 +113,9 @@ class AgentProcesses:
             specs = [self.spec(i) for i in group]
             p = ctx.Process(target=agent_server.entry, name=name,
                             args=(agent_main, (ProcessSpec(self.scenario, specs),), env, agent_server.Stdio()))
-            p.start()
+            # the caller's __main__ (a script, a notebook) only for a factory that lives there
+            with agent_server.main_left_out(not agent_server.defined_in_main(specs[0].agent_factory)):
+                p.start()
             self.procs.append(p)
             self.processes.append(self.entry(specs, p.pid))
         self.monitor = ChildMonitor(self.procs, coord, self.groups)

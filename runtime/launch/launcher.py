@@ -14,12 +14,17 @@ import os
 import warnings
 from collections.abc import Callable
 
+from zenform.agents import group_step
+from zenform.agents.agent import FollowerAgent
 from zenform.agents.graphs import linked
 from zenform.runtime.engine.factory import agent_factory_for, broadcast_length, warm_kernel_cache
 from zenform.runtime.figures.draw import prewarm
 from zenform.runtime.launch.children import AgentProcesses, prestart
 from zenform.runtime.launch.live import LiveRecording
 from zenform.runtime.launch.options import (
+    AUTO,
+    AUTO_ALONE_PER_CORE,
+    AUTO_PROCESSES_PER_CORE,
     NEW_RUN,
     NO_RUN_DIR,
     THIS_MACHINE,
@@ -28,6 +33,8 @@ from zenform.runtime.launch.options import (
     Output,
     Topology,
     agents_per_process,
+    auto_per_process,
+    usable_cores,
 )
 from zenform.runtime.launch.outcome import DistributedRun, RunFrame
 from zenform.runtime.launch.spawn import Endpoints, NodeSpec
@@ -46,11 +53,17 @@ LOCAL_CLOCK = ClockOptions(timeouts=Timeouts(startup=protocol.LOCAL_STARTUP_TIME
 QUIET = Progress()
 
 
-def check_agents_per_process(scenario, k: int | None) -> int:
-    """``agents_per_process`` as an int >= 1 (None: 1, one process per follower); an
-    ``OptionError`` for K > 1 with crash faults, whose SIGKILL would take K agents down."""
+def check_agents_per_process(scenario, k: int | str | None, cores: int | None = None) -> int:
+    """``agents_per_process`` as an int >= 1 (None: 1, one process per follower; ``"auto"``:
+    ``options.auto_per_process`` of the followers and ``cores``, default the usable ones,
+    and 1 under crash faults); an ``OptionError`` for K > 1 with crash faults, whose SIGKILL
+    would take K agents down."""
     per = agents_per_process(k)
-    if per > 1 and not scenario.plain and faults.crash_ticks(scenario):
+    crashes = not scenario.plain and bool(faults.crash_ticks(scenario))
+    if per == AUTO:
+        return 1 if crashes else auto_per_process(int(scenario.n_followers), cores or usable_cores())
+    assert isinstance(per, int)
+    if per > 1 and crashes:
         raise OptionError(f"--agents-per-process: [faults] crash needs one process per agent (a crash is a "
                           f"SIGKILL of the agent's process, which would take all {per} agents it hosts): "
                           f"drop --agents-per-process or the crash faults")
@@ -204,6 +217,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, to
         if live is not None:
             frame.on_abort.append(lambda: live.close(None))
         warm_kernel_cache(agent_factory, scenario, status=progress.say)
+        if per > 1 and agent_factory_for(agent_factory, scenario) is FollowerAgent:
+            group_step.warm(scenario)       # the groups' step, compiled once here, loaded by each process
         with Sessions(scenario, topology, clock.sync) as top:
             def spec(i: int) -> NodeSpec:
                 return NodeSpec(i, credentials, agent_factory, clock, topology.mode, connect=top.agent_connect[i],
@@ -221,7 +236,8 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, to
                 agents.start(coord)
                 if output.figures and frame.rundir is not None:   # after the agents' fork server, not beside it
                     prewarm(busy=True)
-                _announce(frame.rundir, on_start, credentials.id, top, topology.mode, clock.sync)
+                _announce(frame.rundir, on_start, credentials.id, top, topology.mode, clock.sync,
+                          per_process=per_process_note(scenario, topology.agents_per_process, per))
                 report = coord.run()
                 ok = True
             finally:
@@ -232,11 +248,24 @@ def run_distributed(scenario, *, agent_factory: Callable | str | None = None, to
     return frame.finish(run, top.processes)
 
 
-def _announce(rundir, on_start, run_id: str, top: Sessions, mode: str, sync: str) -> None:
+def per_process_note(scenario, asked, per: int) -> dict:
+    """The manifest's ``agents_per_process``: what was asked, the K used, the processes and,
+    for ``"auto"``, the cores and the rule that chose K."""
+    n = int(scenario.n_followers)
+    note: dict = {"asked": asked, "k": per, "processes": -(-n // per)}
+    if asked == AUTO:
+        note.update(cores=usable_cores(), rule="auto_per_process: one process per follower up to "
+                    f"{AUTO_ALONE_PER_CORE} followers per core, else {AUTO_PROCESSES_PER_CORE} "
+                    "processes per core sharing the followers evenly (none under crash faults)")
+    return note
+
+
+def _announce(rundir, on_start, run_id: str, top: Sessions, mode: str, sync: str, per_process: dict) -> None:
     """Every process is started: the manifest (still incomplete) and ``on_start``."""
     if rundir is not None:
         rundir.write_manifest(router_endpoint=top.endpoint, plane_endpoints=top.endpoints,
-                              transport_mode=mode, sync=sync, processes=top.processes)
+                              transport_mode=mode, sync=sync, processes=top.processes,
+                              agents_per_process=per_process)
     if on_start is not None:
         on_start({"run_id": run_id, "prefix": Keys(run_id).prefix, "endpoint": top.endpoint,
                   "endpoints": None if top.endpoints is None else dict(top.endpoints),

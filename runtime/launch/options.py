@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import os
 import secrets
 import time
 from collections.abc import Mapping
@@ -69,11 +70,44 @@ def _endpoints(option: str, endpoints) -> tuple[str, ...]:
     return out
 
 
-def agents_per_process(k) -> int:
-    """``k`` as an int >= 1 (None: 1); ``ValueError`` otherwise."""
+#: ``agents_per_process="auto"``: K chosen from the followers and the cores (``auto_per_process``)
+AUTO = "auto"
+#: auto: one process per follower while there are at most this many followers per core
+AUTO_ALONE_PER_CORE = 4
+#: auto: beyond that, this many processes per core, the followers shared out evenly
+AUTO_PROCESSES_PER_CORE = 2
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity; else ``os.cpu_count()``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def auto_per_process(n: int, cores: int) -> int:
+    """K for ``n`` followers on ``cores`` cores: 1 (a process each) for up to
+    ``AUTO_ALONE_PER_CORE`` followers per core, else the followers shared evenly among
+    ``AUTO_PROCESSES_PER_CORE`` processes per core."""
+    n, cores = max(1, int(n)), max(1, int(cores))
+    if n <= AUTO_ALONE_PER_CORE * cores:
+        return 1
+    return -(-n // (AUTO_PROCESSES_PER_CORE * cores))
+
+
+def agents_per_process(k) -> int | str:
+    """``k`` as an int >= 1 (None: 1; a string of digits is read as one) or ``AUTO``;
+    ``ValueError`` otherwise."""
+    if isinstance(k, str):
+        if k.strip().lower() == AUTO:
+            return AUTO
+        if not k.strip().isdigit():
+            raise ValueError(f"agents_per_process {k!r}: give a whole number >= 1 or 'auto'")
+        k = int(k)
     per = 1 if k is None else int(k)
     if per < 1 or (k is not None and per != k):
-        raise ValueError(f"agents_per_process {k!r}: give a whole number >= 1")
+        raise ValueError(f"agents_per_process {k!r}: give a whole number >= 1 or 'auto'")
     return per
 
 
@@ -106,13 +140,14 @@ class Topology:
     talks through a router: hosted here, or ``connect``'s) or ``"peer"`` (every process
     listens on its own loopback port: states take one hop). ``listen``: be the router,
     listening there (a multi-host coordinator). ``agents_per_process`` K: scale mode for
-    K > 1 (K followers per OS process, each still its own participant). ``hosts``: the
+    K > 1 (K followers per OS process, each still its own participant; ``"auto"``: K from
+    the followers and the cores, ``auto_per_process``). ``hosts``: the
     followers on host daemons (needs ``connect``); None: on this machine."""
 
     mode: str = "client"
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
-    agents_per_process: int = 1
+    agents_per_process: int | str = 1
     hosts: Hosts | None = None
 
     def __post_init__(self) -> None:

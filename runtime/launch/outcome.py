@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import signal
 import threading
 import time
@@ -10,15 +9,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from zenform.runtime.errors import RunAborted
 from zenform.runtime.figures.draw import start_figures
 from zenform.runtime.launch.options import Output
 from zenform.runtime.lockstep.pacing import summarise
 from zenform.runtime.network import faults
+from zenform.runtime.results.failure import as_law_error
 from zenform.runtime.results.result import SimResult
-from zenform.runtime.results.rundir import RunDir, atomic_write_bytes
+from zenform.runtime.results.rundir import PartialRecord, RunDir
 from zenform.runtime.results.traffic import build_traffic
 from zenform.runtime.wire.keys import Keys
 
@@ -79,23 +77,15 @@ def record_abort(rundir, coord, exc: BaseException) -> None:
 
 
 def write_partial(rundir, coord) -> None:
-    """The records the agents handed over when the run was aborted: ``partial.npz`` holds
-    ``<field>.<i>`` (each agent's history arrays, NaN past its last tick) and
-    ``trigger_ticks.<i>``; the manifest (still ``complete: false``) says what is there."""
-    arrays = {}
-    for i, r in sorted(coord.partial.items()):
-        for name, a in r.history.items():
-            arrays[f"{name}.{i}"] = a
-        arrays[f"trigger_ticks.{i}"] = np.asarray(r.trigger_ticks, dtype=np.int64)
-    bio = io.BytesIO()
-    np.savez_compressed(bio, **arrays)
-    atomic_write_bytes(rundir.path / "partial.npz", bio.getvalue())
-    rundir.write_manifest(partial={
-        "file": "partial.npz", "agents": sorted(coord.partial),
-        "last_tick": {str(i): r.counters.get("last_tick") for i, r in sorted(coord.partial.items())},
-        "coordinator_tick": coord.tick,
-        "rejected": {"coordinator": coord.codec.counts(),
-                     **{f"agent {i}": r.counters.get("rejected", {}) for i, r in sorted(coord.partial.items())}}})
+    """The records the agents handed over when the run was aborted (``partial.npz``,
+    ``RunDir.write_partial``), with the coordinator's tick and the messages rejected."""
+    got = sorted(coord.partial.items())
+    record = PartialRecord(histories={i: r.history for i, r in got},
+                           trigger_ticks={i: list(r.trigger_ticks) for i, r in got},
+                           last_tick={i: r.counters.get("last_tick") for i, r in got})
+    rundir.write_partial(record, coordinator_tick=coord.tick,
+                         rejected={"coordinator": coord.codec.counts(),
+                                   **{f"agent {i}": r.counters.get("rejected", {}) for i, r in got}})
 
 
 def assemble_run(scenario, report, *, endpoint: str | None, processes: list[dict],
@@ -172,13 +162,18 @@ class RunFrame:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        """An abort recorded; an agent's law that raised (an ``AgentFailed`` with the law's
+        frames) is raised as the ``LawError`` the reference engine raises too."""
+        law = as_law_error(exc) if exc is not None else None
         try:
             if exc is not None:
                 for undo in self.on_abort:
                     undo()
-                record_abort(self.rundir, self.coord, exc)
+                record_abort(self.rundir, self.coord, law or exc)
         finally:
             self._restore()
+        if law is not None and law is not exc:
+            raise law from None
 
     def run(self, report, *, endpoint: str | None, processes: list[dict]) -> DistributedRun:
         """The ``DistributedRun`` of the coordinator's ``report`` (wall time up to now)."""

@@ -4,9 +4,11 @@ and the coordinator as a process of its own (``zenform coordinator``)."""
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 from zenform.runtime.engine.factory import agent_factory_for, broadcast_length
 from zenform.runtime.launch.launcher import QUIET
@@ -83,12 +85,27 @@ def coordinate(scenario, *, credentials: Credentials = NEW_RUN, topology: Topolo
     return frame.finish(frame.run(report, endpoint=endpoint, processes=processes), processes)
 
 
+@contextmanager
+def sigint_sets(stop: threading.Event) -> Iterator[None]:
+    """SIGINT sets ``stop`` while in the block (main thread only), whatever this process
+    inherited: a job a script starts in the background begins with SIGINT ignored, and
+    Python then never turns it into ``KeyboardInterrupt``."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_router(listen, *, stop: threading.Event | None = None,
                on_ready: Callable[[], None] | None = None) -> None:
-    """A bare Zenoh router (``zenform router``) until ``stop`` is set or Ctrl-C;
-    ``on_ready()`` once it listens."""
+    """A bare Zenoh router (``zenform router``) until ``stop`` is set or SIGINT (Ctrl-C, or
+    ``kill -INT`` of a router a script started); ``on_ready()`` once it listens."""
     stop = stop or threading.Event()
-    with transport.open_router(listen):
+    with transport.open_router(listen), sigint_sets(stop):
         if on_ready is not None:
             on_ready()
         try:

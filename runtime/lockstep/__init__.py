@@ -26,10 +26,14 @@ if TYPE_CHECKING:
     from .clocks import Schedule as Schedule
     from .coordinator import Coordinator as Coordinator
     from .coordinator import CoordinatorReport as CoordinatorReport
+    from .finish import REPORTED as REPORTED
     from .finish import EndOfRun as EndOfRun
     from .finish import final_counts as final_counts
     from .finish import result_of as result_of
     from .inbound import Inbound as Inbound
+    from .node import DECLARED as DECLARED
+    from .node import GATHERED as GATHERED
+    from .node import READY as READY
     from .node import AgentNode as AgentNode
     from .options import ClockOptions as ClockOptions
     from .options import CoordinatorHooks as CoordinatorHooks
@@ -52,9 +56,11 @@ _MODULE_OF = {
     "Coordinator": "coordinator",
     "CoordinatorHooks": "options",
     "CoordinatorReport": "coordinator",
+    "DECLARED": "node",
     "DRAIN_BATCH": "admission",
     "Duties": "clocks",
     "EndOfRun": "finish",
+    "GATHERED": "node",
     "GrantClock": "clocks",
     "HELLO_BATCH": "admission",
     "Inbound": "inbound",
@@ -65,6 +71,8 @@ _MODULE_OF = {
     "Pace": "pacing",
     "Pacing": "options",
     "Progress": "options",
+    "READY": "node",
+    "REPORTED": "finish",
     "Roster": "presence",
     "Schedule": "clocks",
     "Seat": "seat",
@@ -77,9 +85,9 @@ _MODULE_OF = {
     "summarise": "pacing",
 }
 __all__ = [
-    "DRAIN_BATCH", "HELLO_BATCH", "AgentNode", "ClockOptions", "ClockWire", "Coordinator", "CoordinatorHooks",
-    "CoordinatorReport", "Duties", "EndOfRun", "GrantClock", "Inbound", "LateTicks", "Membership", "NeighbourClock",
-    "NodeOptions", "Pace", "Pacing", "Progress", "Roster", "Schedule", "Seat", "StopWatch", "Timeouts", "describe",
-    "final_counts", "read_batch", "result_of", "summarise",
+    "DECLARED", "DRAIN_BATCH", "GATHERED", "HELLO_BATCH", "READY", "REPORTED", "AgentNode", "ClockOptions",
+    "ClockWire", "Coordinator", "CoordinatorHooks", "CoordinatorReport", "Duties", "EndOfRun", "GrantClock", "Inbound",
+    "LateTicks", "Membership", "NeighbourClock", "NodeOptions", "Pace", "Pacing", "Progress", "Roster", "Schedule",
+    "Seat", "StopWatch", "Timeouts", "describe", "final_counts", "read_batch", "result_of", "summarise",
 ]
 __getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

@@ -17,9 +17,14 @@ from zenform.runtime.lockstep import cpu
 from zenform.runtime.lockstep.pacing import LateTicks
 from zenform.runtime.lockstep.seat import Seat
 from zenform.runtime.lockstep.stop_watch import StopWatch
+from zenform.runtime.results.failure import fault_reason
 from zenform.runtime.results.traffic import AgentCounters
 from zenform.runtime.transport.bus import Publisher, Subscriber, Transport, Watchdog, find_stop
 from zenform.runtime.wire import codec, protocol
+
+#: an attribute set on the exception a node's ``Fault`` carried to the coordinator: the
+#: process need not print it (the coordinator reports it, ``agent_process.agent_main``)
+REPORTED = "zenform_reported"
 
 
 def final_counts(c: AgentCounters, *, cpu_start, inbox=None, late: LateTicks | None = None,
@@ -147,7 +152,7 @@ class EndOfRun:
                 pass
         if not isinstance(exc, CoordinatorLost):
             try:
-                self.ack_pub.put(self.cod.encode(codec.Fault(self.run_id, self.i, max(k, 0),
-                                                             f"{type(exc).__name__}: {exc}")))
+                self.ack_pub.put(self.cod.encode(codec.Fault(self.run_id, self.i, max(k, 0), fault_reason(exc))))
+                setattr(exc, REPORTED, True)
             except Exception:
                 pass

@@ -4,7 +4,9 @@ In tick k the node waits for what it is owed: the grant and the owed States, or 
 neighbour sync each neighbour's message of tick k-1. It then runs ``agent.step(k, held)``,
 publishes its ``State`` if it triggered, and then its ``Ack`` or quiet note. After the last
 tick it sends its ``Result`` and waits for ``Stop``. ``phases()`` runs the node as a
-generator, so that one thread can drive several nodes (scale mode). docs/runtime.md, "Inside
+generator, so that one thread can drive several nodes (scale mode), pausing in each tick
+once it has gathered what it is owed (``GATHERED``: a driver may step a group of agents at
+once and send each node its outcome) and once it has sent (``TICK``). docs/runtime.md, "Inside
 an agent node"; docs/architecture.md, "One tick".
 """
 
@@ -33,12 +35,22 @@ from zenform.runtime.lockstep.presence import Roster
 from zenform.runtime.lockstep.seat import Recorder, Seat
 from zenform.runtime.network import faults
 from zenform.runtime.results.traffic import AgentCounters
-from zenform.runtime.transport.bus import Planes, Publisher, Token, Transport, Watchdog, as_planes, find_stop
+from zenform.runtime.transport.bus import (
+    Planes,
+    Publisher,
+    Ticker,
+    Token,
+    Transport,
+    Watchdog,
+    as_planes,
+    find_stop,
+)
 from zenform.runtime.wire import codec, protocol
 from zenform.runtime.wire.keys import Keys
 
-#: where ``phases`` pauses: alive token declared; ready; a tick done; Result published
-DECLARED, READY, TICK, PUBLISHED = "declared", "ready", "tick", "published"
+#: where ``phases`` pauses: alive token declared; ready; a tick gathered (its step owed); a
+#: tick done (sent); Result published
+DECLARED, READY, GATHERED, TICK, PUBLISHED = "declared", "ready", "gathered", "tick", "published"
 
 
 class AgentNode:
@@ -75,6 +87,10 @@ class AgentNode:
         self.triggers: list[int] = []
         self.pace: pacing.Pace | None = None         # neighbour sync, paced: from Grant(0) (``pacing``)
         self.late: pacing.LateTicks | None = None
+        self.mates: frozenset[int] = frozenset()    # the followers of its process (scale mode)
+        self.ticker: Ticker | None = None           # its process's watchdog thread (None: its own)
+        self.dismissed = False      # set by its driver: closed, it ends without record or Fault
+        self.company: list[AgentNode] = []          # the nodes one thread drives with it, itself too
 
     # --- start-up -------------------------------------------------------------------------
 
@@ -90,6 +106,7 @@ class AgentNode:
         warm_up(factory, sc, i, held)
         self.rec = self.recorder() if self.recorder is not None else None
         self.c = AgentCounters.for_neighbours(nbrs, pid=os.getpid(), host=socket.gethostname())
+        self.c.mates = sorted(set(nbrs) & self.mates) or None
         self.seq = 0
         faulted = not sc.plain
         self.inbox = faults.DelayLine(sc, i, nbrs, held, predictor=law.supports_predictor) if faulted else None
@@ -135,6 +152,14 @@ class AgentNode:
         self.hello_pub.put(self.cod.encode(codec.Hello(self.run_id, self.i)))
         self.next_hello = time.monotonic() + protocol.HELLO_EVERY
 
+    def _hellos(self) -> None:
+        """Its ``Hello`` again, and those of its ``company`` that are ready and wait for their
+        first grant too: a ``Hello`` may be lost (a publisher's first put can go before its
+        router has matched it), and while this node blocks their thread cannot repeat theirs."""
+        for node in self.company or [self]:
+            if node is self or (node.ready is not None and node.k < 0):
+                node._hello()
+
     def _start_ticks(self) -> None:
         """The first grant is owed within the start-up wait; CPU time counts from here."""
         self.deadline = time.monotonic() + self.startup_timeout
@@ -143,8 +168,16 @@ class AgentNode:
     # --- ticks ----------------------------------------------------------------------------
 
     def tick(self) -> bool:
-        """One tick: its start, the owed states, the step, the sends. False once the last
+        """One tick alone: ``gather``, the agent's own step, ``finish``. False once the last
         grant's broadcasts are drained, or at a scheduled crash (``crashed``)."""
+        if not self.gather():
+            return False
+        self.finish(self.step_alone())
+        return True
+
+    def gather(self) -> bool:
+        """The first half of a tick: its start, the owed states taken, the inbox drained.
+        False once the last grant's broadcasts are drained, or at a scheduled crash."""
         perf = time.perf_counter
         if self.pace is not None and self.k + 1 < self.n_ticks:      # paced: not before its start
             self.c.pace_wait_s += pacing.wait_until(self.pace.start(self.k + 1))
@@ -157,21 +190,30 @@ class AgentNode:
         # a key no tick needs yet cannot pile up unread (past its capacity the inbox fails
         # the run: ``bus.InboxOverflow``; docs/wire-format.md, Floods)
         self.inbound.drain(self.k)
-        t1 = perf()
-        c, k = self.c, self.k
-        c.wait_s += t1 - t0
-        if k >= self.n_ticks:
-            return False
+        self.c.wait_s += perf() - t0
+        return self.k < self.n_ticks
+
+    def held(self):
+        """The rows the agent integrates the gathered tick with."""
+        return self.inbound.held_for(self.k)
+
+    def step_alone(self) -> bool:
+        """The agent's own ``step`` of the gathered tick; whether it broadcasts."""
+        t1 = time.perf_counter()
         if self.rec is not None:
-            self.rec.maybe_flush(self.agent, k)
-        triggered = bool(self.agent.step(k, self.inbound.held_for(k)))
-        t2 = perf()
+            self.rec.maybe_flush(self.agent, self.k)
+        triggered = bool(self.agent.step(self.k, self.held()))
+        self.c.compute_s += time.perf_counter() - t1
+        return triggered
+
+    def finish(self, triggered: bool) -> None:
+        """The second half of a tick: the sends of the step's outcome ``triggered``."""
+        t2 = time.perf_counter()
+        k = self.k
         self._send(k, triggered)
         if self.late is not None:
             self.late.note(k, time.monotonic_ns(), self.i)
-        c.compute_s += t2 - t1
-        c.send_s += perf() - t2
-        return True
+        self.c.send_s += time.perf_counter() - t2
 
     def _await_grant(self):
         """The next grant's broadcasters; None at a scheduled crash (the record published)."""
@@ -180,7 +222,7 @@ class AgentNode:
             wait_to = min(self.deadline, self.next_hello) if first else self.deadline
             msg = self.wd.recv(self.grant_sub, self.grant_key, wait_to)
             if msg is None and first and time.monotonic() < self.deadline:
-                self._hello()
+                self._hellos()
                 continue
             if msg is None:
                 raise LockstepTimeout(sender="coordinator", receiver=self.me, tick=self.k + 1,
@@ -300,14 +342,17 @@ class AgentNode:
     def phases(self):
         """The node as a generator (see the module docstring); its value is the counters."""
         self._build()
-        with as_planes(self.open_bus()) as bus, Watchdog(bus, self.cod) as wd:
+        with as_planes(self.open_bus()) as bus, Watchdog(bus, self.cod, ticker=self.ticker) as wd:
             self._declare(bus, wd)
             try:
                 yield DECLARED
                 self._await_listeners()
                 yield READY
                 self._start_ticks()
-                while self.tick():
+                while self.gather():
+                    # a group's driver sends the step's outcome (``spawn.run_nodes``); None: step alone
+                    triggered = yield GATHERED
+                    self.finish(self.step_alone() if triggered is None else bool(triggered))
                     yield TICK
                 if self.crashed:
                     return self.end.await_kill(self.crash_counters)
@@ -315,7 +360,8 @@ class AgentNode:
                 yield PUBLISHED
                 return self.end.await_stop(counters)
             except BaseException as exc:
-                self._abort(exc)
+                if not self.dismissed:
+                    self._abort(exc)
                 raise
             finally:
                 self._close()

@@ -47,8 +47,10 @@ def receives(crash: dict[int, int], i: int, k: int) -> bool:
 
 
 def link_rng(scenario, sender: int, receiver: int) -> np.random.Generator:
+    """The link's stream: child ``sender * n + receiver`` of ``SeedSequence([seed, FAULT_TAG]).spawn(n * n)``,
+    built alone (its ``spawn_key``)."""
     n = int(scenario.n_followers)
-    child = np.random.SeedSequence([int(scenario.seed), FAULT_TAG]).spawn(n * n)[sender * n + receiver]
+    child = np.random.SeedSequence([int(scenario.seed), FAULT_TAG], spawn_key=(int(sender) * n + int(receiver),))
     return np.random.default_rng(child)
 
 

@@ -17,7 +17,8 @@ from typing import TypeGuard
 
 import numpy as np
 
-from zenform.runtime.results.rundir import RunDirError, load_manifest_and_result
+from zenform.runtime.results.code_hash import CodeHashes, short
+from zenform.runtime.results.rundir import RunDirError, is_partial, load_manifest_and_result, partial_summary
 from zenform.runtime.results.show import read_json, read_manifest
 
 TRIGGER_ARRAYS = ("trigger_agent", "trigger_tick")
@@ -75,6 +76,7 @@ class RunDiff:
     n_metrics: int
     tol: float
     tick: float | None = None          # run A's tick (s): row k is t = k * tick
+    code: tuple[str, ...] = ()         # how the code the two runs ran differs (``code_notes``)
 
     @property
     def identical(self) -> bool:
@@ -174,11 +176,30 @@ def compare_metrics(a: dict, b: dict, tol: float = 0.0) -> tuple[MetricDiff, ...
     return tuple(out)
 
 
+# ----------------------------------------------------------------------------- code
+
+def code_notes(manifest_a: dict, manifest_b: dict) -> tuple[str, ...]:
+    """How the code two runs ran differs (their manifests' ``code``), one line each; () when
+    the same. A run without hashes (written before they were recorded) is named."""
+    a, b = CodeHashes.from_dict(manifest_a.get("code")), CodeHashes.from_dict(manifest_b.get("code"))
+    if a is None or b is None:
+        missing = " and ".join(side for side, c in (("A", a), ("B", b)) if c is None)
+        return (f"run {missing} recorded no code hashes: whether the code differs is unknown",)
+    out = []
+    if a.zenform != b.zenform:
+        out.append(f"different zenform code: sha256 {short(a.zenform)} in A, {short(b.zenform)} in B")
+    if a.law_module != b.law_module:
+        out.append(f"different laws: module {a.law_module} in A, {b.law_module} in B")
+    elif a.law != b.law and a.law_source != "zenform":
+        out.append(f"different code of the law {a.law_module}: sha256 {short(a.law)} in A, {short(b.law)} in B")
+    return tuple(out)
+
+
 # ----------------------------------------------------------------------------- two directories
 
 def _load(run_dir: Path):
     manifest = read_manifest(run_dir)
-    if not (run_dir / "timeseries.npz").exists():
+    if not (run_dir / "timeseries.npz").exists() and not is_partial(run_dir, manifest):
         state = "the run is incomplete" if not manifest.get("complete") else "the directory has none"
         raise RunDirError(f"{run_dir}: no timeseries.npz ({state})")
     try:
@@ -199,6 +220,8 @@ def diff_runs(a: str | Path, b: str | Path, *, tol: float = 0.0) -> RunDiff:
     arrays_b = {k: v for k, v in rb.arrays().items() if k not in TRIGGER_ARRAYS}
     arrays = [compare_array(k, arrays_a.get(k), arrays_b.get(k), tol) for k in dict.fromkeys([*arrays_a, *arrays_b])]
     summary, per = compare_triggers(ra.trigger_ticks, rb.trigger_ticks)
-    return RunDiff(a=a, b=b, engines=(ma.get("engine"), mb.get("engine")), arrays=tuple(arrays) + (summary,),
+    engines = tuple(f"{m.get('engine')}, partial record {partial_summary(m)}" if partial_summary(m) else m.get("engine")
+                    for m in (ma, mb))
+    return RunDiff(a=a, b=b, engines=engines, arrays=tuple(arrays) + (summary,),
                    triggers=per, metrics=compare_metrics(xa, xb, tol), n_metrics=len({*xa, *xb}), tol=tol,
-                   tick=((ma.get("scenario") or {}).get("time") or {}).get("tick"))
+                   tick=((ma.get("scenario") or {}).get("time") or {}).get("tick"), code=code_notes(ma, mb))

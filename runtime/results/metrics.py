@@ -2,11 +2,43 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
+from zenform.agents.contract import agent_class_for, law_title, law_units
+from zenform.agents.errors import ScenarioError
 from zenform.runtime.results.result import SimResult
 
 DEFAULT_TOL = 0.01
+
+
+@dataclass(frozen=True)
+class Presentation:
+    """How a run's results read, as its law declares (``contract.PRESENTATION``): the unit of
+    each series (none declared: no unit) and the law's title (None: no subtitle)."""
+
+    units: dict[str, str] = field(default_factory=dict)
+    title: str | None = None
+
+    def unit(self, series: str) -> str:
+        """The unit of ``series``, "" if the law declares none."""
+        return self.units.get(series, "")
+
+    def suffix(self, series: str) -> str:
+        """`` (UNIT)`` after a label of ``series``, nothing without a unit."""
+        unit = self.unit(series)
+        return f" ({unit})" if unit else ""
+
+
+def presentation(scenario) -> Presentation:
+    """What the scenario's law declares of its units and title; nothing if the law cannot be
+    imported here (a report read on another machine)."""
+    try:
+        law = agent_class_for(scenario)
+    except (ScenarioError, ImportError):
+        return Presentation()
+    return Presentation(law_units(law), law_title(law))
 
 
 def convergence_index(error: np.ndarray, tol: float) -> int | None:

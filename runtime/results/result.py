@@ -31,7 +31,9 @@ class SimResult:
     ``trigger_ticks[i]`` holds the ticks k at whose end follower i broadcast (its trigger
     instants are ``(k + 1) * tick``); t = 0 is not a trigger. A faulted in-process run also
     sets ``fault_events`` (M, 6) and ``held_at_end`` (per follower, the (K, B) broadcasts it
-    held last); they are None otherwise.
+    held last); they are None otherwise. The record of a run that failed (``partial``) has
+    ``last_tick`` (N,): the last tick whose row each follower's record holds (-1: none); the
+    rows past it are NaN.
     """
 
     t: np.ndarray
@@ -40,6 +42,7 @@ class SimResult:
     info: dict = field(default_factory=dict)
     fault_events: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
     held_at_end: list[np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
+    last_tick: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     def __getattr__(self, name: str) -> np.ndarray:
         # only reached when normal lookup fails: a series by name (x, v, error, ...)
@@ -60,6 +63,19 @@ class SimResult:
         return cls(t=t, series=_ordered(stack),
                    trigger_ticks=[np.asarray(k, dtype=np.int64) for k in trigger_ticks],
                    info=dict(info or {}))
+
+    @classmethod
+    def from_series(cls, t: np.ndarray, series: dict[str, np.ndarray], trigger_ticks: list,
+                    info: dict | None = None) -> SimResult:
+        """A result of stacked series (K, N, ...), the paper's series first."""
+        return cls(t=t, series=_ordered(series), trigger_ticks=[np.asarray(k, dtype=np.int64) for k in trigger_ticks],
+                   info=dict(info or {}))
+
+    @property
+    def partial(self) -> bool:
+        """Whether this is the record of a run that failed (``last_tick`` says how far each
+        follower got)."""
+        return self.last_tick is not None
 
     @property
     def n_followers(self) -> int:

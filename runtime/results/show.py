@@ -13,7 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from zenform.runtime.results.rundir import RunDirError
+from zenform.runtime.results.code_hash import CodeHashes, short
+from zenform.runtime.results.rundir import RunDirError, partial_summary
+from zenform.runtime.results.traffic import read_traffic
 
 # The fault totals in traffic.json (runtime/network/faults.py: summary); with a
 # fault record present they are shown apart from the message accounting.
@@ -76,7 +78,16 @@ def fmt_value(v) -> str:
     return str(v)
 
 
+def worst_text(worst: list) -> str:
+    """The pacing block's ``worst`` ([tick, late s, agent] each) as ``tick 12,345: 1.2 ms late
+    (agent 2); ...``: a list of its own, so its numbers' separators read apart from it."""
+    return "; ".join(f"tick {fmt_value(int(k))}: {late * 1e3:.3g} ms late (agent {who})"
+                     for k, late, who in worst) or "none"
+
+
 def _cell(v, key: str = ""):
+    if key == "worst" and isinstance(v, list) and all(isinstance(w, list) and len(w) == 3 for w in v):
+        return worst_text(v)
     if key in PLAIN_KEYS:                     # a port or a pid reads badly as "32,537"
         return ", ".join(map(str, v)) if isinstance(v, (list, tuple)) else None if v is None else str(v)
     return v if v is None or isinstance(v, (bool, int, float, str)) else fmt_value(v)
@@ -143,6 +154,15 @@ def _law_text(resolved: dict) -> str | None:
     return f"{c['law']} (observer {c['observer']})" if c.get("observer") else str(c["law"])
 
 
+def _code_rows(code) -> list[tuple[str, str]]:
+    """The code hashes a manifest recorded (``code_hash.CodeHashes``), short; none for an older run."""
+    c = CodeHashes.from_dict(code)
+    if c is None:
+        return []
+    law = "part of zenform's code" if c.law_source == "zenform" else f"sha256 {short(c.law)}, {c.law_source}"
+    return [("zenform code", f"sha256 {short(c.zenform)}"), ("law code", f"{c.law_module} ({law})")]
+
+
 def summary_table(manifest: dict, run_dir: Path | None = None) -> Table:
     """Name, engine, followers, graph, duration and tick, law, complete or not, wall time."""
     resolved = manifest.get("scenario") or {}
@@ -156,8 +176,10 @@ def summary_table(manifest: dict, run_dir: Path | None = None) -> Table:
             ("graph", _graph_text(resolved)),
             ("duration", _time_text(resolved)),
             ("law", _law_text(resolved)),
+            *_code_rows(manifest.get("code")),
             ("complete", "yes" if complete else "no (the run did not finish)"),
             ("error", manifest.get("error")),
+            ("partial record", partial_summary(manifest)),
             ("wall time", f"{wall:.2f} s" if isinstance(wall, (int, float)) else None)]
     return Table("run", ("field", "value"), tuple((k, v) for k, v in rows if v is not None))
 
@@ -225,8 +247,9 @@ def has_fault_record(traffic: dict) -> bool:
 
 
 def traffic_tables(traffic: dict) -> list[Table]:
-    """traffic.json as tables: by plane first when it has ``planes``, then the totals, then the parts."""
-    traffic = _deduplicated(traffic)
+    """traffic.json as tables: by plane first when it has ``planes``, then the totals, then the parts
+    (an older file's counts under today's names, ``traffic.read_traffic``)."""
+    traffic = _deduplicated(read_traffic(traffic) or {})
     if has_fault_record(traffic):
         traffic = {k: v for k, v in traffic.items() if k not in FAULT_KEYS}
     planes = traffic.pop("planes", None)

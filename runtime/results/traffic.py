@@ -15,8 +15,11 @@ from dataclasses import dataclass, field, fields
 from zenform.agents.graphs import links
 from zenform.runtime.wire import codec
 
-#: ``traffic.json``'s layout: 2 added ``planes`` and the offered/accepted counts
-TRAFFIC_VERSION = 2
+#: ``traffic.json``'s layout: 2 added ``planes`` and the offered/accepted counts; 3 dropped
+#: ``state_messages_delivered``, version 1's name of ``state_messages_offered``
+TRAFFIC_VERSION = 3
+#: a count's name in older ``traffic.json`` files -> its name now (``read_traffic``)
+OLD_NAMES = {"state_messages_delivered": "state_messages_offered"}
 
 
 def _present(counters) -> dict:
@@ -65,6 +68,7 @@ class AgentCounters:
     pace_late: dict | None = None
     rejected: dict[str, int] | None = None
     last_tick: int | None = None
+    mates: list[int] | None = None       # the neighbours in its own process (scale mode: one session)
 
     @classmethod
     def for_neighbours(cls, nbrs, *, pid: int, host: str) -> AgentCounters:
@@ -134,10 +138,10 @@ def _agent_entry(ac: AgentCounters) -> dict:
     """One agent's own counters, as ``per_agent[i]``."""
     offered = sum(ac.delivered_from.values())
     dropped = int(ac.state_dropped or 0)
+    in_process = sum(ac.delivered_from.get(j, 0) for j in ac.mates or ())
     return {
         "state_messages_sent": ac.state_sent, "state_payload_bytes_sent": ac.state_bytes,
         "state_messages_offered": offered, "state_messages_accepted": offered - dropped,
-        "state_messages_delivered": offered,
         "state_payload_bytes_delivered": sum(ac.delivered_bytes_from.values()),
         "acks_sent": ac.ack_sent, "ack_payload_bytes": ac.ack_bytes,
         "tick_notes_sent": int(ac.note_sent),
@@ -145,6 +149,8 @@ def _agent_entry(ac: AgentCounters) -> dict:
         "state_messages_dropped": dropped,
         "state_messages_delayed": int(ac.state_delayed or 0),
         "rejected": dict(ac.rejected or {}),
+        # publisher and subscriber in one process (its shared session) or in two (a socket between)
+        "state_messages_in_process": in_process, "state_messages_over_socket": offered - in_process,
         **({"crashed_at_tick": ac.crashed_at_tick} if ac.crashed_at_tick is not None else {}),
     }
 
@@ -238,8 +244,9 @@ def build_traffic(scenario, run_id: str, agent_counters: Mapping[int, Mapping], 
         "planes": planes,
         "state_messages_sent": t["sent"],
         "state_messages_offered": t["offered"], "state_messages_accepted": t["accepted"],
-        "state_messages_delivered": t["offered"],
         "state_messages_dropped": t["dropped"], "state_messages_delayed": t["delayed"],
+        "state_messages_in_process": sum(a["state_messages_in_process"] for a in per_agent.values()),
+        "state_messages_over_socket": sum(a["state_messages_over_socket"] for a in per_agent.values()),
         "state_payload_bytes": t["state_bytes"], "state_payload_bytes_delivered": t["offered_bytes"],
         "sync_messages": sync_messages, "sync_payload_bytes": sync_bytes,
         "sync": {"grants_sent": t["grants"], "grant_payload_bytes": t["grant_bytes"],
@@ -254,7 +261,7 @@ def build_traffic(scenario, run_id: str, agent_counters: Mapping[int, Mapping], 
         "delivered_to_periodic_ratio": t["offered"] / baseline_delivered if baseline_delivered else None,
         "saving_vs_periodic": 1.0 - t["sent"] / baseline if baseline else None,
         "rates_per_simulated_second": {
-            "state_messages_sent": rate(t["sent"]), "state_messages_delivered": rate(t["offered"]),
+            "state_messages_sent": rate(t["sent"]), "state_messages_offered": rate(t["offered"]),
             "state_payload_bytes": rate(t["state_bytes"]), "sync_messages": rate(sync_messages),
             "sync_payload_bytes": rate(sync_bytes),
             "control_messages": rate(planes["control"]["messages"]),
@@ -266,3 +273,29 @@ def build_traffic(scenario, run_id: str, agent_counters: Mapping[int, Mapping], 
         "per_agent": per_agent,
         "per_link": _per_link(link_list, agents),
     }
+
+
+def _renamed(d: Mapping) -> dict:
+    """``d`` with each old name of ``OLD_NAMES`` under its new one (dropped when both are there)."""
+    out = {}
+    for k, v in d.items():
+        new = OLD_NAMES.get(k)
+        if new is None:
+            out[k] = v
+        elif new not in d:
+            out[new] = v
+    return out
+
+
+def read_traffic(traffic: Mapping | None) -> dict | None:
+    """A ``traffic.json`` of any version under today's names: the totals, ``per_agent`` and
+    ``rates_per_simulated_second`` (``state_messages_delivered`` read as
+    ``state_messages_offered``). None stays None."""
+    if traffic is None:
+        return None
+    out = _renamed(traffic)
+    if isinstance(out.get("per_agent"), Mapping):
+        out["per_agent"] = {i: _renamed(a) if isinstance(a, Mapping) else a for i, a in out["per_agent"].items()}
+    if isinstance(out.get("rates_per_simulated_second"), Mapping):
+        out["rates_per_simulated_second"] = _renamed(out["rates_per_simulated_second"])
+    return out

@@ -74,12 +74,11 @@ def periodic_baseline(scenario: Scenario, trigger_ticks, sync: str | None = None
     clock["of_periodic"] = clock["messages"] / periodic if periodic else None
     clock["by_sync"] = {s: clock_plane(scenario, s, trigger_ticks)["messages"] for s in protocol.SYNCS}
     return {
-        "traffic_version": 2,
+        "traffic_version": 3,
         "planes": {"control": {"messages": sum(sent), "deliveries": delivered, "of_periodic": ratio,
                                "payload_bytes": None, "kernel_bytes": None},
                    "clock": clock},
         "state_messages_sent": sum(sent),
-        "state_messages_delivered": delivered,
         "state_messages_offered": delivered,
         "periodic_baseline_messages": periodic,
         "periodic_baseline_delivered": periodic_delivered,

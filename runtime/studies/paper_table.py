@@ -28,6 +28,17 @@ ROW_NAMES = {
     PER_FOLLOWER: "Triggering events per follower, mean (min-max)",
     "triggers_total": "Total triggering events, all followers",
 }
+#: the rows whose metric is in the unit of the law's error series
+ERROR_ROWS = ("mean_abs_error_post", "max_abs_error_post")
+
+
+def row_names(error_unit: str = "") -> dict[str, str]:
+    """ROW_NAMES for a law whose error series is in ``error_unit`` ("": no unit); the
+    paper's own table reads metres (``ROW_NAMES``)."""
+    suffix = f" ({error_unit})" if error_unit else ""
+    return {key: name.removesuffix(" (m)") + suffix if key in ERROR_ROWS else name for key, name in ROW_NAMES.items()}
+
+
 LAW_COLUMNS = {"fixed_time": 0, "finite_time": 1}
 LAW_LABELS = ("fixed-time law", "finite-time comparator")
 UNIT_NOTE = ("The paper's triggering count and interval are read as one follower's: "

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from zenform.agents.scenario import scenario_from_dict
 from zenform.runtime.figures.draw import write_figures
+from zenform.runtime.results.metrics import Presentation, presentation
 from zenform.runtime.results.rundir import RunDirError, atomic_write_bytes, load_manifest_and_result
 from zenform.runtime.results.show import (
     Table,
@@ -33,10 +34,10 @@ from zenform.runtime.results.show import (
 )
 from zenform.runtime.studies.paper_table import (
     LAW_LABELS,
-    ROW_NAMES,
     UNIT_NOTE,
     compares_with_paper,
     paper_column,
+    row_names,
     row_value,
     table4_rows,
 )
@@ -69,6 +70,7 @@ nav ul { columns: 2; } .grid { display: grid; grid-template-columns: repeat(auto
 .tables { display: flex; flex-wrap: wrap; gap: 0 2em; align-items: flex-start; }
 .tables h4 { margin: 0.8em 0 0; }
 details { margin: 0.5em 0 1em; } summary { cursor: pointer; color: #0b57a3; }
+table.matrix { margin: 0; font-size: 0.95em; } table.matrix td { border: none; padding: 0 0.4em; }
 """
 LONG_TABLE = 24                            # rows beyond which a traffic table starts folded
 
@@ -134,10 +136,29 @@ def _anchor(prefix: str, name: str) -> str:
 
 # ----------------------------------------------------------------------------- sections
 
+def is_matrix(v) -> bool:
+    """A list of at least two equal-length lists of scalars (an adjacency, the positions)."""
+    return (isinstance(v, list) and len(v) > 1 and all(isinstance(r, list) and r for r in v)
+            and len({len(r) for r in v}) == 1 and not any(isinstance(x, (list, dict)) for r in v for x in r))
+
+
+def _matrix_html(rows: list[list]) -> str:
+    """A matrix as rows and columns, its numbers right-aligned in columns."""
+    body = "".join("<tr>" + "".join(_cell(x) for x in r) + "</tr>" for r in rows)
+    return f'<table class="matrix"><tbody>{body}</tbody></table>'
+
+
+def _settings_table(d: dict) -> str:
+    """A key/value table of scenario settings, each matrix as a matrix (not one flat list)."""
+    rows = "".join(f"<tr><td>{escape(str(k))}</td>" + (f"<td>{_matrix_html(v)}</td>" if is_matrix(v) else _cell(v))
+                   + "</tr>" for k, v in d.items())
+    return f"<table><thead><tr><th>key</th><th>value</th></tr></thead><tbody>{rows}</tbody></table>"
+
+
 def _scenario_html(resolved: dict) -> str:
     top = {k: v for k, v in resolved.items() if not isinstance(v, dict)}
-    parts = [_kv_table(top)] if top else []
-    tables = [f"<div><h4>[{escape(name)}]</h4>{_kv_table(section)}</div>"
+    parts = [_settings_table(top)] if top else []
+    tables = [f"<div><h4>[{escape(name)}]</h4>{_settings_table(section)}</div>"
               for name, section in resolved.items() if isinstance(section, dict)]
     parts.append(f'<div class="grid">{"".join(tables)}</div>')
     return "".join(parts)
@@ -159,8 +180,27 @@ def _metrics_html(metrics: dict, manifest: dict) -> str:
     if compares_with_paper(manifest):
         head = _table4_html(metrics, _law(manifest))
     else:
-        head = _table(["metric", "this run"], [[name, row_value(metrics, key)] for key, name in ROW_NAMES.items()])
+        names = row_names(_presentation(manifest).unit("error"))
+        head = _table(["metric", "this run"], [[name, row_value(metrics, key)] for key, name in names.items()])
     return head + "<details><summary>all metrics</summary>" + _kv_table(metrics) + "</details>"
+
+
+def _presentation(manifest: dict) -> Presentation:
+    """The units and title the run's law declares (none if its scenario cannot be read)."""
+    resolved = manifest.get("scenario")
+    if not isinstance(resolved, dict):
+        return Presentation()
+    try:
+        return presentation(scenario_from_dict(resolved, source="manifest.json"))
+    except (ValueError, TypeError, KeyError):
+        return Presentation()
+
+
+def _subtitle(folder: Path, is_run: bool) -> str:
+    """The law's title, when every run on the page declares the same one; else nothing."""
+    runs = [folder] if is_run else _run_dirs(folder)
+    titles = {_presentation(read_json(run / "manifest.json") or {}).title for run in runs}
+    return titles.pop() or "" if len(titles) == 1 else ""
 
 
 def _figures(run_dir: Path, manifest: dict) -> tuple[list[Path], str]:
@@ -317,12 +357,13 @@ def build_report(folder: str | Path) -> str:
     kind = "run" if is_run else "comparison" if is_compare else "sweep" if is_sweep else "runs"
     title = f"zenform {kind} report: {folder.name}"
     stamp = datetime.now(UTC).isoformat(timespec="seconds")
+    subtitle = _subtitle(folder, is_run)
+    subtitle = f"{subtitle}. " if subtitle else ""
     nav = "<nav><ul>" + "".join(f'<li><a href="#{a}">{escape(text)}</a></li>' for a, text in toc) + "</ul></nav>"
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
             f"<title>{escape(title)}</title><style>{STYLE}</style></head><body>"
-            f"<h1>{escape(title)}</h1><p class=\"sub\">Distributed event-triggered fixed-time formation "
-            f"control (Yue et al., Mathematics 2026, 14(4), 588). Written {escape(stamp)}.</p>"
+            f"<h1>{escape(title)}</h1><p class=\"sub\">{escape(subtitle)}Written {escape(stamp)}.</p>"
             + nav + "".join(sections) + "</body></html>\n")
 
 

@@ -1,64 +1,57 @@
-"""Parameter sweeps: a grid of ``--set`` overrides times seeds, run in parallel processes.
+"""Parameter sweeps: a grid of ``--set`` overrides times seeds, one task per point.
 
 Each point runs the reference engine in memory, or with ``distributed=True`` the real
-runtime. A diverging point becomes a row with its error, never a crash of the sweep. The
-sweep writes ``sweep.csv``, ``sweep.md``, ``sweep.json`` and ``sweep.png``, and with
+runtime, in local processes or on a Dask cluster (``cluster``: ``"local"``, a scheduler
+address or a ``distributed.Client``). Every finished point is a row of the Parquet table
+``sweep.parquet/`` at once; the same sweep run again runs only the points the table lacks
+(an interrupted sweep continues, new grid values run only the new points). A diverging
+point becomes a row with its error, never a crash of the sweep. From the table the sweep
+derives ``sweep.csv``, ``sweep.md``, ``sweep.json`` and ``sweep.png``, and with
 ``keep_runs`` one run directory per point under ``runs/``. Each row's ``status`` is
-``converged``, ``did not converge`` or ``failed``. docs/studies.md, "What a sweep writes".
+``converged``, ``did not converge`` or ``failed``. docs/sweeps.md, docs/studies.md.
 """
 
 from __future__ import annotations
 
-import csv
+import hashlib
 import itertools
 import json
-import multiprocessing as mp
-import os
 import re
 import shutil
-import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from contextlib import closing
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
-import numpy as np
+from zenform.agents.contract import agent_spec_for
+from zenform.agents.errors import Problem, ScenarioError
+from zenform.agents.scenario import load_scenario
+from zenform.runtime.results.metrics import presentation
+from zenform.runtime.results.rundir import RunDirError
+from zenform.runtime.studies import store
+from zenform.runtime.studies.cluster import dashboard, dask_rows, open_client
+from zenform.runtime.studies.executors import Finished, default_workers, local_rows
+from zenform.runtime.studies.point import RUNS, PointTask, late_error, late_window, process_code, run_point
+from zenform.runtime.studies.progress import SweepProgress, Tally
+from zenform.runtime.studies.tables import (
+    CONVERGED,
+    FAILED,
+    METRIC_COLUMNS,
+    NOT_CONVERGED,
+    late_header,
+    plot_sweep,
+    status,
+    summarise,
+    write_table,
+)
 
-from zenform.agents.errors import DivergenceError, Problem, ScenarioError
-from zenform.agents.scenario import load_scenario, parse_override
-from zenform.runtime.engine.reference import run_reference
-from zenform.runtime.errors import TransportError
-from zenform.runtime.launch.launcher import LOCAL_CLOCK, run_distributed
-from zenform.runtime.launch.options import Output
-from zenform.runtime.lockstep.options import ClockOptions
-from zenform.runtime.network import faults
-from zenform.runtime.results.metrics import compute_metrics
-from zenform.runtime.results.rundir import RunDir, RunDirError
-from zenform.runtime.results.traffic_model import clock_plane, default_sync, periodic_baseline
-from zenform.runtime.studies import jobs
-from zenform.runtime.studies.paper_table import follower_mean
-from zenform.runtime.wire.protocol import DEFAULT_SYNC
+__all__ = ["CONVERGED", "FAILED", "METRIC_COLUMNS", "NOT_CONVERGED", "OUTPUTS", "RUNS", "Grid", "SweepOptions",
+           "grid_points", "late_error", "late_header", "late_window", "parse_vary", "plot_sweep", "point_dir_name",
+           "prepare_folder", "run_point", "run_sweep", "status", "summarise", "write_table"]
 
-METRIC_COLUMNS = ("convergence_time", "mean_abs_error_post", "max_abs_error_post",
-                  "control_variance_post", "mean_trigger_interval", "min_trigger_interval",
-                  "triggers_total", "triggers_per_follower", "broadcasts_per_second", "broadcasts_per_tick_post",
-                  "mean_abs_error_late", "state_messages_dropped", "state_messages_delayed",
-                  "clock_messages_per_second")
 #: what a sweep writes into its folder (``prepare_folder`` clears exactly these)
 OUTPUTS = ("sweep.csv", "sweep.md", "sweep.json", "sweep.png", "report.html")
-RUNS = "runs"
-CONVERGED, NOT_CONVERGED, FAILED = "converged", "did not converge", "failed"
-
-def late_error(result) -> float:
-    """Mean |error| over the late window, the last half of the run (NaN rows of crashed
-    followers skipped): the fallback for metrics without ``mean_abs_error_late``."""
-    late = np.abs(result.error[len(result.t) // 2:])
-    return float(np.nanmean(late)) if np.isfinite(late).any() else float("nan")
-
-
-def late_window(result) -> list[float]:
-    """[t_start, t_end] of ``late_error``'s window."""
-    return [float(result.t[len(result.t) // 2]), float(result.t[-1])]
 
 
 def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
@@ -100,107 +93,6 @@ def point_dir_name(index: int, point: dict, width: int = 3) -> str:
     return f"{index:0{width}d}-" + re.sub(r"[^A-Za-z0-9._=-]", "_", "-".join(parts))
 
 
-def prepare_folder(out: Path, *, overwrite: bool) -> None:
-    """Create the sweep folder; refuse one that holds a sweep unless ``overwrite``, which
-    removes the old outputs (a stale report.html included) and the old point run directories."""
-    if out.exists() and not out.is_dir():
-        raise RunDirError(f"{out} exists and is not a folder")
-    held = [name for name in (*OUTPUTS, RUNS) if (out / name).exists()]
-    if held and not overwrite:
-        raise RunDirError(f"{out} already holds a sweep ({', '.join(held)}); choose another --out "
-                          "or pass --overwrite")
-    for name in held:
-        target = out / name
-        if name == RUNS:
-            for run in target.iterdir():          # only run directories: nothing else of the user's
-                if (run / "manifest.json").exists():
-                    shutil.rmtree(run)
-            if not any(target.iterdir()):
-                target.rmdir()
-        else:
-            target.unlink()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RunDirError(f"cannot create sweep folder {out}: {exc.strerror or exc}") from None
-
-
-def _reference_point(scenario, tol: float, run_dir: Path | None):
-    """(result, metrics) of the reference engine; with ``run_dir`` also a run directory
-    (manifest, timeseries, metrics, traffic, faults.npz for a faulted scenario; no figures,
-    which would cost a sweep more than its runs: ``zenform sim`` of the point draws them)."""
-    if run_dir is None:
-        return jobs.simulate_in_memory(scenario, tol)
-    rundir = RunDir(run_dir, scenario, "sim")
-    try:
-        result = run_reference(scenario)
-    except DivergenceError as exc:
-        rundir.fail(exc)
-        raise
-    traffic = periodic_baseline(scenario, result.trigger_ticks)
-    events = None if scenario.plain else result.fault_events
-    if events is not None:               # faults.npz and the fault totals in traffic.json
-        traffic |= faults.summary(events, scenario)
-    metrics = rundir.finish(result, traffic=traffic, fault_events=events, tol=tol, info=result.info)
-    return result, metrics
-
-
-def _clock_rate(scenario, traffic: dict | None, trigger_ticks=None) -> float:
-    """The clock plane's messages per simulated second: measured (a distributed point) or
-    what the default clock would send (``traffic_model.clock_plane``, a sim point)."""
-    if traffic is not None and isinstance(traffic.get("planes"), dict):
-        messages = traffic["planes"]["clock"]["messages"]
-    else:
-        messages = clock_plane(scenario, default_sync(), trigger_ticks)["messages"]
-    return messages / (scenario.n_ticks * float(scenario.time.tick))
-
-
-def status(row: dict) -> str:
-    """``failed`` (the run raised), ``did not converge`` (it ended above the tolerance) or
-    ``converged``."""
-    if row["error"]:
-        return FAILED
-    return NOT_CONVERGED if row["convergence_time"] is None else CONVERGED
-
-
-def run_point(scenario_path: str, overrides: list[str], point: dict, tol: float,
-              distributed: bool = False, run_dir: str | None = None) -> dict:
-    """One sweep point, in a worker process (``run_dir``: keep its run directory there)."""
-    sets = list(overrides) + [f"{k}={v}" for k, v in point["values"].items()] + [f"seed={point['seed']}"]
-    row = {**point["values"], "seed": point["seed"]}
-    t0 = time.perf_counter()
-    try:
-        scenario = load_scenario(scenario_path, sets)
-        if distributed:                 # under the clock `zenform run` uses
-            run = run_distributed(scenario, clock=ClockOptions(DEFAULT_SYNC, LOCAL_CLOCK.timeouts),
-                                  output=Output(None if run_dir is None else Path(run_dir), figures=False, tol=tol))
-            result = run.sim_result(scenario)
-            metrics = run.metrics if run_dir and run.metrics is not None else compute_metrics(
-                result, scenario.time.tick, tol)
-            fault_totals = run.traffic
-        else:
-            result, metrics = _reference_point(scenario, tol, None if run_dir is None else Path(run_dir))
-            fault_totals = result.info.get("faults", {})
-        if "mean_abs_error_late" not in metrics:          # a metrics.json of before late_window
-            metrics = dict(metrics, mean_abs_error_late=late_error(result), late_window=late_window(result))
-        metrics = dict(metrics, triggers_per_follower=follower_mean(metrics),
-                       state_messages_dropped=fault_totals.get("state_messages_dropped", 0),
-                       state_messages_delayed=fault_totals.get("state_messages_delayed", 0),
-                       clock_messages_per_second=_clock_rate(scenario, run.traffic if distributed else None,
-                                                                             result.trigger_ticks))
-        row.update({m: metrics.get(m) for m in METRIC_COLUMNS})
-        row["late_window"] = list(metrics["late_window"])
-        row["max_refine"] = result.info.get("max_refine")
-        row["error"] = ""
-    except (DivergenceError, ScenarioError, TransportError) as exc:
-        row.update({m: None for m in METRIC_COLUMNS})
-        row["late_window"] = None
-        row["error"] = str(exc).replace("\n", " ")
-    row["status"] = status(row)
-    row["run_dir"] = "" if run_dir is None else str(Path(RUNS) / Path(run_dir).name)
-    row["wall_s"] = round(time.perf_counter() - t0, 3)
-    return row
-
 
 @dataclass(frozen=True)
 class Grid:
@@ -213,177 +105,151 @@ class Grid:
     seeds: int = 1
 
 
-def run_sweep(grid: Grid, *, out: str | Path, tol: float = 0.01, workers: int | None = None,
-              progress: Callable[[int, int], None] | None = None,
-              distributed: bool = False, keep_runs: bool = False, overwrite: bool = False) -> list[dict]:
-    """Run the grid, write the table and the plot, return the rows. ``keep_runs``: every
-    point's run directory under ``OUT/runs/``; ``overwrite``: replace an earlier sweep in
-    ``out`` (else RunDirError)."""
-    scenario_path, overrides, vary, seeds = grid.scenario_path, list(grid.overrides), list(grid.vary), grid.seeds
-    base = load_scenario(scenario_path, overrides)       # fail early, before any worker
-    spec = parse_vary(vary)
-    for key, values in spec:                              # every value must validate too
+
+def sweep_identity(grid: Grid, keys: list[str], tol: float, distributed: bool) -> dict:
+    """What a folder's points share, so that a sweep resumes only a sweep of its own: the
+    scenario (file name and content), the ``--set`` overrides, the varied keys (not their
+    values: new values add points), the tolerance and the engine."""
+    path = Path(grid.scenario_path)
+    return {"scenario": path.name, "scenario_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+            "overrides": list(grid.overrides), "keys": keys, "tol": tol,
+            "engine": "distributed" if distributed else "reference"}
+
+
+def prepare_folder(out: Path, *, overwrite: bool, identity: dict | None = None) -> None:
+    """Create the sweep folder. A folder whose table has this ``identity`` resumes; one that
+    holds another sweep is refused unless ``overwrite``, which removes the old table and
+    outputs (a stale report.html included) and the old point run directories."""
+    if out.exists() and not out.is_dir():
+        raise RunDirError(f"{out} exists and is not a folder")
+    held = [name for name in (*OUTPUTS, RUNS, store.TABLE) if (out / name).exists()]
+    previous = store.read_identity(out)
+    if held and not overwrite and (identity is None or previous != identity):
+        mine, theirs = identity or {}, previous or {}
+        differ = [k for k in mine if previous is not None and theirs.get(k) != mine.get(k)]
+        why = f" of another {', '.join(differ)}" if differ else ""
+        raise RunDirError(f"{out} already holds a sweep{why} ({', '.join(held)}); choose another --out "
+                          "or pass --overwrite")
+    for name in held if overwrite else ():
+        _remove(out / name, name)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirError(f"cannot create sweep folder {out}: {exc.strerror or exc}") from None
+
+
+def _remove(target: Path, name: str) -> None:
+    """An output, the table's own files, or the run directories (nothing else of the user's)."""
+    if name not in (RUNS, store.TABLE):
+        target.unlink()
+        return
+    for item in target.iterdir():
+        if name == RUNS and (item / "manifest.json").exists():
+            shutil.rmtree(item)
+        elif name == store.TABLE and item.is_file() and (item.suffix == ".parquet" or item.name.startswith(("_", "."))):
+            item.unlink()
+    if not any(target.iterdir()):
+        target.rmdir()
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """How a sweep runs: ``tol`` the convergence tolerance; ``workers`` local processes
+    (None: one per core, 1 with ``distributed``); ``distributed`` every point through the
+    real runtime; ``keep_runs`` a run directory per point under ``OUT/runs/`` (on a cluster:
+    the same path on the worker's file system); ``overwrite`` replace another sweep in the
+    folder (else RunDirError); ``retry_failed`` run again the points whose row is failed."""
+
+    tol: float = 0.01
+    workers: int | None = None
+    distributed: bool = False
+    keep_runs: bool = False
+    overwrite: bool = False
+    retry_failed: bool = False
+
+
+def validated_spec(grid: Grid):
+    """(base scenario, parsed vary): every value must load, before any point runs."""
+    base = load_scenario(grid.scenario_path, list(grid.overrides))
+    spec = parse_vary(list(grid.vary))
+    for key, values in spec:
         for v in values:
-            load_scenario(scenario_path, list(overrides) + [f"{key}={v}"])
-    points = grid_points(spec, seeds, base.seed)
-    out = Path(out)
-    prepare_folder(out, overwrite=overwrite)
-    run_dirs: list[str | None] = [None] * len(points)
-    if keep_runs:
-        width = len(str(len(points) - 1))
-        run_dirs = [str(out / RUNS / point_dir_name(i, p, width)) for i, p in enumerate(points)]
-    # a distributed point is already N + 1 processes: one point at a time unless asked
-    workers = workers or (1 if distributed else max(1, min(len(points), os.cpu_count() or 1)))
-    rows: list[dict] = [None] * len(points)  # type: ignore[list-item]
-    ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(run_point, scenario_path, list(overrides), p, tol, distributed, d): i
-                   for i, (p, d) in enumerate(zip(points, run_dirs))}
-        try:
-            for n, fut in enumerate(as_completed(futures), 1):
-                rows[futures[fut]] = fut.result()
-                if progress:
-                    progress(n, len(points))
-        except KeyboardInterrupt:
-            # stop at once: cancel what has not started, end the workers mid-run
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+            load_scenario(grid.scenario_path, list(grid.overrides) + [f"{key}={v}"])
+    return base, spec
+
+
+def point_tasks(grid: Grid, points: list[dict], out: Path, options: SweepOptions, code: dict) -> list[PointTask]:
+    """One task per point, in grid order."""
+    width = len(str(len(points) - 1))
+    return [PointTask(store.point_key(p), grid.scenario_path, tuple(grid.overrides), p, options.tol,
+                      options.distributed, str(out / RUNS / point_dir_name(i, p, width)) if options.keep_runs else None,
+                      code) for i, p in enumerate(points)]
+
+
+def run_sweep(grid: Grid, *, out: str | Path, options: SweepOptions | None = None,
+              progress: Callable[[SweepProgress], None] | None = None, cluster: Any = None,
+              **fields: Any) -> list[dict]:
+    """Run the points of the grid the table lacks, then write the tables and the plot from
+    the table; return the grid's rows in grid order. ``cluster``: None (local processes),
+    ``"local"``, a scheduler address or a ``distributed.Client``; ``fields``: any of
+    ``SweepOptions``' in place of ``options``. Raises RunDirError for a folder holding
+    another sweep, ClusterError for a scheduler that cannot be reached or is lost."""
+    options = replace(options or SweepOptions(), **fields)
+    base, spec = validated_spec(grid)
     keys = [k for k, _ in spec]
-    write_table(out, rows, keys)
-    (out / "sweep.json").write_text(json.dumps({"scenario": scenario_path, "overrides": list(overrides),
-                                                "vary": vary, "seeds": seeds,
+    out = Path(out)
+    identity = sweep_identity(grid, keys, options.tol, options.distributed)
+    prepare_folder(out, overwrite=options.overwrite, identity=identity)
+    store.open_table(out, identity)
+    code = process_code(agent_spec_for(base)).as_dict()
+    tasks = point_tasks(grid, grid_points(spec, grid.seeds, base.seed), out, options, code)
+    have = store.read_rows(out)
+    todo = [t for t in tasks if t.key not in have or (options.retry_failed and have[t.key]["status"] == FAILED)]
+    again = {t.key for t in todo}
+    kept = [have[t.key] for t in tasks if t.key in have and t.key not in again]
+    tally = Tally(len(tasks), len(kept), sum(r["status"] == FAILED for r in kept))
+    try:
+        if todo:
+            _run(todo, out, keys, options, tally, progress, cluster)
+    finally:
+        store.compact(out, keys)
+    rows = store.read_rows(out)
+    rows_in_grid = [rows[t.key] for t in tasks]
+    _write_outputs(out, grid, rows_in_grid, keys, options.distributed)
+    return rows_in_grid
+
+
+def _run(todo: list[PointTask], out: Path, keys: list[str], options: SweepOptions, tally: Tally,
+         progress: Callable[[SweepProgress], None] | None, cluster: Any) -> None:
+    """Run ``todo`` where ``cluster`` says, each row into the table as it comes."""
+    if cluster is None:   # processes spawned from this install: no code to compare, only to record
+        local = [replace(t, code=None) for t in todo]
+        _drain(local_rows(local, options.workers or default_workers(len(todo), options.distributed)),
+               out, keys, tally, progress)
+        return
+    with open_client(cluster) as client:
+        tally.dashboard = dashboard(client)
+        isolated = [replace(t, isolated=t.distributed) for t in todo]
+        prefix = store.identity_hash(store.read_identity(out) or {})
+        _drain(dask_rows(client, isolated, prefix), out, keys, tally, progress)
+
+
+def _drain(finished: Finished, out: Path, keys: list[str], tally: Tally,
+           progress: Callable[[SweepProgress], None] | None) -> None:
+    with closing(finished) as rows:        # a Ctrl-C here stops the pool or cancels the tasks
+        for row, running in rows:
+            if row is not None:
+                store.write_row(out, row, keys)
+                tally.add(row)
+            if progress:
+                progress(tally.snapshot(running))
+
+
+def _write_outputs(out: Path, grid: Grid, rows: list[dict], keys: list[str], distributed: bool) -> None:
+    unit = presentation(load_scenario(grid.scenario_path, list(grid.overrides))).suffix("error")
+    write_table(out, rows, keys, unit)
+    (out / "sweep.json").write_text(json.dumps({"scenario": grid.scenario_path, "overrides": list(grid.overrides),
+                                                "vary": list(grid.vary), "seeds": grid.seeds,
                                                 "engine": "distributed" if distributed else "reference",
                                                 "rows": rows}, indent=2))
-    plot_sweep(out / "sweep.png", rows, keys)
-    return rows
-
-
-def _window_text(window) -> str:
-    return "-" if not window else f"{window[0]:g}-{window[1]:g} s"
-
-
-def late_header(summary: list[dict]) -> tuple[str, bool]:
-    """The late-error column's name, with its window when every point shares one; and
-    whether the windows differ (then each row gives its own)."""
-    windows = {tuple(s["late_window"]) for s in summary if s["late_window"]}
-    if len(windows) == 1:
-        (t0, t1), = windows
-        return f"mean abs error, t = {t0:g}-{t1:g} s (m)", False
-    return "mean abs error late (m)", len(windows) > 1
-
-
-def write_table(out: Path, rows: list[dict], keys: list[str]) -> None:
-    cols = (keys + ["seed", "status"] + list(METRIC_COLUMNS)
-            + ["late_window", "max_refine", "wall_s", "run_dir", "error"])
-    with open(out / "sweep.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(dict(r, late_window=_window_text(r.get("late_window")).removesuffix(" s")
-                         if r.get("late_window") else "") for r in rows)
-    summary = summarise(rows, keys)
-    late, per_row = late_header(summary)
-    names = keys + ["runs", "convergence time (s)", "mean abs error post (m)", late]
-    names += ["late window"] if per_row else []
-    names += ["control plane: broadcasts", "broadcasts per follower", "control plane: broadcasts per s",
-              "clock plane: msgs per s", "dropped", "delayed", NOT_CONVERGED, FAILED]
-    lines = ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
-    for s in summary:
-        cells = [str(s[k]) for k in keys] + [
-            str(s["runs"]), _pm(s["convergence_time"]), _pm(s["mean_abs_error_post"], "{:.2e}"),
-            _pm(s["mean_abs_error_late"], "{:.2e}")]
-        cells += [_window_text(s["late_window"])] if per_row else []
-        cells += [_pm(s["triggers_total"], "{:.0f}"), _pm(s["triggers_per_follower"], "{:.0f}"),
-                  _pm(s["broadcasts_per_second"], "{:.0f}"), _pm(s["clock_messages_per_second"], "{:.0f}"),
-                  _pm(s["state_messages_dropped"], "{:.0f}"),
-                  _pm(s["state_messages_delayed"], "{:.0f}"), str(s[NOT_CONVERGED]), str(s[FAILED])]
-        lines.append("| " + " | ".join(cells) + " |")
-    (out / "sweep.md").write_text("\n".join(lines) + "\n")
-
-
-def _pm(stat, fmt="{:.4f}"):
-    if stat is None:
-        return "-"
-    mean, sd = stat
-    return fmt.format(mean) + (f" ± {fmt.format(sd)}" if sd > 0 else "")
-
-
-def summarise(rows: list[dict], keys: list[str]) -> list[dict]:
-    """Mean and spread over seeds for each grid point; how many runs did not converge and
-    how many failed; the late window when the point's runs share one."""
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault(tuple(r[k] for k in keys), []).append(r)
-    out = []
-    for combo, rs in groups.items():
-        s = dict(zip(keys, combo))
-        s["runs"] = len(rs)
-        s[NOT_CONVERGED] = sum(1 for r in rs if status(r) == NOT_CONVERGED)
-        s[FAILED] = sum(1 for r in rs if status(r) == FAILED)
-        windows = {tuple(r["late_window"]) for r in rs if r.get("late_window")}
-        s["late_window"] = list(windows.pop()) if len(windows) == 1 else None
-        for m in METRIC_COLUMNS:
-            vals = [r[m] for r in rs if r.get(m) is not None and r.get(m) == r.get(m)]
-            s[m] = (float(np.mean(vals)), float(np.std(vals))) if vals else None
-        out.append(s)
-    return out
-
-
-def _as_number(v):
-    try:
-        return float(parse_override(f"v={v}")[1])
-    except (TypeError, ValueError):
-        return None
-
-
-def plot_sweep(path: Path, rows: list[dict], keys: list[str]) -> None:
-    """Convergence time and trigger count against the first varied key, one line per
-    combination of the others, with the spread over seeds."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    summary = summarise(rows, keys)
-    xkey, others = keys[0], keys[1:]
-    panels = ("convergence_time", "mean_abs_error_late", "broadcasts_per_second")
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), sharex=True)
-    lines: dict[tuple, list[dict]] = {}
-    for s in summary:
-        lines.setdefault(tuple(s[k] for k in others), []).append(s)
-    numeric = all(_as_number(s[xkey]) is not None for s in summary)
-    for label, ss in lines.items():
-        xs = [(_as_number(s[xkey]) if numeric else str(s[xkey])) for s in ss]
-        name = ", ".join(f"{k}={v}" for k, v in zip(others, label)) or "all"
-        for ax, metric in zip(axes, panels):
-            for x in (x for x, s in zip(xs, ss) if s[metric] is None):   # failed or did not converge
-                ax.axvline(x, color="red", alpha=0.2)
-            pts = [(x, s[metric]) for x, s in zip(xs, ss) if s[metric] is not None]
-            if not pts:
-                continue
-            px, stat = zip(*pts)
-            ax.errorbar(px, [m for m, _ in stat], yerr=[sd for _, sd in stat], marker="o", capsize=3, label=name)
-    axes[0].set_ylabel("convergence time (s)")
-    if all(s["convergence_time"] is None for s in summary):
-        axes[0].text(0.5, 0.5, "no point converged\n(within the tolerance, by the end of the run)",
-                     transform=axes[0].transAxes, ha="center", va="center", color="red")
-    late, _ = late_header(summary)
-    axes[1].set_ylabel(late.replace("mean abs error", "mean |error|").replace(" late", ", last half of the run"))
-    axes[1].set_yscale("log")
-    axes[2].set_ylabel("control plane: broadcasts per simulated s")
-    for ax in axes:
-        ax.set_xlabel(xkey)
-        if numeric:
-            vals = [_as_number(s[xkey]) for s in summary]
-            if min(vals) > 0 and max(vals) / min(vals) >= 10:
-                ax.set_xscale("log")
-            if len(set(vals)) <= 8:                      # the grid's own values, not 0.0195 0.0200...
-                ax.set_xticks(sorted(set(vals)), [f"{v:g}" for v in sorted(set(vals))])
-        ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
-    fig.suptitle(f"Sweep over {', '.join(keys)} (mean ± sd over seeds; red: failed or did not converge)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_sweep(out / "sweep.png", rows, keys, unit)

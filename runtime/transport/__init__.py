@@ -16,12 +16,14 @@ from zenform.runtime.faces import lazy_face
 if TYPE_CHECKING:
     from .bus import CLOCK as CLOCK
     from .bus import CONTROL as CONTROL
+    from .bus import PLANES as PLANES
     from .bus import Inbox as Inbox
     from .bus import InboxOverflow as InboxOverflow
     from .bus import Planes as Planes
     from .bus import Presence as Presence
     from .bus import Publisher as Publisher
     from .bus import Subscriber as Subscriber
+    from .bus import Ticker as Ticker
     from .bus import Token as Token
     from .bus import Transport as Transport
     from .bus import Watchdog as Watchdog
@@ -30,6 +32,7 @@ if TYPE_CHECKING:
     from .bus import read_batch as read_batch
     from .memory import Hub as Hub
     from .memory import matches as matches
+    from .shared import shared_planes as shared_planes
     from .zenoh_transport import ZenohTransport as ZenohTransport
     from .zenoh_transport import free_port as free_port
     from .zenoh_transport import loopback_endpoint as loopback_endpoint
@@ -42,10 +45,12 @@ _MODULE_OF = {
     "Hub": "memory",
     "Inbox": "bus",
     "InboxOverflow": "bus",
+    "PLANES": "bus",
     "Planes": "bus",
     "Presence": "bus",
     "Publisher": "bus",
     "Subscriber": "bus",
+    "Ticker": "bus",
     "Token": "bus",
     "Transport": "bus",
     "Watchdog": "bus",
@@ -58,10 +63,11 @@ _MODULE_OF = {
     "open_client": "zenoh_transport",
     "open_planes": "zenoh_transport",
     "read_batch": "bus",
+    "shared_planes": "shared",
 }
 __all__ = [
-    "CLOCK", "CONTROL", "Hub", "Inbox", "InboxOverflow", "Planes", "Presence", "Publisher", "Subscriber", "Token",
-    "Transport", "Watchdog", "ZenohTransport", "as_planes", "find_stop", "free_port", "loopback_endpoint", "matches",
-    "open_client", "open_planes", "read_batch",
+    "CLOCK", "CONTROL", "PLANES", "Hub", "Inbox", "InboxOverflow", "Planes", "Presence", "Publisher", "Subscriber",
+    "Ticker", "Token", "Transport", "Watchdog", "ZenohTransport", "as_planes", "find_stop", "free_port",
+    "loopback_endpoint", "matches", "open_client", "open_planes", "read_batch", "shared_planes",
 ]
 __getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

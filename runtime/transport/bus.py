@@ -174,6 +174,29 @@ def as_planes(bus) -> Planes:
     return bus if isinstance(bus, Planes) else Planes(bus, bus)
 
 
+class Borrowed:
+    """A view of an open ``Transport`` that entering and leaving leave open: the session
+    belongs to whoever opened it (a process's sessions shared by its followers)."""
+
+    def __init__(self, transport: Transport):
+        self._t = transport
+        self.subscriber, self.feed, self.publisher = transport.subscriber, transport.feed, transport.publisher
+        self.token, self.presence, self.wake, self.connected = (transport.token, transport.presence,
+                                                                transport.wake, transport.connected)
+
+    def __enter__(self) -> Borrowed:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+
+def borrowed(planes: Planes) -> Planes:
+    """``planes`` as a non-closing view (``Borrowed``), one plane or two as ``planes`` has."""
+    control = Borrowed(planes.control)
+    return Planes(control, Borrowed(planes.clock) if planes.split else control)
+
+
 class Watchdog:
     """Bounded ``recv`` on subscribers and ``Inbox`` waits, and a thread that watches
     presence channels.
@@ -189,8 +212,9 @@ class Watchdog:
     ``fail``. The thread wakes a blocked ``recv`` with a process-local ``Wake`` on its key.
     """
 
-    def __init__(self, bus: Waker, codec_: codec.Codec, *, poll: float = 0.02):
+    def __init__(self, bus: Waker, codec_: codec.Codec, *, poll: float = 0.02, ticker: Ticker | None = None):
         self._bus = bus
+        self._ticker = ticker
         self.codec = codec_
         self._wake = codec_.encode(codec.WAKE)
         self._poll = poll
@@ -204,12 +228,18 @@ class Watchdog:
         self._thread = threading.Thread(target=self._run, name="zenform-watchdog", daemon=True)
 
     def __enter__(self) -> Watchdog:
-        self._thread.start()
+        if self._ticker is not None:
+            self._ticker.add(self)
+        else:
+            self._thread.start()
         return self
 
     def __exit__(self, *exc) -> None:
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._ticker is not None:
+            self._ticker.remove(self)
+        else:
+            self._thread.join(timeout=2.0)
 
     def watch(self, presence: Watched, handler: Callable[[str, Any], None]) -> None:
         with self._lock:
@@ -270,28 +300,69 @@ class Watchdog:
 
     def _run(self) -> None:
         while not self._stop.wait(self._poll):
+            self.poll()
+
+    def poll(self) -> None:
+        """One round of the watchdog's thread (or of a shared ``Ticker``'s): the presence
+        events handled, a wait past its deadline (or failed) woken."""
+        with self._lock:
+            watches = list(self._watches)
+        for presence, handler in watches:
+            try:
+                while (event := presence.try_recv()) is not None:
+                    handler(*event)
+            except Exception as exc:  # a closed session while shutting down
+                if not self._stop.is_set():
+                    self.fail(exc)
+        wait = self._wait
+        if wait is None or wait[0] == self._poked:
+            return
+        n, key, deadline = wait
+        if self.failures or time.monotonic() >= deadline:
+            self._poked = n
+            try:
+                if isinstance(key, str):
+                    self._bus.wake(key, self._wake)
+                else:
+                    key.wake()          # an ``Inbox``
+            except Exception:
+                pass  # the session is closing; the main loop is leaving anyway
+
+
+class Ticker:
+    """One thread that runs the rounds (``Watchdog.poll``) of every ``Watchdog`` given it:
+    the followers of one process share it instead of a thread each. Used as a ``with`` block."""
+
+    def __init__(self, poll: float = 0.02):
+        self._poll = poll
+        self._dogs: list[Watchdog] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="zenform-watchdogs", daemon=True)
+
+    def add(self, dog: Watchdog) -> None:
+        with self._lock:
+            self._dogs.append(dog)
+
+    def remove(self, dog: Watchdog) -> None:
+        with self._lock:
+            if dog in self._dogs:
+                self._dogs.remove(dog)
+
+    def __enter__(self) -> Ticker:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._poll):
             with self._lock:
-                watches = list(self._watches)
-            for presence, handler in watches:
-                try:
-                    while (event := presence.try_recv()) is not None:
-                        handler(*event)
-                except Exception as exc:  # a closed session while shutting down
-                    if not self._stop.is_set():
-                        self.fail(exc)
-            wait = self._wait
-            if wait is None or wait[0] == self._poked:
-                continue
-            n, key, deadline = wait
-            if self.failures or time.monotonic() >= deadline:
-                self._poked = n
-                try:
-                    if isinstance(key, str):
-                        self._bus.wake(key, self._wake)
-                    else:
-                        key.wake()          # an ``Inbox``
-                except Exception:
-                    pass  # the session is closing; the main loop is leaving anyway
+                dogs = list(self._dogs)
+            for dog in dogs:
+                dog.poll()
 
 
 def drain(sub: Subscriber, cod: codec.Codec, limit: int = codec.MAX_CONTROL):

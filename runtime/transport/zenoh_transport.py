@@ -26,6 +26,9 @@ from zenform.runtime.transport import zenoh_config
 from zenform.runtime.transport.bus import CLOCK, CONTROL, Planes
 
 CHANNEL_CAPACITY = 1 << 16
+#: a presence channel's capacity: every token of a run (a thousand followers, a token or two
+#: each) fits, so that the receive thread never waits on one (a full channel blocks it)
+PRESENCE_CAPACITY = 1 << 14
 
 #: Zenoh's runtime threads, unless the user set ``ZENOH_RUNTIME``: one receive worker instead
 #: of Zenoh's two, for small and few messages (docs/performance.md, "Transport")
@@ -280,7 +283,7 @@ class ZenohTransport:
 
     def presence(self, key: str) -> _Presence:
         return _Presence(self.session.liveliness().declare_subscriber(
-            key, zenoh.handlers.FifoChannel(1024), history=True))
+            key, zenoh.handlers.FifoChannel(PRESENCE_CAPACITY), history=True))
 
     def wake(self, key: str, payload: bytes) -> None:
         self.session.put(key, payload, allowed_destination=zenoh.Locality.SESSION_LOCAL)

@@ -231,6 +231,8 @@ class LinearLaw(LinearAgent):
     """The same law as a plug-in named in a scenario's ``[agent]`` table, its trigger built
     from the scenario's ``[trigger]`` table (``triggers.scenario_trigger``)."""
 
+    needs_leader = False
+
     def __init__(self, scenario, index):
         from zenform.agents.triggers import scenario_trigger
         self.neighbours = scenario.neighbours(index)

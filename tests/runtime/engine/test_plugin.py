@@ -20,6 +20,7 @@ import numpy as np
 
 class Good:
     """Each agent moves halfway to its neighbours' mean every tick and always broadcasts."""
+    needs_leader = False
     def __init__(self, scenario, index):
         self.x = np.array([float(index)])
         self.rec = np.full((scenario.n_ticks + 1, 1), np.nan)

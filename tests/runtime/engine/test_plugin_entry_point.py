@@ -33,6 +33,7 @@ import numpy as np
 
 class Halfway:
     """x_i <- x_i + rate (mean of the neighbours' broadcasts - x_i); broadcasts every tick."""
+    needs_leader = False
     def __init__(self, scenario, index):
         self.rate = float(scenario.agent_params.get("rate", 0.5))
         self.x = np.array([1.0 - 2 * index, 0.0])     # two agents: +1 and -1, mean 0

@@ -164,7 +164,7 @@ def test_daemon_refuses_other_code_and_launcher_refuses_other_daemon(reaped, rou
     sc = load_scenario(PAPER, [f"time.duration={RUN_S}"])
     other = Identity(identity().version, "0" * 64)
     # the launcher's side: it probes the daemon, sees another agents/ hash and refuses
-    with pytest.raises(HostRefused, match=r"host a: the agent code on host a .* is not the one on this machine"):
+    with pytest.raises(HostRefused, match=r"host a: zenform's code on host a .* is not the one on this machine"):
         run_hosted(sc, topology=Topology(connect=router, hosts=Hosts(["a"], timeout=30)), identity=other)
     # the daemon's side: an Assign from a launcher with other code is refused, and logged
     with open_client(router) as session:

@@ -65,7 +65,8 @@ def test_rogue_session_changes_nothing_and_is_counted(tmp_path, sync):
     finally:
         stop.set()
         reap(*box.values())
-    sent = type("Sent", (), {"value": sum(c.value for c in counts.values())})
+    # the raw value: a rogue killed by ``reap`` while it held the Value's lock would block ``.value``
+    sent = type("Sent", (), {"value": sum(c.get_obj().value for c in counts.values())})
     check_equal_to_reference(scenario, run, sync)    # bit-identical, trigger ticks and traffic
     traffic = run.traffic
     rejected = traffic["rejected"]

@@ -85,7 +85,7 @@ def check_equal_to_reference(scenario, run, sync: str = "coordinator"):
         assert t["per_agent"][str(i)]["state_messages_sent"] == len(a.trigger_ticks)
     for link in t["per_link"].values():
         assert link["delivered"] == link["sent"] == len(agents[link["sender"]].trigger_ticks)
-    assert t["state_messages_delivered"] == sum(link["sent"] for link in t["per_link"].values())
+    assert t["state_messages_offered"] == sum(link["sent"] for link in t["per_link"].values())
     n, n_ticks = scenario.n_followers, scenario.n_ticks
     assert t["periodic_baseline_messages"] == n * n_ticks
     if sync == "coordinator":

@@ -48,7 +48,7 @@ def test_distributed_equals_reference(name, tmp_path):
     assert run.traffic["state_messages_sent"] == sum(len(k) for k in ref.trigger_ticks)
     # every broadcast reaches every listener exactly once, on every directed link
     fan = scenario.adjacency > 0
-    assert run.traffic["state_messages_delivered"] == sum(
+    assert run.traffic["state_messages_offered"] == sum(
         len(ref.trigger_ticks[j]) * int(fan[:, j].sum()) for j in range(scenario.n_followers))
     manifest, loaded = load_manifest_and_result(tmp_path / "run")
     assert manifest["complete"] is True and manifest["engine"] == "distributed"

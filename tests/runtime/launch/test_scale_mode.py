@@ -37,7 +37,7 @@ def test_scale_mode_equals_process_per_agent_and_reference(tmp_path):
     base = run_distributed(scenario, output=Output(figures=False))
     base_res = base.sim_result(scenario)
     _same(base_res, ref)
-    keys = ("state_messages_sent", "state_messages_delivered", "sync_messages")
+    keys = ("state_messages_sent", "state_messages_offered", "sync_messages")
     for k, mode in ((2, "client"), (3, "peer")):
         run = run_distributed(scenario, topology=Topology(mode=mode, agents_per_process=k),
                               output=Output(tmp_path / f"k{k}", figures=False))

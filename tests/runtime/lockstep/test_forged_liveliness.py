@@ -142,5 +142,5 @@ def test_run_on_a_shared_router_survives_a_flood(mode, pause):
     check_equal_to_reference(scenario, run, "neighbours")
     t = run.traffic
     assert t["rejected_total"] > 0 and set(t["rejected"]) <= set(codec.REJECT_KINDS)
-    assert t["rejected_total"] <= sent.value * 4     # fan-out at most 4
+    assert t["rejected_total"] <= sent.get_obj().value * 4     # fan-out at most 4 (raw: see reap)
     assert any(t["rejected_by_receiver"][f"agent {i}"] for i in range(4))

@@ -112,7 +112,7 @@ def test_crashes_look_the_same_to_the_coordinator_under_both_clocks():
         assert nbr_report.results[a].counters["crashed_at_tick"] == grant_report.results[a].counters[
             "crashed_at_tick"]
         assert nbr_report.results[a].counters["last_tick"] == grant_report.results[a].counters["last_tick"]
-    for key in ("state_messages_sent", "state_messages_delivered", "state_messages_dropped", "crashed"):
+    for key in ("state_messages_sent", "state_messages_offered", "state_messages_dropped", "crashed"):
         assert nbr.traffic[key] == grant.traffic[key], key
     # the coordinator counted every broadcast, the crashed agents' included
     assert nbr_report.counters["state_messages"] == grant_report.counters["state_messages"] \

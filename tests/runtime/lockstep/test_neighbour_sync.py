@@ -52,7 +52,7 @@ def test_neighbour_sync_equals_reference_and_the_coordinator_clock(path, sets, m
                           clock=ClockOptions("neighbours"), output=Output(tmp_path / "run", figures=False))
     res = run.sim_result(scenario)
     _same(res, ref)
-    for key in ("state_messages_sent", "state_messages_delivered", "state_payload_bytes"):
+    for key in ("state_messages_sent", "state_messages_offered", "state_payload_bytes"):
         assert run.traffic[key] == clocked.traffic[key], key
     n, k = scenario.n_followers, scenario.n_ticks
     # one grant; per follower a quiet note every tick it did not broadcast (clock plane; a

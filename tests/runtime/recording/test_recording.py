@@ -68,7 +68,7 @@ def test_replay_writes_a_recording_that_loads_back(run_dir, tmp_path):
     # one arrow per delivery: sender to each listener
     arrows = sum(v for (path, comp), v in instances.items()
                  if path.startswith("/world/broadcasts/") and comp == "Arrows3D:vectors")
-    assert arrows == traffic["state_messages_delivered"]
+    assert arrows == traffic["state_messages_offered"]
     # the time series keep every sample; the geometry every 10th (plus the last)
     assert rows["/plots/error/0"] == k_total and rows["/world/followers/0"] == 31
 
@@ -202,7 +202,7 @@ def test_replay_of_a_plugin_law_draws_what_its_history_has(law_run, tmp_path):
     assert sum(rows[f"/plots/trigger_interval/{i}"] for i in range(n)) == metrics["triggers_total"]
     arrows = sum(v for (path, comp), v in instances.items()
                  if path.startswith("/world/broadcasts/") and comp == "Arrows3D:vectors")
-    assert arrows == traffic["state_messages_delivered"]
+    assert arrows == traffic["state_messages_offered"]
 
 
 def drive_recorded(scenario, parts):
@@ -266,7 +266,7 @@ def test_live_recorder_of_a_plugin_law(law_run, tmp_path):
     # the launcher draws a plug-in's arrows from the result: one per delivery
     arrows = sum(v for (path, comp), v in instances.items()
                  if path.startswith("/world/broadcasts/") and comp == "Arrows3D:vectors")
-    assert arrows == traffic["state_messages_delivered"]
+    assert arrows == traffic["state_messages_offered"]
 
 
 ANALYTICS_PROBE = r"""

@@ -56,7 +56,7 @@ def test_rrd_of_a_live_run_loads_back_with_every_trigger(runs):
     # one arrow per delivery, logged by the receiver from the sender's broadcast position
     arrows = sum(v for (path, comp), v in instances.items()
                  if path.startswith("/world/broadcasts/") and comp == "Arrows3D:vectors")
-    assert arrows == traffic["state_messages_delivered"]
+    assert arrows == traffic["state_messages_offered"]
     # the parts were merged and removed; nothing was written into the run directory
     assert not [p for p in tmp.iterdir() if p.name.startswith(".zenform-rrd-")]
     config = json.loads((tmp / "home" / "cfg" / "rerun" / "analytics.json").read_text())
@@ -98,7 +98,7 @@ def test_rrd_of_a_live_plugin_law_run(tmp_path):
     assert rows["/events/triggers"] == metrics["triggers_total"]
     arrows = sum(v for (path, comp), v in instances.items()
                  if path.startswith("/world/broadcasts/") and comp == "Arrows3D:vectors")
-    assert arrows == traffic["state_messages_delivered"]
+    assert arrows == traffic["state_messages_offered"]
 
 
 def test_no_rerun_import_without_a_recording_option():

@@ -63,7 +63,7 @@ def test_show_a_sim_run(runs):
     for text in ("paper-sec5", "engine", "sim", "followers", "6 directed links; leader heard by 0, 1",
                  "0.2 s, tick 0.001 s (200 ticks)", "fixed_time", "complete", "yes", "wall time",
                  "metrics", "traffic: totals", f"{metrics['triggers_total']:,}",
-                 f"{traffic['state_messages_delivered']:,}"):
+                 f"{traffic['state_messages_offered']:,}"):
         assert text in r.output, text
     assert "{" not in r.output and "[" not in r.output and "faults" not in r.output
 

@@ -109,8 +109,9 @@ def test_any_broadcast_length_over_zenoh():
     seen, said = [], []
     run = run_distributed(scenario, agent_factory=WideAgent,
                           progress=Progress(seen.append, interval=0.0, status=said.append))
-    assert said[:2] == ["compiling the kernel (once)", "starting 4 processes"] and said[-1] == "tick 0"
-    assert len(said) > 3 and all(s.startswith("waiting for agents ") and s.endswith("/4") for s in said[2:-1])
+    # a law without a kernel (no ``warm_up``) is not said to compile one (issue 22, item 10)
+    assert said[:1] == ["starting 4 processes"] and said[-1] == "tick 0"
+    assert len(said) > 2 and all(s.startswith("waiting for agents ") and s.endswith("/4") for s in said[1:-1])
     for i, a in enumerate(agents):
         assert np.array_equal(run.histories[i]["x"], a.history()["x"], equal_nan=True), i
         assert run.trigger_ticks[i] == ticks[i]
@@ -174,6 +175,6 @@ def test_in_process_and_zenoh_give_the_same_run(sync):
         for name, arr in b.histories[i].items():
             assert np.array_equal(a.histories[i][name], arr, equal_nan=True), (i, name)
         assert a.trigger_ticks[i] == b.trigger_ticks[i]
-    for key in ("state_messages_sent", "state_messages_delivered", "state_payload_bytes",
+    for key in ("state_messages_sent", "state_messages_offered", "state_payload_bytes",
                 "sync_messages", "rejected"):
         assert a.traffic[key] == b.traffic[key], key

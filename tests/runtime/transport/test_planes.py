@@ -31,13 +31,13 @@ SYNCS = ["coordinator", "neighbours"]
 
 def check_planes_add_up(t: dict) -> None:
     control, clock = t["planes"]["control"], t["planes"]["clock"]
-    assert t["traffic_version"] == 2
+    assert t["traffic_version"] == 3
     assert control["messages"] + clock["messages"] == t["state_messages_sent"] + t["sync_messages"]
     assert control["payload_bytes"] + clock["payload_bytes"] == t["state_payload_bytes"] + t["sync_payload_bytes"]
     assert control["messages"] == t["state_messages_sent"] > 0
     assert clock["messages"] == clock["grants"] + clock["acks"] + clock["tick_notes"]
     assert clock["admin"]["results"] == t["n_followers"] and clock["admin"]["stops"] == 1
-    assert t["state_messages_offered"] == t["state_messages_delivered"]
+    assert "state_messages_delivered" not in t
     assert t["state_messages_accepted"] == t["state_messages_offered"] - t["state_messages_dropped"]
     assert "ratio_to_periodic" not in t
 

@@ -1,0 +1,271 @@
+"""One tick of a group of the paper's followers in one compiled call, each with its own held rows.
+
+A process hosting several followers (the distributed runtime's scale mode) steps them as
+one group: ``LaneGroup.step(k, helds)`` gives the same states, records and trigger decisions
+as each follower's ``FollowerAgent.step(k, held)``, bit for bit, on the lanes of
+``agents/lanes.py`` (every (follower, axis) pair a lane, the same operations in the same
+order). Unlike ``lanes.lane_ticks``, which reads every neighbour's broadcast from one table
+of the whole swarm, each follower here brings the rows it holds (its own view of its
+neighbours, faults included), and the group is any subset of the swarm. The group's
+followers keep their own objects: their state, record and last-broadcast arrays become
+views into the group's stacked arrays, so ``history()``, ``broadcast()`` and a lone
+``step`` see what the group wrote. ``group_for`` says whether a group applies: the paper's
+law compiled, its own trigger (11), no forced broadcasts, one threshold pair, the lanes'
+case (``lanes.applies``); ``group_stepper`` picks that or a plug-in law's group hook
+(``contract.GROUP_HOOK``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numba.extending import register_jitable
+
+from zenform.agents import lanes
+from zenform.agents.agent import FollowerAgent
+from zenform.agents.contract import GROUP_HOOK
+from zenform.agents.errors import DivergenceError
+from zenform.agents.jit import compiled, warm_marker
+from zenform.agents.kernel import DIVERGED, OK, _table, _tick_times, end_group_tick
+from zenform.agents.lanes import (
+    A_F,
+    A_IJ,
+    B_I,
+    BAD,
+    DEGREE,
+    GAINS,
+    HAS,
+    HELD_V,
+    HELD_X,
+    I_AXIS,
+    I_NBR,
+    I_OWN,
+    LANES,
+    NBR,
+    S_AF,
+    S_DELTA,
+    S_V,
+    S_X,
+    TF,
+    USE_Q,
+    D,
+    M,
+)
+from zenform.agents.params import unpack
+
+_GAIN_ROWS = lanes._GAIN_ROWS
+_STATE_ROWS = ((S_X, 0), (S_V, 1), (S_DELTA, 2), (S_AF, 3))    # lane rows, kernel's X, V, DELTA, AF
+
+
+@register_jitable
+def _fill(fp, vec, glob, nbr, nbr_start, a, kmax):
+    """``lanes._fill`` for a group: follower i of the group is follower ``glob[i]`` of the
+    swarm (its own column in the time table), its neighbours ``nbr`` are the swarm's."""
+    N = fp.shape[0]
+    n_blocks = (3 * N + LANES - 1) // LANES
+    block = (NBR + 4 * kmax) * LANES
+    w = np.zeros(n_blocks * block)
+    idx = np.zeros((n_blocks, I_NBR + kmax, LANES), dtype=np.int64)
+    for i in range(N):
+        for c in range(3):
+            blk, ln = divmod(3 * i + c, LANES)
+            p = blk * block + ln
+            for g in range(12):
+                w[p + (GAINS + g) * LANES] = vec[i, _GAIN_ROWS[g], c]
+            w[p + B_I * LANES] = fp[i, 0]
+            w[p + DEGREE * LANES] = fp[i, 1]
+            w[p + TF * LANES] = fp[i, 2]
+            w[p + A_F * LANES] = fp[i, 3]
+            w[p + USE_Q * LANES] = fp[i, 6]
+            w[p + M * LANES] = fp[i, 8]
+            idx[blk, I_OWN, ln] = 6 + 6 * glob[i] + c
+            idx[blk, I_AXIS, ln] = c
+            for r in range(nbr_start[i + 1] - nbr_start[i]):
+                base = p + (NBR + 4 * r) * LANES
+                w[base + A_IJ * LANES] = a[nbr_start[i] + r]
+                w[base + HAS * LANES] = 1.0
+                idx[blk, I_NBR + r, ln] = 6 + 6 * nbr[nbr_start[i] + r] + c
+    return w, idx, block
+
+
+@compiled
+def group_lanes(fp, vec, glob, nbr, nbr_start, a):
+    """The group's lane buffer, index array and block size (``_fill``)."""
+    kmax = 0
+    for i in range(fp.shape[0]):
+        kmax = max(kmax, nbr_start[i + 1] - nbr_start[i])
+    return _fill(fp, vec, glob, nbr, nbr_start, a, kmax)
+
+
+@compiled
+def group_tick(fp, ip, vec, phases, offsets, w, idx, block, nbr_start, k, states, held, noise,
+               aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, went, bcast):
+    """Tick k of the group on its lanes (``group_lanes``): follower i holds the rows
+    ``held[nbr_start[i]:nbr_start[i+1]]`` and draws ``noise[i]`` (substeps, 3); states,
+    records and triggers as ``lanes.lane_ticks`` leaves them (``went[i]``: follower i
+    broadcasts). Returns (status, the first failing follower or -1)."""
+    N = states.shape[0]
+    kmax = idx.shape[1] - I_NBR
+    P0 = unpack(fp[0], ip[0], vec[0], nbr_start[0:0], vec[0, 0, 0:0], phases, offsets)
+    table = _table(P0)
+    h = P0.tick / P0.substeps
+    _tick_times(P0, k, table, True)
+    for i in range(N):
+        for c in range(3):
+            blk, ln = divmod(3 * i + c, LANES)
+            p = blk * block + ln
+            for row, srow in _STATE_ROWS:
+                w[p + row * LANES] = states[i, srow, c]
+            for r in range(nbr_start[i + 1] - nbr_start[i]):
+                base = p + (NBR + 4 * r) * LANES
+                w[base + HELD_X * LANES] = held[nbr_start[i] + r, c]
+                w[base + HELD_V * LANES] = held[nbr_start[i] + r, 3 + c]
+    for s in range(P0.substeps):
+        for i in range(N):
+            for c in range(3):
+                blk, ln = divmod(3 * i + c, LANES)
+                w[blk * block + ln + D * LANES] = noise[i, s, c]
+        for b in range(idx.shape[0]):
+            n = min(LANES, 3 * N - b * LANES)
+            lanes._errors(w, b * block, idx[b], table[s], n, kmax)
+            lanes._substep(w, b * block, h, n)
+        if s == 0:
+            _aux(w, block, aux_first)
+    _aux(w, block, aux_last)
+    for i in range(N):
+        for c in range(3):
+            blk, ln = divmod(3 * i + c, LANES)
+            for row, srow in _STATE_ROWS:
+                states[i, srow, c] = w[blk * block + ln + row * LANES]
+    for i in range(N):
+        for c in range(3):
+            blk, ln = divmod(3 * i + c, LANES)
+            if w[blk * block + ln + BAD * LANES] > 0.0:
+                return DIVERGED, i
+    n_fired[:] = 0
+    end_group_tick(k, states, aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, went, bcast)
+    return OK, -1
+
+
+@register_jitable
+def _aux(w, block, out):
+    """The AUX rows of every lane into ``out`` (N, 4, 3)."""
+    for i in range(out.shape[0]):
+        for c in range(3):
+            blk, ln = divmod(3 * i + c, LANES)
+            for q in range(4):
+                out[i, q, c] = w[blk * block + ln + (lanes.AUX + q) * LANES]
+
+
+def _eligible(agent) -> bool:
+    """The paper's law, compiled, deciding with its own trigger (11) and nothing forced."""
+    return (type(agent) is FollowerAgent and agent._packed is not None and agent._trigger is None
+            and not agent._forcing)
+
+
+def group_stepper(agents: list) -> Callable[[int, list], list[bool]] | None:
+    """What steps ``agents`` (two or more followers) as one group, ``stepper(k, helds)`` ->
+    whether each broadcasts: the paper's law on lanes (``group_for``), or a plug-in law's
+    group hook (``contract.GROUP_HOOK``) when every agent is of one class that has it;
+    None: each agent ``step``s alone."""
+    if len(agents) < 2:
+        return None
+    cls = type(agents[0])
+    hook = getattr(cls, GROUP_HOOK, None)
+    if hook is not None and all(type(a) is cls for a in agents):
+        return lambda k, helds: [bool(f) for f in hook(agents, k, helds)]
+    group = group_for(agents)
+    return None if group is None else group.step
+
+
+def group_for(agents: list) -> LaneGroup | None:
+    """A ``LaneGroup`` of ``agents`` (two or more), or None where one does not apply."""
+    if len(agents) < 2 or not all(_eligible(a) for a in agents):
+        return None
+    if len({tuple(a._kernel_eps) for a in agents}) != 1:
+        return None
+    fp, ip = (np.stack([a._packed[j] for a in agents]) for j in range(2))
+    return LaneGroup(agents) if lanes.applies(fp, ip) else None
+
+
+class LaneGroup:
+    """The followers ``agents`` (``FollowerAgent``, ``group_for``), stepped one tick at a time."""
+
+    def __init__(self, agents: list):
+        self.agents = list(agents)
+        packed = [a._packed for a in agents]
+        self.fp, self.ip, self.vec = (np.ascontiguousarray(np.stack([p[j] for p in packed])) for j in range(3))
+        self.phases, self.offsets = packed[0][5], packed[0][6]
+        nbr = np.concatenate([p[3] for p in packed]).astype(np.int64)
+        wts = np.concatenate([p[4] for p in packed]).astype(float)
+        self.nbr_start = np.concatenate([[0], np.cumsum([len(p[3]) for p in packed])]).astype(np.int64)
+        glob = np.array([a.index for a in agents], dtype=np.int64)
+        self.w, self.idx, self.block = group_lanes(self.fp, self.vec, glob, nbr, self.nbr_start, wts)
+        self.eps_x, self.eps_v = agents[0]._kernel_eps
+        self._adopt()
+        n = len(agents)
+        self.fired = np.empty((n, 1), dtype=np.int64)
+        self.n_fired = np.zeros(n, dtype=np.int64)
+        self.went = np.zeros(n, dtype=np.bool_)
+        self.bcast = np.empty((n, 6))
+        self.noise = np.empty((n, agents[0].disturbance.substeps, 3))
+        self.n_held = int(self.nbr_start[-1])
+        self.started = False
+
+    def _adopt(self) -> None:
+        """Stack the agents' kernel arrays (``FollowerAgent.kernel_buffers``) and make each
+        agent's own arrays views into the stacks."""
+        bufs = [a.kernel_buffers() for a in self.agents]
+        self.states, self.last, self.rec, self.aux_first, self.aux_last = (
+            np.stack([getattr(b, name) for b in bufs]) for name in ("state", "last", "record", "aux_first", "aux_last"))
+        for i, a in enumerate(self.agents):
+            a.state.buffer = self.states[i]
+            a._last, a._rec_buf = self.last[i], self.rec[i]
+            a._aux_first, a._aux_last = self.aux_first[i], self.aux_last[i]
+            a._rec = {name: a._rec_buf[r] for r, name in enumerate(a._rec)}
+
+    def step(self, k: int, helds: list[np.ndarray]) -> list[bool]:
+        """Tick k of every agent, follower i integrating with ``helds[i]`` (K_i, 6); whether
+        each broadcasts (its trigger tick recorded as ``step`` records it). Raises
+        ``DivergenceError`` for the first follower that diverged."""
+        if not self.started:            # alpha_f(0) = alpha(0), as each agent's first ``step``
+            for a, h in zip(self.agents, helds, strict=True):
+                a.start(np.ascontiguousarray(h, dtype=float).reshape(len(a.neighbours), 6))
+            self.started = True
+        noise = self.noise
+        for i, a in enumerate(self.agents):
+            noise[i] = a._noise_for(k)
+        held = np.concatenate(helds, dtype=float) if helds else np.empty((0, 6))
+        if held.shape != (self.n_held, 6):
+            raise ValueError(f"the group holds {self.n_held} rows of 6, not {held.shape}")
+        status, who = group_tick(self.fp, self.ip, self.vec, self.phases, self.offsets, self.w, self.idx,
+                                 self.block, self.nbr_start, k, self.states, held, self.noise, self.aux_first,
+                                 self.aux_last, self.rec, self.last, self.eps_x, self.eps_v, self.fired,
+                                 self.n_fired, self.went, self.bcast)
+        if status != OK:
+            a = self.agents[who]
+            raise DivergenceError(a.index, k, k * a.params.tick, "non-finite or exploding state")
+        out = self.went.tolist()
+        for a, went in zip(self.agents, out, strict=True):
+            if went:
+                a.trigger_ticks.append(k)
+        return out
+
+
+def warm(scenario) -> None:
+    """Compile ``group_tick`` into the kernel cache (once: its ``jit.warm_marker``), so that
+    the processes that step groups of ``scenario``'s followers load it instead."""
+    marker = warm_marker("group_tick", __file__)
+    if marker.exists() or scenario.n_followers < 2:
+        return
+    agents = [FollowerAgent(scenario, i) for i in range(2)]
+    group = group_for(agents)
+    if group is None:
+        return
+    try:
+        group.step(0, [np.zeros((len(a.neighbours), 6)) for a in agents])
+    except DivergenceError:
+        pass                        # (zeros held: the values do not matter, the compiled code does)
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    marker.touch()
