@@ -29,73 +29,31 @@ from zenform.agents.errors import DivergenceError
 from zenform.agents.jit import compiled, warm_marker
 from zenform.agents.kernel import DIVERGED, OK, _table, _tick_times, end_group_tick
 from zenform.agents.lanes import (
-    A_F,
-    A_IJ,
-    B_I,
     BAD,
-    DEGREE,
-    GAINS,
-    HAS,
     HELD_V,
     HELD_X,
-    I_AXIS,
     I_NBR,
-    I_OWN,
     LANES,
     NBR,
     S_AF,
     S_DELTA,
     S_V,
     S_X,
-    TF,
-    USE_Q,
     D,
-    M,
 )
+from zenform.agents.lanes import _fill as fill_lanes
 from zenform.agents.params import unpack
 
-_GAIN_ROWS = lanes._GAIN_ROWS
 _STATE_ROWS = ((S_X, 0), (S_V, 1), (S_DELTA, 2), (S_AF, 3))    # lane rows, kernel's X, V, DELTA, AF
-
-
-@register_jitable
-def _fill(fp, vec, glob, nbr, nbr_start, a, kmax):
-    """``lanes._fill`` for a group: follower i of the group is follower ``glob[i]`` of the
-    swarm (its own column in the time table), its neighbours ``nbr`` are the swarm's."""
-    N = fp.shape[0]
-    n_blocks = (3 * N + LANES - 1) // LANES
-    block = (NBR + 4 * kmax) * LANES
-    w = np.zeros(n_blocks * block)
-    idx = np.zeros((n_blocks, I_NBR + kmax, LANES), dtype=np.int64)
-    for i in range(N):
-        for c in range(3):
-            blk, ln = divmod(3 * i + c, LANES)
-            p = blk * block + ln
-            for g in range(12):
-                w[p + (GAINS + g) * LANES] = vec[i, _GAIN_ROWS[g], c]
-            w[p + B_I * LANES] = fp[i, 0]
-            w[p + DEGREE * LANES] = fp[i, 1]
-            w[p + TF * LANES] = fp[i, 2]
-            w[p + A_F * LANES] = fp[i, 3]
-            w[p + USE_Q * LANES] = fp[i, 6]
-            w[p + M * LANES] = fp[i, 8]
-            idx[blk, I_OWN, ln] = 6 + 6 * glob[i] + c
-            idx[blk, I_AXIS, ln] = c
-            for r in range(nbr_start[i + 1] - nbr_start[i]):
-                base = p + (NBR + 4 * r) * LANES
-                w[base + A_IJ * LANES] = a[nbr_start[i] + r]
-                w[base + HAS * LANES] = 1.0
-                idx[blk, I_NBR + r, ln] = 6 + 6 * nbr[nbr_start[i] + r] + c
-    return w, idx, block
 
 
 @compiled
 def group_lanes(fp, vec, glob, nbr, nbr_start, a):
-    """The group's lane buffer, index array and block size (``_fill``)."""
+    """The group's lane buffer, index array and block size (``lanes._fill``)."""
     kmax = 0
     for i in range(fp.shape[0]):
         kmax = max(kmax, nbr_start[i + 1] - nbr_start[i])
-    return _fill(fp, vec, glob, nbr, nbr_start, a, kmax)
+    return fill_lanes(fp, vec, glob, nbr, nbr_start, a, kmax)
 
 
 @compiled

@@ -135,9 +135,11 @@ def _slot(i, c, block):
 
 
 @register_jitable
-def _fill(fp, vec, nbr, nbr_start, a, kmax):
+def _fill(fp, vec, glob, nbr, nbr_start, a, kmax):
     """The flat lane buffer (blocks of ``block = rows * LANES``) with the constant rows set,
-    the index array (blocks, 2 + kmax, LANES), and ``block``."""
+    the index array (blocks, 2 + kmax, LANES), and ``block``. Follower i of ``fp`` is follower
+    ``glob[i]`` of the swarm (its column of the broadcast table; the whole swarm:
+    ``arange(N)``), its neighbours ``nbr`` are the swarm's."""
     N = fp.shape[0]
     n_blocks = (3 * N + LANES - 1) // LANES
     block = (NBR + 4 * kmax) * LANES
@@ -155,7 +157,7 @@ def _fill(fp, vec, nbr, nbr_start, a, kmax):
             w[p + A_F * LANES] = fp[i, 3]
             w[p + USE_Q * LANES] = fp[i, 6]
             w[p + M * LANES] = fp[i, 8]             # input_gain
-            idx[blk, I_OWN, ln] = 6 + 6 * i + c
+            idx[blk, I_OWN, ln] = 6 + 6 * glob[i] + c
             idx[blk, I_AXIS, ln] = c
             for r in range(nbr_start[i + 1] - nbr_start[i]):
                 base = p + (NBR + 4 * r) * LANES
@@ -175,7 +177,7 @@ def lane_ticks(fp, ip, vec, nbr, nbr_start, a, phases, offsets, k0, nk, states, 
     for i in range(N):
         kmax = max(kmax, nbr_start[i + 1] - nbr_start[i])
     P0 = unpack(fp[0], ip[0], vec[0], nbr[0:0], a[0:0], phases, offsets)
-    w, idx, block = _fill(fp, vec, nbr, nbr_start, a, kmax)
+    w, idx, block = _fill(fp, vec, np.arange(N), nbr, nbr_start, a, kmax)
     for i in range(N):
         refine[i] = max(refine[i], 1)
     # the buffer goes in as an argument: built here, its loops did not vectorize

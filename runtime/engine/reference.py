@@ -13,6 +13,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from typing import NoReturn
 
 import numpy as np
 
@@ -126,10 +127,7 @@ def _run_faulted(scenario, agents, progress):
             sent += len(fired)
             t_last = _report(progress, k + 1, n_ticks, sent, t_last)
     except Exception as exc:
-        failed = law_failed(exc, agents, ticks, i, k)
-        if failed is None:
-            raise
-        raise failed from exc
+        raise_law_failed(exc, agents, ticks, i, k)
     events = faults.crash_events(scenario)
     for box in inboxes:
         box.finish()
@@ -161,10 +159,7 @@ def _run_stepwise(scenario, agents, progress) -> list[list[int]]:
             sent += len(fired)
             t_last = _report(progress, k + 1, n_ticks, sent, t_last)
     except Exception as exc:
-        failed = law_failed(exc, agents, ticks, i, k)
-        if failed is None:
-            raise
-        raise failed from exc
+        raise_law_failed(exc, agents, ticks, i, k)
     return ticks
 
 
@@ -182,6 +177,15 @@ def law_failed(exc: BaseException, agents: list, ticks: list[list[int]], i: int,
     except Exception:  # noqa: BLE001 - a law broken beyond its step: the error without the record
         record = None
     return law_error(exc, i, k, record)
+
+
+def raise_law_failed(exc: Exception, agents: list, ticks: list[list[int]], i: int, k: int) -> NoReturn:
+    """Raise ``exc`` as ``law_failed`` gives it (the record so far), or itself when it is not
+    the law's."""
+    failed = law_failed(exc, agents, ticks, i, k)
+    if failed is None:
+        raise exc
+    raise failed from exc
 
 
 def _run_grouped(scenario, agents, progress, status=None) -> None:
