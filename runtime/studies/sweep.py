@@ -215,7 +215,7 @@ def run_sweep(grid: Grid, *, out: str | Path, options: SweepOptions | None = Non
         store.compact(out, keys)
     rows = store.read_rows(out)
     rows_in_grid = [rows[t.key] for t in tasks]
-    _write_outputs(out, grid, rows_in_grid, keys, options.distributed)
+    _write_outputs(out, grid, rows_in_grid, keys, options.distributed, presentation(base).suffix("error"))
     return rows_in_grid
 
 
@@ -245,8 +245,10 @@ def _drain(finished: Finished, out: Path, keys: list[str], tally: Tally,
                 progress(tally.snapshot(running))
 
 
-def _write_outputs(out: Path, grid: Grid, rows: list[dict], keys: list[str], distributed: bool) -> None:
-    unit = presentation(load_scenario(grid.scenario_path, list(grid.overrides))).suffix("error")
+def _write_outputs(out: Path, grid: Grid, rows: list[dict], keys: list[str], distributed: bool,
+                   unit: str) -> None:
+    """The tables, ``sweep.json`` and the plot from ``rows``; ``unit``: the law's error unit
+    as `` (UNIT)`` (``metrics.Presentation.suffix``)."""
     write_table(out, rows, keys, unit)
     (out / "sweep.json").write_text(json.dumps({"scenario": grid.scenario_path, "overrides": list(grid.overrides),
                                                 "vary": list(grid.vary), "seeds": grid.seeds,
