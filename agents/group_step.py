@@ -23,7 +23,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from zenform.agents import lanes
-from zenform.agents.agent import FollowerAgent
+from zenform.agents.agent import STEP_NOISE_CHUNK, FollowerAgent
 from zenform.agents.contract import GROUP_HOOK
 from zenform.agents.errors import DivergenceError
 from zenform.agents.jit import compiled, warm_marker
@@ -44,6 +44,9 @@ from zenform.agents.lanes import (
 from zenform.agents.lanes import _fill as fill_lanes
 from zenform.agents.params import unpack
 
+#: ticks of disturbance a group draws for each of its agents at a time (``LaneGroup._draw``):
+#: as many as an agent stepping alone, so the chunks cost no more memory than theirs
+NOISE_CHUNK = STEP_NOISE_CHUNK
 _STATE_ROWS = ((S_X, 0), (S_V, 1), (S_DELTA, 2), (S_AF, 3))    # lane rows, kernel's X, V, DELTA, AF
 
 
@@ -57,18 +60,21 @@ def group_lanes(fp, vec, glob, nbr, nbr_start, a):
 
 
 @compiled
-def group_tick(fp, ip, vec, phases, offsets, w, idx, block, nbr_start, k, states, held, noise,
+def group_tick(fp, ip, vec, phases, offsets, w, idx, block, nbr_start, who, k, states, held, noise,
                aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, went, bcast):
     """Tick k of the group on its lanes (``group_lanes``): follower i holds the rows
     ``held[nbr_start[i]:nbr_start[i+1]]`` and draws ``noise[i]`` (substeps, 3); states,
     records and triggers as ``lanes.lane_ticks`` leaves them (``went[i]``: follower i
-    broadcasts). Returns (status, the first failing follower or -1)."""
+    broadcasts). The formation's functions of time are evaluated for the group's first
+    follower and ``who`` only (the rest of the group and every neighbour: ``group_needs``),
+    not the whole swarm. Returns (status, the first failing follower or -1)."""
     N = states.shape[0]
     kmax = idx.shape[1] - I_NBR
-    P0 = unpack(fp[0], ip[0], vec[0], nbr_start[0:0], vec[0, 0, 0:0], phases, offsets)
+    # P0 as the first follower with ``who`` for neighbours: ``_time_values`` fills their columns
+    P0 = unpack(fp[0], ip[0], vec[0], who, np.zeros(who.shape[0]), phases, offsets)
     table = _table(P0)
     h = P0.tick / P0.substeps
-    _tick_times(P0, k, table, True)
+    _tick_times(P0, k, table, False)
     for i in range(N):
         for c in range(3):
             blk, ln = divmod(3 * i + c, LANES)
@@ -104,6 +110,13 @@ def group_tick(fp, ip, vec, phases, offsets, w, idx, block, nbr_start, k, states
     n_fired[:] = 0
     end_group_tick(k, states, aux_first, aux_last, rec, last, eps_x, eps_v, fired, n_fired, went, bcast)
     return OK, -1
+
+
+def group_needs(index: np.ndarray, nbr: np.ndarray) -> np.ndarray:
+    """The followers whose formation offsets a group's tick reads, but ``index[0]``: the
+    group's own (``index``) and their neighbours (``nbr``), each once."""
+    need = np.unique(np.concatenate([index, nbr]).astype(np.int64))
+    return need[need != index[0]]
 
 
 @register_jitable
@@ -160,6 +173,7 @@ class LaneGroup:
         self.nbr_start = np.concatenate([[0], np.cumsum([len(p[3]) for p in packed])]).astype(np.int64)
         glob = np.array([a.index for a in agents], dtype=np.int64)
         self.w, self.idx, self.block = group_lanes(self.fp, self.vec, glob, nbr, self.nbr_start, wts)
+        self.who = group_needs(glob, nbr)
         self.eps_x, self.eps_v = agents[0]._kernel_eps
         self._adopt()
         n = len(agents)
@@ -168,6 +182,9 @@ class LaneGroup:
         self.went = np.zeros(n, dtype=np.bool_)
         self.bcast = np.empty((n, 6))
         self.noise = np.empty((n, agents[0].disturbance.substeps, 3))
+        self.noise_chunk = np.empty((n, NOISE_CHUNK, agents[0].disturbance.substeps, 3))
+        self.noise_rows = list(self.noise_chunk)    # each agent's chunk of draws, once adopted
+        self.noise_start = -1                       # the tick of the chunk's first row
         self.n_held = int(self.nbr_start[-1])
         self.started = False
 
@@ -183,6 +200,25 @@ class LaneGroup:
             a._aux_first, a._aux_last = self.aux_first[i], self.aux_last[i]
             a._rec = {name: a._rec_buf[r] for r, name in enumerate(a._rec)}
 
+    def _draw(self, k: int) -> None:
+        """Tick k's disturbance of every agent into ``noise``. The group draws
+        ``NOISE_CHUNK`` ticks at a time into the agents' own chunks (``Disturbance.fill``,
+        each from its own generator, in order: the same values), adopted as views into its
+        stack, and copies one tick of them per step; once an agent has drawn on its own
+        (stepped alone past the chunk), each agent's own chunk is read instead."""
+        agents, rows = self.agents, self.noise_rows
+        j = k - self.noise_start
+        if not (0 <= j < NOISE_CHUNK and all(a._noise is row for a, row in zip(agents, rows, strict=True))):
+            if not all(a.disturbance.drawn == k for a in agents):
+                for i, a in enumerate(agents):
+                    self.noise[i] = a._noise_for(k)
+                return
+            for a, row in zip(agents, rows, strict=True):
+                a.disturbance.fill(row)
+                a._noise, a._noise_start = row, k
+            self.noise_start, j = k, 0
+        np.copyto(self.noise, self.noise_chunk[:, j])
+
     def step(self, k: int, helds: list[np.ndarray]) -> list[bool]:
         """Tick k of every agent, follower i integrating with ``helds[i]`` (K_i, 6); whether
         each broadcasts (its trigger tick recorded as ``step`` records it). Raises
@@ -191,18 +227,16 @@ class LaneGroup:
             for a, h in zip(self.agents, helds, strict=True):
                 a.start(np.ascontiguousarray(h, dtype=float).reshape(len(a.neighbours), 6))
             self.started = True
-        noise = self.noise
-        for i, a in enumerate(self.agents):
-            noise[i] = a._noise_for(k)
+        self._draw(k)
         held = np.concatenate(helds, dtype=float) if helds else np.empty((0, 6))
         if held.shape != (self.n_held, 6):
             raise ValueError(f"the group holds {self.n_held} rows of 6, not {held.shape}")
-        status, who = group_tick(self.fp, self.ip, self.vec, self.phases, self.offsets, self.w, self.idx,
-                                 self.block, self.nbr_start, k, self.states, held, self.noise, self.aux_first,
+        status, failed = group_tick(self.fp, self.ip, self.vec, self.phases, self.offsets, self.w, self.idx,
+                                 self.block, self.nbr_start, self.who, k, self.states, held, self.noise, self.aux_first,
                                  self.aux_last, self.rec, self.last, self.eps_x, self.eps_v, self.fired,
                                  self.n_fired, self.went, self.bcast)
         if status != OK:
-            a = self.agents[who]
+            a = self.agents[failed]
             raise DivergenceError(a.index, k, k * a.params.tick, "non-finite or exploding state")
         out = self.went.tolist()
         for a, went in zip(self.agents, out, strict=True):

@@ -4,6 +4,7 @@
     python bench/scale.py --sizes 64 256 --graphs ring --k 16 --sync neighbours
     python bench/scale.py --skip-engine --duration 0.3      # the distributed runs only
     python bench/scale.py --smoke                           # seconds: 12 followers, K = 4, 30 ticks
+    python bench/scale.py --sizes 16 64 --diff --sync both --faults loss=0.2,delay=2 --skip-engine
 
 Scenarios are built in code (``zenform.agents.graphs``): the paper's law and gains
 (``scenarios/paper.toml``), a ring (each follower hears one on each side) or k_nearest
@@ -20,6 +21,14 @@ per agent-tick (the agents' ``compute_s``: the scalar or group step inside the n
 engine's CPU per agent-tick; start-up (launch to the first tick; the coordinator's
 ``startup_s``) and wall time; peak memory: the sum of every process's peak RSS (VmHWM). JSON
 to bench/results/scale.json (``--json PATH``; ``--json -`` to skip).
+
+``--diff``: after each distributed run, the in-process engine on the very same scenario (the
+distributed run's duration; also with ``--skip-engine``, which skips only the rate run) and a
+bit-for-bit comparison: every series (NaN equal to NaN), every follower's trigger ticks, the
+counted state messages (sent and offered, against ``traffic_model.periodic_baseline`` of the
+engine's triggers) and, with faults, the fault events. Column ``equal``: ``yes``, or ``NO``
+and what differs first. ``--sync both``: one row per clock. ``--faults loss=P,delay=D``: the
+scenario's ``[faults]`` table (``delay`` is ``delay_ticks``; any other scalar key as named).
 """
 
 from __future__ import annotations
@@ -33,6 +42,8 @@ import time
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 from zenform.agents import graphs  # noqa: E402
@@ -41,21 +52,51 @@ from zenform.runtime.engine.reference import run_reference  # noqa: E402
 from zenform.runtime.launch.launcher import check_agents_per_process, run_distributed  # noqa: E402
 from zenform.runtime.launch.options import Topology  # noqa: E402
 from zenform.runtime.lockstep.options import ClockOptions, Progress, Timeouts  # noqa: E402
+from zenform.runtime.network import faults as fault_record  # noqa: E402
+from zenform.runtime.results.diff import compare_array, compare_triggers  # noqa: E402
+from zenform.runtime.results.traffic_model import periodic_baseline  # noqa: E402
 
 TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 
 
-def build(n: int, graph: str, duration: float, seed: int = 0):
-    """The paper's law on ``graph`` (``ring``: one each side; ``k_nearest``: k = 3) of n followers,
-    each starting at most 1 m outside its place (twice the polygon's radius for small n): the
-    paper's stiff law on its Euler substeps diverges in tick 0 from ~10 m off (n = 512)."""
+#: ``--faults`` short names of ``[faults]`` keys
+FAULT_ALIASES = {"delay": "delay_ticks"}
+
+
+def build_data(n: int, graph: str, duration: float, seed: int = 0, faults: dict | None = None) -> dict:
+    """The scenario data (TOML tables) of ``build``."""
     base = tomllib.loads((ROOT / "scenarios" / "paper.toml").read_text())
     adj = graphs.ring(n, 1) if graph == "ring" else graphs.k_nearest(n, 3, seed)
     adj, b = graphs.with_leader(adj, leader_every=8)
     radius = 0.5 + 0.02 * n
     data = graphs.swarm_data(base, n, adj, b, radius=radius, spacing=min(2 * radius, radius + 1.0))
     data["time"]["duration"] = float(duration)
-    return scenario_from_dict(data, f"{graph}-{n}")
+    if faults:
+        data["faults"] = dict(faults)
+    return data
+
+
+def build(n: int, graph: str, duration: float, seed: int = 0, faults: dict | None = None):
+    """The paper's law on ``graph`` (``ring``: one each side; ``k_nearest``: k = 3) of n followers,
+    each starting at most 1 m outside its place (twice the polygon's radius for small n): the
+    paper's stiff law on its Euler substeps diverges in tick 0 from ~10 m off (n = 512).
+    ``faults``: the ``[faults]`` table (e.g. ``{"loss": 0.2, "delay_ticks": 2}``)."""
+    return scenario_from_dict(build_data(n, graph, duration, seed, faults), f"{graph}-{n}")
+
+
+def parse_faults(text: str | None) -> dict:
+    """``loss=0.2,delay=2`` as a ``[faults]`` table: ``{"loss": 0.2, "delay_ticks": 2}``."""
+    out: dict = {}
+    for item in filter(None, (p.strip() for p in (text or "").split(","))):
+        key, sep, value = item.partition("=")
+        if not sep or not value.strip():
+            raise argparse.ArgumentTypeError(f"--faults: {item!r} is not KEY=VALUE")
+        key = FAULT_ALIASES.get(key.strip(), key.strip())
+        try:
+            out[key] = int(value) if value.strip().lstrip("-").isdigit() else float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--faults: {key} = {value!r} is not a number") from None
+    return out
 
 
 def machine_busy_s() -> float:
@@ -122,7 +163,8 @@ def steady(snaps: list[tuple[float, int, float, float]], n: int) -> dict:
             "machine_cpu_us": (m1 - m0) / at * 1e6, "own_cpu_us": (o1 - o0) / at * 1e6}
 
 
-def distributed(sc, per, sync: str) -> dict:
+def distributed(sc, per, sync: str) -> tuple[dict, object]:
+    """The distributed run's figures and the run itself (``DistributedRun``)."""
     n = int(sc.n_followers)
     watch = Watch()
     snaps: list = []
@@ -151,7 +193,7 @@ def distributed(sc, per, sync: str) -> dict:
         rates.update(ticks_per_s=tps, agent_ticks_per_s=None if tps is None else tps * n)
     return {"k": k, "processes": -(-n // k), **rates, "startup_s": run.timing["startup_s"],
             "wall_s": wall, "law_compute_us": compute, "peak_rss_mib": sum(watch.peak.values()) / 1024,
-            "state_messages": run.traffic["state_messages_sent"], "traffic": _in_process(run.traffic)}
+            "state_messages": run.traffic["state_messages_sent"], "traffic": _in_process(run.traffic)}, run
 
 
 def _in_process(traffic: dict) -> dict:
@@ -176,6 +218,63 @@ def engine(sc) -> dict:
             **out, "peak_rss_mib": peak_rss_kib(os.getpid()) / 1024}
 
 
+def counted(sc, run, ref) -> dict[str, tuple[int, int]]:
+    """The state messages the distributed run counted beside those the engine's triggers imply."""
+    model = periodic_baseline(sc, ref.trigger_ticks)
+    return {k: (int(run.traffic[k]), int(model[k])) for k in ("state_messages_sent", "state_messages_offered")}
+
+
+def fault_rows(events) -> np.ndarray:
+    """A run's fault events in ``faults.npz`` order ((0, 6) without faults)."""
+    return fault_record.event_array([] if events is None else events)
+
+
+def _tick(k: int | None) -> str:
+    return "none" if k is None else str(k)
+
+
+def _first(arrays, triggers, per_follower, counts, faults) -> str | None:
+    """What differs first: the array or trigger list that parts earliest, else a count, else the faults."""
+    parted = [(d.first_tick if d.first_tick is not None else -1, d.name, d) for d in arrays if not d.equal]
+    if not triggers.equal:
+        parted.append((triggers.first_tick if triggers.first_tick is not None else -1, "triggers", triggers))
+    if parted:
+        tick, name, d = min(parted, key=lambda p: (p[0], p[1]))
+        if name == "triggers" and per_follower:
+            t = min(per_follower, key=lambda x: x.first_tick)
+            return (f"triggers: follower {t.follower}, #{t.index}: tick {_tick(t.tick_a)} distributed, "
+                    f"{_tick(t.tick_b)} engine")
+        where = f" from tick {tick}" if tick >= 0 else ""
+        return f"{name}{where}: {d.note or f'{d.n_differ} entries, max |diff| {d.max_abs:.3g}'}"
+    for key, (a, b) in counts.items():
+        if a != b:
+            return f"{key}: {a} distributed, {b} engine"
+    if faults is not None:
+        return f"fault events: {faults[0]} distributed, {faults[1]} engine (or their rows)"
+    return None
+
+
+def compare(sc, run, ref) -> dict:
+    """The distributed run against the engine's ``ref`` of the same scenario, bit for bit."""
+    dist = run.sim_result(sc)
+    names = list(ref.series) + [name for name in dist.series if name not in ref.series]
+    arrays = [compare_array(name, dist.series.get(name), ref.series.get(name)) for name in names]
+    triggers, per_follower = compare_triggers(dist.trigger_ticks, ref.trigger_ticks)
+    counts = counted(sc, run, ref)
+    ea, eb = fault_rows(run.fault_events), fault_rows(ref.fault_events)
+    faults = None if ea.shape == eb.shape and np.array_equal(ea, eb) else (len(ea), len(eb))
+    first = _first(arrays, triggers, per_follower, counts, faults)
+    return {"equal": first is None, "first": first, "arrays": names, "triggers": int(triggers.shape_b[0]),
+            "counts": {k: list(v) for k, v in counts.items()}, "fault_events": [len(ea), len(eb)]}
+
+
+def diff_row(sc, run) -> dict:
+    """``compare`` against a fresh ``run_reference`` of ``sc``, with the engine's wall time."""
+    t0 = time.perf_counter()
+    ref = run_reference(sc)
+    return {**compare(sc, run, ref), "engine_wall_s": time.perf_counter() - t0}
+
+
 HEAD = (f"{'graph':>9} {'N':>5} {'K':>4} {'procs':>5} {'ticks/s':>8} {'agent-t/s':>10} {'engine':>9} {'ratio':>6} "
         f"{'CPU us/at':>9} {'own':>6} {'law us':>7} {'eng us':>7} {'start s':>8} {'wall s':>7} {'peak MiB':>9}")
 
@@ -192,12 +291,24 @@ def line(graph: str, n: int, d: dict, e: dict) -> str:
             f"{f(d['peak_rss_mib'], '9.0f')}")
 
 
+def tail(sync: str | None, diff: dict | None) -> str:
+    """The ``sync`` and ``equal`` columns (each only when asked for)."""
+    out = "" if sync is None else f" {sync:>11}"
+    if diff is not None:
+        out += " yes" if diff["equal"] else f" NO: {diff['first']}"
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[16, 64, 256, 1024])
     ap.add_argument("--graphs", nargs="+", choices=["ring", "k_nearest"], default=["ring", "k_nearest"])
     ap.add_argument("--k", default="auto", help="agents per process: a whole number or auto")
-    ap.add_argument("--sync", choices=["coordinator", "neighbours"], default="neighbours")
+    ap.add_argument("--sync", choices=["coordinator", "neighbours", "both"], default="neighbours")
+    ap.add_argument("--diff", action="store_true",
+                    help="compare each distributed run with the in-process engine bit for bit (column equal)")
+    ap.add_argument("--faults", type=parse_faults, default={},
+                    help="the scenario's [faults] table, e.g. loss=0.2,delay=2 (delay: delay_ticks)")
     ap.add_argument("--duration", type=float, default=0.3, help="simulated seconds of the distributed run")
     ap.add_argument("--engine-duration", type=float, default=1.0,
                     help="simulated seconds of the engine's run (its reports come every 512 ticks)")
@@ -208,20 +319,28 @@ def main(argv=None) -> int:
     if a.smoke:
         a.sizes, a.graphs, a.k, a.duration, a.engine_duration = [12], ["ring"], "4", 0.03, 0.03
     per = a.k if a.k == "auto" else int(a.k)
+    syncs = ["coordinator", "neighbours"] if a.sync == "both" else [a.sync]
     rows = []
-    print(HEAD, flush=True)
+    print(HEAD + tail("sync" if len(syncs) > 1 else None, None) + (" equal" if a.diff else ""), flush=True)
     for n in a.sizes:
         for graph in a.graphs:
-            d = distributed(build(n, graph, a.duration), per, a.sync)
-            e = {} if a.skip_engine else engine(build(n, graph, a.engine_duration))
-            rows.append({"graph": graph, "n": n, "sync": a.sync, "distributed": d, "engine": e})
-            print(line(graph, n, d, e), flush=True)
+            e = None
+            for sync in syncs:
+                sc = build(n, graph, a.duration, faults=a.faults)
+                d, run = distributed(sc, per, sync)
+                diff = diff_row(sc, run) if a.diff else None
+                del run
+                if e is None:
+                    e = {} if a.skip_engine else engine(build(n, graph, a.engine_duration, faults=a.faults))
+                rows.append({"graph": graph, "n": n, "sync": sync, "faults": a.faults, "distributed": d, "engine": e,
+                             **({"diff": diff, "equal": diff["equal"]} if diff is not None else {})})
+                print(line(graph, n, d, e) + tail(sync if len(syncs) > 1 else None, diff), flush=True)
     doc = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]},
            "command": "python bench/scale.py " + " ".join(sys.argv[1:] if argv is None else argv), "rows": rows}
     if a.json != "-" and not a.smoke:
         Path(a.json).parent.mkdir(parents=True, exist_ok=True)
         Path(a.json).write_text(json.dumps(doc, indent=2) + "\n")
-    return 0
+    return 0 if all(r.get("equal", True) for r in rows) else 1
 
 
 if __name__ == "__main__":

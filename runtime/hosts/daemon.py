@@ -15,9 +15,11 @@ import threading
 import time
 from collections.abc import Callable
 
+from zenform.agents import group_step
+from zenform.agents.agent import FollowerAgent
 from zenform.agents.contract import PAPER_LAW
 from zenform.agents.scenario import scenario_from_dict
-from zenform.runtime.engine.factory import warm_kernel_cache
+from zenform.runtime.engine.factory import agent_factory_for, warm_kernel_cache
 from zenform.runtime.hosts import identity as host_identity
 from zenform.runtime.hosts.plane import (
     Accepted,
@@ -235,8 +237,8 @@ class HostDaemon:
                          daemon=True).start()
 
     def _prepare(self, run: HostedRun, msg: Assign) -> None:
-        """On a worker thread: build the scenario and compile the kernel once; then the
-        loop's thread spawns (``_spawn``), or ``Refused``."""
+        """On a worker thread: build the scenario and compile the kernel (and, for groups of
+        the paper's law, the group step) once; then the loop's thread spawns (``_spawn``), or ``Refused``."""
         try:
             scenario = scenario_from_dict(msg.scenario, source=f"run {msg.run_id}'s scenario")
             if max(run.indices) >= scenario.n_followers:
@@ -254,6 +256,8 @@ class HostDaemon:
                 return NodeSpec(i, credentials, None, clock, "client", connect=self.connect, code=expected)
 
             warm_kernel_cache(None, scenario)
+            if per > 1 and agent_factory_for(None, scenario) is FollowerAgent:
+                group_step.warm(scenario)       # the groups' step, compiled once here, loaded by each process
             self._spawn_q.put((run, HostedProcesses(scenario, per, spec, [], run.indices)))
         except Exception as exc:  # noqa: BLE001 - a bad assignment is refused, the daemon goes on
             self._refuse(run, exc)

@@ -17,6 +17,7 @@ import sys
 
 from zenform.runtime.errors import TransportError
 from zenform.runtime.launch.spawn import NodeSpec, ProcessSpec, die_with_parent, run_nodes, shared_endpoints
+from zenform.runtime.lockstep.feeds import Feeds
 from zenform.runtime.lockstep.finish import REPORTED
 from zenform.runtime.results.code_hash import code_hashes
 from zenform.runtime.results.code_hash import mismatch as code_mismatch
@@ -40,7 +41,7 @@ def run_agent(scenario, spec: NodeSpec) -> dict:
 def run_group(spec: ProcessSpec) -> dict[int, dict]:
     """Run the followers of ``spec`` in this thread on one session per plane, opened and
     closed here, which every node borrows (``shared.shared_planes``: one presence subscriber
-    per key for all), their watchdogs on one thread
+    per key for all; ``feeds.Feeds``: one feed per key heard, each sample decoded once), their watchdogs on one thread
     (``bus.Ticker``), stepped as one group where one applies (``spawn.GroupDriver``), a
     node waiting for its first grant repeating the Hellos of the others (``company``);
     returns their counters."""
@@ -48,8 +49,10 @@ def run_group(spec: ProcessSpec) -> dict[int, dict]:
     with open_planes(spec.nodes[0].mode, listen=listen, connect=connect) as planes, Ticker() as ticker:
         view = shared_planes(planes)
         nodes = [n.node(spec.scenario, lambda: view) for n in spec.nodes]
+        feeds = Feeds()
         for node in nodes:
             node.mates, node.ticker, node.company = frozenset(n.index for n in spec.nodes), ticker, nodes
+            node.feeds = feeds
         return run_nodes(spec.scenario, nodes, group=True)
 
 

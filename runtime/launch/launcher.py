@@ -119,8 +119,10 @@ class Sessions:
         every agent to the agents it exchanges States with."""
         self.session, self.endpoint = transport.open_listening("peer")
         self.endpoints = {CLOCK: self.endpoint}
-        control = [transport.loopback_endpoint() for _ in range(n)]
-        clock = [transport.loopback_endpoint() for _ in range(n)] if sync == protocol.NEIGHBOURS else None
+        neighbour_notes = sync == protocol.NEIGHBOURS
+        own = transport.port_of(self.endpoint)
+        ports = transport.loopback_endpoints(2 * n if neighbour_notes else n, taken=() if own is None else {own})
+        control, clock = ports[:n], (ports[n:] if neighbour_notes else None)
         lower = [sorted(j for j in linked(scenario.adjacency, i) if j < i) for i in range(n)]
         self.agent_listen = [{CONTROL: control[i], CLOCK: None if clock is None else clock[i]} for i in range(n)]
         self.agent_connect = [{CONTROL: [control[j] for j in lower[i]],

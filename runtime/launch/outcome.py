@@ -46,11 +46,12 @@ class DistributedRun:
     recording: dict | None = None        # where the rerun recording went (``Output.recording``)
 
     def sim_result(self, scenario):
-        """The histories as a ``SimResult`` (the same type the reference engine returns)."""
+        """The histories as a ``SimResult`` (the same type the reference engine returns); each
+        follower's arrays become views into its stacks (``adopt``: one copy of the record)."""
         n = len(self.histories)
         return SimResult.from_histories(scenario, [self.histories[i] for i in range(n)],
                                         [self.trigger_ticks[i] for i in range(n)],
-                                        info={"engine": DISTRIBUTED, "run_id": self.run_id})
+                                        info={"engine": DISTRIBUTED, "run_id": self.run_id}, adopt=True)
 
 
 def finish_rundir(rundir, scenario, run: DistributedRun, processes: list[dict], output: Output) -> None:

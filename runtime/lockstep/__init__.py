@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from .clocks import Schedule as Schedule
     from .coordinator import Coordinator as Coordinator
     from .coordinator import CoordinatorReport as CoordinatorReport
+    from .feeds import Feeds as Feeds
     from .finish import REPORTED as REPORTED
     from .finish import EndOfRun as EndOfRun
     from .finish import final_counts as final_counts
@@ -60,6 +61,7 @@ _MODULE_OF = {
     "DRAIN_BATCH": "admission",
     "Duties": "clocks",
     "EndOfRun": "finish",
+    "Feeds": "feeds",
     "GATHERED": "node",
     "GrantClock": "clocks",
     "HELLO_BATCH": "admission",
@@ -86,8 +88,8 @@ _MODULE_OF = {
 }
 __all__ = [
     "DECLARED", "DRAIN_BATCH", "GATHERED", "HELLO_BATCH", "READY", "REPORTED", "AgentNode", "ClockOptions",
-    "ClockWire", "Coordinator", "CoordinatorHooks", "CoordinatorReport", "Duties", "EndOfRun", "GrantClock", "Inbound",
-    "LateTicks", "Membership", "NeighbourClock", "NodeOptions", "Pace", "Pacing", "Progress", "Roster", "Schedule",
-    "Seat", "StopWatch", "Timeouts", "describe", "final_counts", "read_batch", "result_of", "summarise",
+    "ClockWire", "Coordinator", "CoordinatorHooks", "CoordinatorReport", "Duties", "EndOfRun", "Feeds", "GrantClock",
+    "Inbound", "LateTicks", "Membership", "NeighbourClock", "NodeOptions", "Pace", "Pacing", "Progress", "Roster",
+    "Schedule", "Seat", "StopWatch", "Timeouts", "describe", "final_counts", "read_batch", "result_of", "summarise",
 ]
 __getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

@@ -4,7 +4,8 @@ Each neighbour's state key, and under neighbour sync its tick-note key, feeds on
 ``bus.Inbox``. ``Inbound`` admits each message (``protocol.admit_state``, ``admit_quiet``)
 and keeps the early ones in order. Each owed State becomes the neighbour's held row from the
 tick it is owed for (``delivery.held_from``); under a fault schedule it passes through the
-fault buffer first. ``drain`` reads what already waits, every tick. docs/runtime.md,
+fault buffer first. ``drain`` reads what already waits, every tick. The queue holds what
+``feeds.Feeds`` hands it: each sample decoded once per process, by its first reader. docs/runtime.md,
 "Inside an agent node".
 """
 
@@ -15,6 +16,7 @@ from collections import deque
 import numpy as np
 
 from zenform.runtime.errors import LockstepTimeout, TransportError
+from zenform.runtime.lockstep.feeds import Feeds, key_of, opened
 from zenform.runtime.lockstep.seat import Recorder, Seat
 from zenform.runtime.network.delivery import held_from
 from zenform.runtime.results.traffic import AgentCounters
@@ -47,17 +49,19 @@ class Inbound:
         self.quiet: dict[int, deque] = {j: deque() for j in self.nbrs}     # j's quiet notes (tick, seq)
         self.quiet_at = {j: -1 for j in self.nbrs}                          # j's last quiet note
 
-    def bind(self, planes, keys, wd, notes: bool = False) -> None:
+    def bind(self, planes, keys, wd, notes: bool = False, feeds: Feeds | None = None) -> None:
         """Feed every neighbour's state key (control plane) and (``notes``: neighbour sync)
-        its tick-note key (clock plane) into one ``bus.Inbox``; waits go through ``wd``."""
+        its tick-note key (clock plane) into one ``bus.Inbox``, through ``feeds`` (the
+        process's, shared with its mates; None: its own); waits go through ``wd``."""
+        feeds = feeds or Feeds(shared=False)
         self.queue = Inbox()
-        self.tag = {}                       # key -> (j, whether it is j's tick-note key)
+        self.tag = {}                       # key -> (j, whether it is j's tick-note key, size limit)
         for j in self.nbrs:
-            self.tag[keys.state(j)] = (j, False)
-            planes.control.feed(keys.state(j), self.queue.put)
+            self.tag[keys.state(j)] = (j, False, self.limit[j])
+            feeds.feed(planes.control, keys.state(j), self.queue.put)
             if notes:
-                self.tag[keys.note(j)] = (j, True)
-                planes.clock.feed(keys.note(j), self.queue.put)
+                self.tag[keys.note(j)] = (j, True, codec.MAX_CONTROL)
+                feeds.feed(planes.clock, keys.note(j), self.queue.put)
         self.wd = wd
 
     def held_for(self, k: int):
@@ -66,15 +70,14 @@ class Inbound:
 
     # --- reading ----------------------------------------------------------------------------
 
-    def _keep(self, sample, k: int) -> None:
-        """One sample of the queue, read during tick k: kept if admitted."""
-        j, note = self.tag[str(sample.key_expr)]
-        try:
-            msg = self.cod.decode(sample.payload.to_bytes(), codec.MAX_CONTROL if note else self.limit[j])
-        except codec.Rejected as exc:
-            self.reject(exc.kind)
-            return
-        if note:
+    def _keep(self, item, k: int) -> None:
+        """One item of the queue (``feeds``: a sample on a key, decoded once for all its
+        listeners), read during tick k: kept if admitted."""
+        j, note, limit = self.tag[key_of(item)]
+        msg = opened(item, self.cod.decode, limit)
+        if type(msg) is codec.Rejected:
+            self.reject(msg.kind)
+        elif note:
             self._note(j, msg, k)
         else:
             self.offer(j, msg, k)

@@ -28,6 +28,7 @@ from zenform.runtime.engine.factory import (
 )
 from zenform.runtime.errors import CoordinatorLost, LockstepTimeout
 from zenform.runtime.lockstep import cpu, pacing
+from zenform.runtime.lockstep.feeds import Feeds
 from zenform.runtime.lockstep.finish import EndOfRun, final_counts, result_of
 from zenform.runtime.lockstep.inbound import Inbound
 from zenform.runtime.lockstep.options import NodeOptions
@@ -89,6 +90,7 @@ class AgentNode:
         self.late: pacing.LateTicks | None = None
         self.mates: frozenset[int] = frozenset()    # the followers of its process (scale mode)
         self.ticker: Ticker | None = None           # its process's watchdog thread (None: its own)
+        self.feeds: Feeds | None = None             # its process's feeds (None: its own)
         self.dismissed = False      # set by its driver: closed, it ends without record or Fault
         self.company: list[AgentNode] = []          # the nodes one thread drives with it, itself too
 
@@ -128,7 +130,7 @@ class AgentNode:
         self.bus, self.wd = planes, wd
         self.grant_key = keys.grant
         self.grant_sub = clock.subscriber(self.grant_key)
-        self.inbound.bind(planes, keys, wd, notes=self.by_neighbours)
+        self.inbound.bind(planes, keys, wd, notes=self.by_neighbours, feeds=self.feeds)
         self.state_pub = control.publisher(keys.state(i))
         self.note_pub: Publisher | None = clock.publisher(keys.note(i)) if self.by_neighbours else None
         self.ack_pub = clock.publisher(keys.ack(i))

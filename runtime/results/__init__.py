@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from .code_hash import token_mismatch as token_mismatch
     from .code_hash import zenform_hash as zenform_hash
     from .diff import compare_array as compare_array
+    from .diff import compare_triggers as compare_triggers
     from .diff import diff_runs as diff_runs
     from .diff import differing as differing
     from .diff import first_trigger_difference as first_trigger_difference
@@ -86,6 +87,7 @@ _MODULE_OF = {
     "code_hashes": "code_hash",
     "code_hashes_for": "code_hash",
     "compare_array": "diff",
+    "compare_triggers": "diff",
     "compute_metrics": "metrics",
     "convergence_index": "metrics",
     "current_umask": "rundir",
@@ -123,11 +125,11 @@ _MODULE_OF = {
 __all__ = [
     "DEFAULT_TOL", "SERIES", "AgentCounters", "CodeHashes", "CoordinatorCounters", "PartialRecord", "Presentation",
     "RunDir", "RunDirError", "SimResult", "Table", "as_law_error", "atomic_write_bytes", "build_traffic",
-    "clock_plane", "code_hashes", "code_hashes_for", "compare_array", "compute_metrics", "convergence_index",
-    "current_umask", "default_run_dir", "default_sync", "describe_pacing", "diff_runs", "differing", "fault_reason",
-    "fault_tables", "first_trigger_difference", "fmt_value", "kernel_summary", "law_error", "law_hash",
-    "load_fault_events", "load_manifest_and_result", "mismatch", "oriented", "overview", "partial_summary",
-    "periodic_baseline", "plane_summary", "presentation", "read_json", "read_traffic", "short", "summary_table",
-    "token", "token_mismatch", "traffic_tables", "worst_text", "zenform_hash",
+    "clock_plane", "code_hashes", "code_hashes_for", "compare_array", "compare_triggers", "compute_metrics",
+    "convergence_index", "current_umask", "default_run_dir", "default_sync", "describe_pacing", "diff_runs",
+    "differing", "fault_reason", "fault_tables", "first_trigger_difference", "fmt_value", "kernel_summary",
+    "law_error", "law_hash", "load_fault_events", "load_manifest_and_result", "mismatch", "oriented", "overview",
+    "partial_summary", "periodic_baseline", "plane_summary", "presentation", "read_json", "read_traffic", "short",
+    "summary_table", "token", "token_mismatch", "traffic_tables", "worst_text", "zenform_hash",
 ]
 __getattr__, __dir__ = lazy_face(__name__, _MODULE_OF, __all__)

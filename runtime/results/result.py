@@ -53,11 +53,14 @@ class SimResult:
 
     @classmethod
     def from_histories(cls, scenario: Scenario, histories: list[dict], trigger_ticks: list,
-                       info: dict | None = None) -> SimResult:
-        """Assemble per-agent histories (``Agent.history()``) into one result."""
+                       info: dict | None = None, *, adopt: bool = False) -> SimResult:
+        """Assemble per-agent histories (``Agent.history()``) into one result. ``adopt``: each
+        follower's arrays become views into the stacks as they are filled, so that its own
+        copy is freed as soon as it is stacked (the dicts of ``histories`` change): a run's
+        records are never held twice over."""
         t = np.arange(scenario.n_ticks + 1) * scenario.time.tick
         names = list(histories[0]) if histories else []
-        stack = {name: np.stack([np.asarray(h[name]) for h in histories], axis=1) for name in names}
+        stack = {name: _stacked(histories, name, adopt) for name in names}
         if "error" not in stack and "x" in stack and _paper_law(scenario):
             stack["error"] = formation_error_series(scenario.leader, scenario.formation, t, stack["x"])
         return cls(t=t, series=_ordered(stack),
@@ -117,3 +120,18 @@ def _ordered(stack: dict) -> dict:
 def _paper_law(scenario) -> bool:
     """True when the scenario runs the paper's law (no ``[agent]`` table, or naming it)."""
     return scenario.agent is None or is_default_agent(scenario)
+
+
+def _stacked(histories: list[dict], name: str, adopt: bool) -> np.ndarray:
+    """``np.stack`` of every follower's ``name`` on axis 1, filled one follower at a time
+    (with ``adopt`` each follower's array replaced by its view into the stack)."""
+    first = np.asarray(histories[0][name])
+    if first.ndim == 0 or any(np.shape(h[name]) != first.shape for h in histories):
+        return np.stack([np.asarray(h[name]) for h in histories], axis=1)   # (its own error)
+    out = np.empty((first.shape[0], len(histories), *first.shape[1:]),
+                   dtype=np.result_type(*[h[name] for h in histories]))
+    for i, h in enumerate(histories):
+        out[:, i] = h[name]
+        if adopt:
+            h[name] = out[:, i]
+    return out

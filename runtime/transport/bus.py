@@ -287,6 +287,11 @@ class Watchdog:
             if left <= 0:            # checked before every sample: a flood must not hide it
                 return None
             inbox.check()
+            if not inbox.empty():       # already there: no wait to register with the thread
+                item = inbox.try_get()
+                if item is not None:
+                    return item
+                continue
             self._n += 1
             self._wait = (self._n, inbox, deadline)
             try:

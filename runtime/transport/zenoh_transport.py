@@ -16,7 +16,7 @@ import random
 import re
 import socket
 import subprocess
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 
 import zenoh
@@ -52,19 +52,21 @@ def _ephemeral_range() -> tuple[int, int]:
         return 49152, 65535
 
 
-def free_port(host: str = "127.0.0.1") -> int:
+def free_port(host: str = "127.0.0.1", taken: Collection[int] = ()) -> int:
     """A TCP port that was free a moment ago, outside the ephemeral range.
 
     A port the OS hands out for ``bind(0)`` lies in the ephemeral range, where every
     outgoing connection also takes its local port: between choosing a listening port and
     the process that binds it, a Zenoh session connecting elsewhere could take it (seen
     here: "Address already in use" at a peer's start-up). Ports below the range are never
-    taken that way; one is picked at random and checked by binding it.
+    taken that way; one is picked at random (not one of ``taken``) and checked by binding it.
     """
     lo, hi = _ephemeral_range()
     span = (10000, lo - 1) if lo > 12000 else (hi + 1, 65535)
     for _ in range(64):
         port = random.randint(*span)
+        if port in taken:
+            continue
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
             try:
                 s.bind((host, port))
@@ -78,6 +80,18 @@ def free_port(host: str = "127.0.0.1") -> int:
 
 def loopback_endpoint(port: int | None = None) -> str:
     return f"tcp/127.0.0.1:{free_port() if port is None else port}"
+
+
+def loopback_endpoints(n: int, taken: Collection[int] = ()) -> list[str]:
+    """``n`` loopback endpoints on distinct ports (none of ``taken``): ports drawn at random
+    for a few hundred listeners repeat unless each draw avoids the earlier ones."""
+    ports = set(taken)
+    out = []
+    for _ in range(n):
+        port = free_port(taken=ports)
+        ports.add(port)
+        out.append(loopback_endpoint(port))
+    return out
 
 
 def _endpoints(value: str | Sequence[str] | None) -> list[str]:

@@ -126,7 +126,7 @@ _pack = msgpack.Packer(use_bin_type=True, use_single_float=False).pack
 
 def state_from_vector(run_id: str, sender: int, tick: int, seq: int, xv) -> State:
     """A ``State`` from a (B,) array, B >= 1."""
-    f = tuple(float(a) for a in np.ravel(xv))
+    f = tuple(map(float, np.ravel(xv).tolist()))
     if not f:
         raise CodecError("a state vector has at least one entry")
     return State(run_id, int(sender), int(tick), int(seq), f)
@@ -216,6 +216,18 @@ def _classify_unparsable(payload: bytes) -> Rejected:
     return Rejected("garbage", "not a sealed message")
 
 
+_FLOAT = {float}
+
+
+def _bad_values(fl: tuple) -> None:
+    """Raise for the first State value that is not a finite float64."""
+    for v in fl:
+        if type(v) is not float:
+            raise CodecError(f"State vector entries must be float64, got {v!r}")
+        if not math.isfinite(v):
+            raise Rejected("nonfinite", f"State value {v!r} is not finite")
+
+
 def decode_body(m):
     """The message in an unpacked, authenticated body; ``Rejected('malformed')`` otherwise."""
     if type(m) is not list or len(m) < 2:
@@ -225,11 +237,8 @@ def decode_body(m):
         if len(m) < 7:
             raise CodecError(f"a State message has at least 7 items, got {len(m)}")
         fl = tuple(m[6:])
-        for v in fl:
-            if type(v) is not float:
-                raise CodecError(f"State vector entries must be float64, got {v!r}")
-            if not math.isfinite(v):
-                raise Rejected("nonfinite", f"State value {v!r} is not finite")
+        if not (set(map(type, fl)) <= _FLOAT and all(map(math.isfinite, fl))):
+            _bad_values(fl)
         return State(_str(m[2], "run_id"), _int(m[3], "sender"), _int(m[4], "tick"),
                      _int(m[5], "seq"), fl)
     if t == T_ACK and type(t) is int:

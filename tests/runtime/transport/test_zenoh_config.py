@@ -61,3 +61,13 @@ def test_a_bad_file_is_one_line_and_exit_2(tmp_path, clean_env, text, reason):
 def test_a_missing_file_names_it(tmp_path, clean_env):
     r = CliRunner().invoke(app, ["router", "--zenoh-config", str(tmp_path / "nope.json5")])
     assert r.exit_code == 2 and "nope.json5: No such file or directory" in r.output
+
+
+def test_loopback_endpoints_are_distinct_by_the_hundred():
+    """A peer mesh of N = 256 under neighbour sync listens on 512 ports: drawn one by one at
+    random, some two followers got the same one and the run was lost before tick 0."""
+    from zenform.runtime.transport.zenoh_transport import loopback_endpoints, port_of
+
+    eps = loopback_endpoints(600, taken={20000})
+    ports = [port_of(e) for e in eps]
+    assert len(set(ports)) == 600 and 20000 not in ports
