@@ -80,12 +80,17 @@ def held_rows(nbrs, init: dict[int, np.ndarray], b: int) -> np.ndarray:
 
 def warm_up(factory: Callable, scenario, index: int, held: np.ndarray) -> None:
     """Step a throwaway copy of the agent once, so any JIT compilation (numba) happens
-    before the agent declares itself ready, not inside the lock-step wait of tick 0."""
+    before the agent declares itself ready, not inside the lock-step wait of tick 0. What
+    the throwaway step raises (a law failing, diverging at tick 0) is left to the real
+    tick 0, where the run reports it as the agent's, at its tick, like ``zenform sim``."""
     warm = getattr(factory, "warm_up", None)
     if callable(warm):
         warm(scenario, index)
     elif int(scenario.n_ticks) > 0:
-        factory(scenario, index).step(0, held.copy())
+        try:
+            factory(scenario, index).step(0, held.copy())
+        except Exception:  # noqa: BLE001, S110 - raised again by the real tick 0, and reported there
+            pass
 
 
 def warm_kernel_cache(agent_factory, scenario, status: Callable[[str], None] | None = None) -> None:

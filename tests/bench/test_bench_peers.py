@@ -3,23 +3,16 @@ installed (``pip install -e ".[bench]"``), skipped cleanly otherwise."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import pytest
 
+from tests.bench import load_bench
+
 ROOT = Path(__file__).resolve().parents[2]
 PEERS = ROOT / "bench" / "peers"
-
-
-def _load(name: str, path: Path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod      # spawned children find functions by module name
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _helics_available() -> bool:
@@ -42,7 +35,7 @@ def test_graphs():
 
 @pytest.mark.zenoh
 def test_bench_all_smoke(tmp_path, capsys):
-    bench = _load("bench_all", ROOT / "bench" / "bench_all.py")
+    bench = load_bench("bench_all.py", "bench_all")
     out_json = tmp_path / "all.json"
     argv = ["--smoke", "--json", str(out_json)]
     if not _helics_available():
@@ -76,7 +69,7 @@ def test_bench_all_smoke(tmp_path, capsys):
 def test_barrier_wait_is_bounded():
     """A barrier whose agents cannot finish in time fails within its deadline, children reaped."""
     import time
-    barrier = _load("zenoh_barrier", PEERS / "zenoh_barrier.py")
+    barrier = load_bench("peers/zenoh_barrier.py", "zenoh_barrier")
     t0 = time.monotonic()
     with pytest.raises((TimeoutError, RuntimeError)):
         barrier.run_once(2, 10_000_000, "peer", timeout=4.0)
@@ -85,7 +78,7 @@ def test_barrier_wait_is_bounded():
 
 @pytest.mark.skipif(not _helics_available(), reason="helics not installed (pip install -e '.[bench]')")
 def test_helics_one_core():
-    helics = _load("helics_lockstep", PEERS / "helics_lockstep.py")
+    helics = load_bench("peers/helics_lockstep.py", "helics_lockstep")
     r = helics.run_once(2, 50, "ipc", timeout=40.0)
     assert r["ticks_per_s"] > 0
 
@@ -93,7 +86,7 @@ def test_helics_one_core():
 @pytest.mark.zenoh
 def test_profile_tick_reports_the_cpu_split(capsys):
     """bench/profile_tick.py: one small run, the CPU of every agent's threads accounted."""
-    prof = _load("profile_tick", ROOT / "bench" / "profile_tick.py")
+    prof = load_bench("profile_tick.py", "profile_tick")
     r = prof.main(["--agent", "dummy", "--n", "2", "--ticks", "200", "--per-process", "2"])
     assert r["ticks_per_s"] > 0 and r["per_process"] == 2
     if sys.platform.startswith("linux"):

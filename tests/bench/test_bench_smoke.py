@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
+
+from tests.bench import load_bench
 
 pytestmark = pytest.mark.zenoh
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_bench_smoke(tmp_path, capsys):
-    spec = importlib.util.spec_from_file_location("bench_runtime", ROOT / "bench" / "bench_runtime.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_bench("bench_runtime.py", "bench_runtime")
     out = bench.main(["--smoke", "--json", str(tmp_path / "runtime.json")])
     (row,) = out["rows"]
     assert row["n"] == 2 and row["median_ticks_per_s"] > 0

@@ -4,7 +4,6 @@ namespaces: run by hand, docs/performance.md)."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -12,14 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from tests.bench import load_bench
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_multihost_scale", ROOT / "bench" / "multihost_scale.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("multihost_scale.py", "bench_multihost_scale")
 
 
 def test_placement_per_host():

@@ -1,22 +1,13 @@
 """bench/trigger_front.py's pure parts: the Pareto front, dominance with its margin, the rule
 that picks the configuration closest to the budget, and the per-point cache key."""
 
-import importlib.util
 import sys
-from pathlib import Path
 
-BENCH = Path(__file__).resolve().parents[2] / "bench"
+from tests.bench import BENCH, load_bench
 
 
 def _module():
-    sys.path.insert(0, str(BENCH))
-    try:
-        spec = importlib.util.spec_from_file_location("trigger_front", BENCH / "trigger_front.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        return mod
-    finally:
-        sys.path.remove(str(BENCH))
+    return load_bench("trigger_front.py", "trigger_front")
 
 
 tf = _module()

@@ -183,3 +183,22 @@ def test_a_constructor_that_raises_exits_4_with_the_law_frames(tmp_path, command
     assert manifest["complete"] is False and manifest["error"]
     if command == "sim":
         assert manifest["error"].startswith(f"LawError: agent {law.FAILING}'s law raised before tick 0")
+
+
+
+#: the paper's four followers 85 m off their places: its stiff law diverges in tick 0
+DIVERGING = ["--set", "followers.positions=[[60,60,0],[-60,60,0],[-60,-60,0],[60,-60,0]]",
+             "--set", "time.duration=0.05"]
+
+
+@pytest.mark.zenoh
+@pytest.mark.parametrize("per_process", ["1", "2"])
+def test_a_divergence_in_tick_0_names_the_agent_and_tick(tmp_path, per_process):
+    """Not a start-up failure ("lost", a traceback): the throwaway warm-up step leaves it to
+    the real tick 0, where the run reports it as the agent's, like ``sim``."""
+    proc = _zenform("run", str(ROOT / "scenarios" / "paper.toml"), *DIVERGING, "--out", str(tmp_path / "run"),
+                    "--no-figures", "--agents-per-process", per_process, cwd=tmp_path)
+    assert proc.returncode == 4, proc.stderr
+    assert "Traceback" not in proc.stderr and "lost" not in proc.stderr, proc.stderr
+    assert re.search(r"agent \d+ failed at tick 0: DivergenceError: integration diverged for follower \d+ at tick 0",
+                     proc.stderr), proc.stderr
