@@ -88,13 +88,18 @@ def test_a_sweep_on_scheduler_and_two_workers_equals_the_local_sweep(cluster, lo
 def test_a_worker_killed_mid_sweep_leaves_every_point_once(cluster, local_rows, tmp_path):
     loop, client = cluster
     victim = loop.add_worker()
+    name = f"w{len(loop.workers) - 1}"       # its ``--name``
     loop.wait_workers(client, 3)
     prime(client)
     killed = threading.Event()
 
     def kill_when_busy(p):
+        """SIGKILL the victim while it holds a point (the progress comes at least every second)."""
+        if killed.is_set():
+            return
         held = client.processing()
-        if not killed.is_set() and p.done >= 2 and any(held.values()):
+        mine = [a for a, w in client.scheduler_info()["workers"].items() if w.get("name") == name]
+        if any(held.get(a) for a in mine):
             killed.set()
             loop.kill(victim)
 
